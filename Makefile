@@ -1,0 +1,19 @@
+# Two entry points of the README quick start; both set everything up first (idempotent).
+VENV ?= .venv
+OUT ?= demo_out
+
+.PHONY: setup demo test bench
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	$(VENV)/bin/aom demo --out $(OUT)
+
+# pytest exits 5 when it collected no test: that must not count as success.
+test: setup
+	@$(VENV)/bin/python -m pytest -q; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
+
+bench: setup
+	$(VENV)/bin/python benchmarks/run_all.py

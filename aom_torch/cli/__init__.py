@@ -1,0 +1,1 @@
+"""The ``aom`` command line: one module per command, each with ``register(subparsers)``."""

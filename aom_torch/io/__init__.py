@@ -1,0 +1,1 @@
+"""Input and output: image files, sequences (TUM, Redwood), detections, intrinsics."""

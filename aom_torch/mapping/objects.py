@@ -1,0 +1,354 @@
+"""Data model of the map: observations, object models (ObjectModel.msg, Fig. 5.4), the map.
+
+``ObjectModel`` keeps the fields of the dissertation's ObjectModel.msg: ``model`` (the
+aggregated object: box, points, OAD or parameters), ``modeled``, ``number_of_observations``,
+``initial_observation``, ``length_of_observation`` and ``observations`` (those since the last
+refit). :class:`AttributedObjectMap` round-trips through ``map.json`` (DESIGN.md, Outputs).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from aom_torch.attributes.oad import ObjectAttributeDescriptor
+from aom_torch.core.classes import PARAMETRIC_CLASSES, canonical_class
+from aom_torch.core.errors import InputError, PathLike
+from aom_torch.io.ply import read_ply, write_ply
+
+SCHEMA_VERSION = 1
+
+
+def _vec3(value: Any, key: str, src: Optional[PathLike]) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{key} must be 3 numbers, got {value!r}", src) from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise InputError(f"{key} must be 3 finite numbers, got {value!r}", src)
+    return v
+
+
+@dataclass
+class Box3D:
+    """A world box: ``center`` and ``size`` ``(3,)`` metres, ``yaw`` radians about the up axis.
+
+    ``yaw == 0`` is an axis-aligned box (the non-parametric objects); stairways carry a yaw.
+    """
+
+    center: np.ndarray
+    size: np.ndarray
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.center = np.asarray(self.center, dtype=np.float64).reshape(3)
+        self.size = np.asarray(self.size, dtype=np.float64).reshape(3)
+        if np.any(self.size < 0) or not np.all(np.isfinite(self.size)) or not np.all(np.isfinite(self.center)):
+            raise InputError(f"box needs finite centre and non-negative size, got {self.center}, {self.size}")
+
+    @classmethod
+    def from_points(cls, points: np.ndarray) -> "Box3D":
+        """Axis-aligned bounding box of ``(N, 3)`` points (N >= 1)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        if len(pts) == 0:
+            raise InputError("cannot box an empty point set")
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return cls((lo + hi) / 2, hi - lo)
+
+    @property
+    def min(self) -> np.ndarray:
+        return self.center - self.size / 2
+
+    @property
+    def max(self) -> np.ndarray:
+        return self.center + self.size / 2
+
+    def intersects(self, other: "Box3D", margin: float = 0.0) -> bool:
+        """Axis-aligned overlap test (closed boxes, optionally grown by ``margin``).
+
+        Yawed boxes are compared by their axis-aligned hulls.
+        """
+        a_lo, a_hi = self.aabb()
+        b_lo, b_hi = other.aabb()
+        return bool(np.all(a_lo - margin <= b_hi) and np.all(b_lo - margin <= a_hi))
+
+    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned hull (min, max) of the (possibly yawed) box."""
+        if self.yaw == 0.0:
+            return self.min, self.max
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        hx = abs(c) * self.size[0] / 2 + abs(s) * self.size[1] / 2
+        hy = abs(s) * self.size[0] / 2 + abs(c) * self.size[1] / 2
+        half = np.array([hx, hy, self.size[2] / 2])
+        return self.center - half, self.center + half
+
+    def union(self, other: "Box3D") -> "Box3D":
+        a_lo, a_hi = self.aabb()
+        b_lo, b_hi = other.aabb()
+        lo, hi = np.minimum(a_lo, b_lo), np.maximum(a_hi, b_hi)
+        return Box3D((lo + hi) / 2, hi - lo)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"center": [round(float(v), 6) for v in self.center],
+                               "size": [round(float(v), 6) for v in self.size]}
+        if self.yaw != 0.0:
+            out["yaw_deg"] = round(math.degrees(self.yaw), 4)
+        return out
+
+    @classmethod
+    def from_json(cls, data: Any, src: Optional[PathLike] = None) -> "Box3D":
+        if not isinstance(data, dict) or "center" not in data or "size" not in data:
+            raise InputError("box must be an object with 'center' and 'size'", src)
+        yaw = data.get("yaw_deg", 0.0)
+        if not isinstance(yaw, (int, float)) or not math.isfinite(yaw):
+            raise InputError(f"box yaw_deg must be a number, got {yaw!r}", src)
+        return cls(_vec3(data["center"], "box.center", src), _vec3(data["size"], "box.size", src),
+                   math.radians(yaw))
+
+
+@dataclass
+class Observation:
+    """One detection of one object in one frame, lifted to 3D.
+
+    Attributes:
+        class_name: canonical class.
+        timestamp: frame time, seconds.
+        frame_index: index of the frame in its sequence.
+        box2d: pixel box ``[x0, y0, x1, y1]``.
+        points: ``(N, 3)`` world points of the object in this view (stairways: edge points).
+        box: world box of ``points``.
+        attributes: ``(K,)`` attribute probabilities of this view, or None.
+        score: detector score.
+    """
+
+    class_name: str
+    timestamp: float
+    frame_index: int
+    box2d: tuple[int, int, int, int]
+    points: np.ndarray
+    box: Optional[Box3D] = None
+    attributes: Optional[np.ndarray] = None
+    score: float = 1.0
+
+    def __post_init__(self) -> None:
+        self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        if self.box is None and len(self.points):
+            self.box = Box3D.from_points(self.points)
+
+
+@dataclass
+class ObjectData:
+    """The aggregated, model-level object (the ``Object`` inside ObjectModel.msg)."""
+
+    class_name: str
+    box: Optional[Box3D] = None
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    oad: Optional[ObjectAttributeDescriptor] = None
+    parameters: dict[str, float] = field(default_factory=dict)
+    uncertainty: dict[str, float] = field(default_factory=dict)
+    traversable: Optional[bool] = None
+    traversable_reason: str = ""
+
+
+@dataclass
+class ObjectModel:
+    """ObjectModel.msg (Fig. 5.4) plus a map-wide ``id``."""
+
+    id: int
+    model: ObjectData
+    modeled: bool = False
+    number_of_observations: int = 0
+    initial_observation: float = float("nan")
+    last_observation: float = float("nan")
+    observations: list[Observation] = field(default_factory=list)
+
+    @property
+    def class_name(self) -> str:
+        return self.model.class_name
+
+    @property
+    def length_of_observation(self) -> float:
+        """Duration between the first and last observation, seconds."""
+        if math.isnan(self.initial_observation):
+            return 0.0
+        return self.last_observation - self.initial_observation
+
+    @property
+    def parametric(self) -> bool:
+        return self.model.class_name in PARAMETRIC_CLASSES
+
+    def add_observation(self, obs: Observation) -> None:
+        """Queue an observation until the next refit, and keep the bookkeeping."""
+        self.observations.append(obs)
+        self.number_of_observations += 1
+        t = obs.timestamp
+        self.initial_observation = t if math.isnan(self.initial_observation) else min(self.initial_observation, t)
+        self.last_observation = t if math.isnan(self.last_observation) else max(self.last_observation, t)
+
+    def current_box(self) -> Optional[Box3D]:
+        """The fitted box, or the union of the queued observations' boxes before the first fit."""
+        if self.modeled and self.model.box is not None:
+            return self.model.box
+        boxes = [o.box for o in self.observations if o.box is not None]
+        if not boxes:
+            return self.model.box
+        out = boxes[0]
+        for b in boxes[1:]:
+            out = out.union(b)
+        return out
+
+
+@dataclass
+class AttributedObjectMap:
+    """The inventory of object models of one place, in one world frame."""
+
+    objects: list[ObjectModel] = field(default_factory=list)
+    frame: str = "world"
+    attribute_names: tuple[str, ...] = ()
+    next_id: int = 0
+
+    def new_object(self, class_name: str) -> ObjectModel:
+        obj = ObjectModel(self.next_id, ObjectData(class_name))
+        if not obj.parametric and self.attribute_names:
+            obj.model.oad = ObjectAttributeDescriptor(self.attribute_names)
+        self.next_id += 1
+        self.objects.append(obj)
+        return obj
+
+    def get(self, object_id: int) -> ObjectModel:
+        for o in self.objects:
+            if o.id == object_id:
+                return o
+        raise KeyError(object_id)
+
+    # ---------------------------------------------------------------- map.json
+    def to_json_dict(self, include_tentative: bool = False, points_dir: str = "objects") -> dict[str, Any]:
+        objs = []
+        for o in self.objects:
+            if not (o.modeled or include_tentative):
+                continue
+            box = o.current_box()
+            rec: dict[str, Any] = {"id": o.id, "class": o.class_name}
+            if box is not None:
+                rec["box"] = box.to_json()
+            rec["observations"] = o.number_of_observations
+            rec["modeled"] = o.modeled
+            if not math.isnan(o.initial_observation):
+                rec["initial_observation"] = o.initial_observation
+                rec["length_of_observation"] = round(o.length_of_observation, 6)
+            if o.parametric:
+                rec["parameters"] = {k: (round(v, 6) if isinstance(v, float) else v)
+                                     for k, v in o.model.parameters.items()}
+                if o.model.uncertainty:
+                    rec["uncertainty"] = {k: round(v, 6) for k, v in o.model.uncertainty.items()}
+                if o.model.traversable is not None:
+                    rec["traversable"] = o.model.traversable
+                    if o.model.traversable_reason:
+                        rec["traversable_reason"] = o.model.traversable_reason
+            else:
+                if o.model.oad is not None:
+                    rec["attributes"] = {k: round(v, 6) for k, v in o.model.oad.as_dict().items()}
+                    rec["attribute_observations"] = o.model.oad.count
+                rec["points"] = f"{points_dir}/{o.id}.ply"
+            objs.append(rec)
+        return {"frame": self.frame, "schema_version": SCHEMA_VERSION, "objects": objs}
+
+    def save_json(self, out_dir: PathLike, include_tentative: bool = False) -> Path:
+        """Write ``OUT/map.json`` and ``OUT/objects/<id>.ply``; the JSON is replaced atomically."""
+        out = Path(out_dir)
+        (out / "objects").mkdir(parents=True, exist_ok=True)
+        data = self.to_json_dict(include_tentative)
+        exported = {r["id"] for r in data["objects"]}
+        for o in self.objects:
+            if o.id in exported and not o.parametric:
+                pts = o.model.points
+                if len(pts) == 0 and o.observations:
+                    pts = np.concatenate([ob.points for ob in o.observations])
+                w = o.model.weights if len(o.model.weights) == len(pts) and len(pts) else None
+                write_ply(out / "objects" / f"{o.id}.ply", pts, weights=w)
+        path = out / "map.json"
+        tmp = path.with_name("map.json.tmp")
+        tmp.write_text(json.dumps(data, indent=1), encoding="utf-8")
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load_json(cls, path: PathLike, load_points: bool = True,
+                  attribute_names: Sequence[str] | None = None) -> "AttributedObjectMap":
+        """Read a ``map.json`` (and its PLY files); paths outside its folder are refused."""
+        p = Path(path)
+        if not p.is_file():
+            raise InputError("map file is missing", p)
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise InputError(f"map is not valid JSON ({exc.__class__.__name__}: {exc})", p) from None
+        if not isinstance(data, dict) or not isinstance(data.get("objects"), list):
+            raise InputError("map.json must be an object with an 'objects' list", p)
+        root = p.parent.resolve()
+        amap = cls(frame=str(data.get("frame", "world")))
+        names: Optional[tuple[str, ...]] = tuple(attribute_names) if attribute_names else None
+        for i, rec in enumerate(data["objects"]):
+            where = f"objects[{i}]"
+            if not isinstance(rec, dict):
+                raise InputError(f"{where} must be an object", p)
+            try:
+                oid = int(rec["id"])
+                cls_name = canonical_class(str(rec["class"]))
+            except (KeyError, TypeError, ValueError) as exc:
+                raise InputError(f"{where}: needs an integer 'id' and a known 'class' ({exc})", p) from None
+            if any(o.id == oid for o in amap.objects):
+                raise InputError(f"{where}: duplicate id {oid}", p)
+            data_obj = ObjectData(cls_name)
+            if "box" in rec:
+                data_obj.box = Box3D.from_json(rec["box"], p)
+            nobs = rec.get("observations", 0)
+            if not isinstance(nobs, int) or nobs < 0:
+                raise InputError(f"{where}: observations must be a non-negative integer", p)
+            if "attributes" in rec:
+                attrs = rec["attributes"]
+                if not isinstance(attrs, dict) or not all(
+                        isinstance(v, (int, float)) and 0 <= v <= 1 for v in attrs.values()):
+                    raise InputError(f"{where}: attributes must map names to numbers in [0, 1]", p)
+                names = names or tuple(attrs)
+                data_obj.oad = ObjectAttributeDescriptor.from_dict(
+                    attrs, int(rec.get("attribute_observations", nobs)), names)
+            if "parameters" in rec:
+                if not isinstance(rec["parameters"], dict):
+                    raise InputError(f"{where}: parameters must be an object", p)
+                data_obj.parameters = dict(rec["parameters"])
+                data_obj.uncertainty = dict(rec.get("uncertainty", {}))
+            if "traversable" in rec:
+                data_obj.traversable = bool(rec["traversable"])
+                data_obj.traversable_reason = str(rec.get("traversable_reason", ""))
+            if load_points and "points" in rec:
+                ply = safe_child_path(root, rec["points"], p)
+                pts, props = read_ply(ply)
+                data_obj.points = pts
+                data_obj.weights = props.get("weight", np.ones(len(pts)))
+            obj = ObjectModel(oid, data_obj, modeled=bool(rec.get("modeled", True)),
+                              number_of_observations=nobs)
+            if "initial_observation" in rec:
+                obj.initial_observation = float(rec["initial_observation"])
+                obj.last_observation = obj.initial_observation + float(rec.get("length_of_observation", 0.0))
+            amap.objects.append(obj)
+        amap.next_id = max((o.id for o in amap.objects), default=-1) + 1
+        amap.attribute_names = names or ()
+        return amap
+
+
+def safe_child_path(root: Path, rel: Any, src: Optional[PathLike] = None) -> Path:
+    """``root / rel`` if it stays inside ``root`` (no absolute paths, '..' or escaping links)."""
+    if not isinstance(rel, str) or not rel or os.path.isabs(rel) or "\\" in rel:
+        raise InputError(f"refusing point-cloud path {rel!r}: must be relative to the map's folder", src)
+    target = (root / rel).resolve()
+    if root != target and root not in target.parents:
+        raise InputError(f"refusing point-cloud path {rel!r}: it leads outside the map's folder", src)
+    return target

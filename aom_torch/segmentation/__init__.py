@@ -1,0 +1,1 @@
+"""Foreground segmentation inside detection boxes (chapter 2)."""

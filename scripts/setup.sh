@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Idempotent set-up: system library for Open3D, a virtual environment, CPU PyTorch 2.13.0
+# (installed before the package so that no CUDA build is pulled), then aom_torch with its
+# development extras. Re-running it only re-installs what changed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${AOM_VENV:-.venv}
+PY=${PYTHON:-python3}
+
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+  echo "[setup] installing libusb-1.0-0 (needed by Open3D) with apt"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libusb-1.0-0 libgomp1 >/dev/null
+fi
+
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "[setup] creating virtual environment $VENV"
+  "$PY" -m venv "$VENV"
+fi
+PIP=("$VENV/bin/python" -m pip --disable-pip-version-check -q)
+
+if ! "$VENV/bin/python" -c 'import torch, sys; sys.exit(0 if torch.__version__.startswith("2.13.0") else 1)' 2>/dev/null; then
+  echo "[setup] installing torch==2.13.0 (CPU)"
+  "${PIP[@]}" install torch==2.13.0
+fi
+
+stamp="$VENV/.aom-installed"
+want="$(cat pyproject.toml | sha256sum | cut -c1-16)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$VENV/bin/python" -c 'import aom_torch' 2>/dev/null; then
+  echo "[setup] installing aom_torch and its extras"
+  if ! "${PIP[@]}" install -e ".[dev,train,onnx,ros,viz]" > "$VENV/pip-install.log" 2>&1; then
+    grep -v '^WARNING: Location' "$VENV/pip-install.log" | tail -30
+    echo "[setup] pip install failed (full log: $VENV/pip-install.log)"; exit 1
+  fi
+  "$VENV/bin/python" -c 'import aom_torch, open3d, torch, kornia' 
+  echo "$want" > "$stamp"
+fi
+echo "[setup] ready: $VENV (torch $("$VENV/bin/python" -c 'import torch; print(torch.__version__)'))"

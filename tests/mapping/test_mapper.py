@@ -1,0 +1,51 @@
+import numpy as np
+
+from aom_torch.config import config_from_dict
+from aom_torch.mapping.mapper import Mapper
+from aom_torch.mapping.objects import Observation
+
+
+def _obs(cls, centre, t, rng, attrs=None, n=100, spread=0.1):
+    return Observation(cls, t, int(t), (0, 0, 10, 10), np.asarray(centre) + rng.uniform(-spread, spread, size=(n, 3)),
+                       attributes=attrs)
+
+
+def test_observations_of_two_separate_chairs_make_two_models_refit_every_k():
+    rng = np.random.default_rng(0)
+    m = Mapper(config_from_dict({"mapping": {"modeling_period": 3}}))
+    for t in range(6):
+        m.add(_obs("chair", [0, 0, 0.5], t, rng))
+        m.add(_obs("chair", [3, 0, 0.5], t + 0.5, rng))
+    objs = m.amap.objects
+    assert len(objs) == 2 and all(o.modeled for o in objs)
+    assert [o.number_of_observations for o in objs] == [6, 6]
+    np.testing.assert_allclose(objs[1].model.box.center, [3, 0, 0.5], atol=0.02)
+
+
+def test_same_place_but_other_class_does_not_join():
+    rng = np.random.default_rng(1)
+    m = Mapper(config_from_dict({}))
+    m.add(_obs("chair", [0, 0, 0], 0, rng))
+    m.add(_obs("sofa", [0, 0, 0], 1, rng))
+    assert [o.class_name for o in m.amap.objects] == ["chair", "sofa"]
+
+
+def test_models_that_grow_into_each_other_are_merged_with_the_oad_weighted_by_counts():
+    rng = np.random.default_rng(2)
+    names = ("wood", "metal")
+    m = Mapper(config_from_dict({"mapping": {"modeling_period": 2},
+                                 "general": {"attributes": list(names)}}))
+    for t in range(2):
+        m.add(_obs("sofa", [0, 0, 0], t, rng, attrs=[0.9, 0.1], spread=0.2))
+    for t in range(4):
+        m.add(_obs("sofa", [0.6, 0, 0], 10 + t, rng, attrs=[0.3, 0.6], spread=0.2))
+    assert len(m.amap.objects) == 2
+    # an observation that bridges both boxes joins the first and, on refit, the two merge
+    m.add(_obs("sofa", [0.3, 0, 0], 20, rng, attrs=[0.5, 0.5], spread=0.25))
+    m.add(_obs("sofa", [0.3, 0, 0], 21, rng, attrs=[0.5, 0.5], spread=0.25))
+    assert len(m.amap.objects) == 1 and len(m.merges) == 1
+    o = m.amap.objects[0]
+    assert o.number_of_observations == 8
+    assert o.initial_observation == 0 and o.length_of_observation == 21
+    expected = (2 * np.array([0.9, 0.1]) + 4 * np.array([0.3, 0.6]) + 2 * np.array([0.5, 0.5])) / 8
+    np.testing.assert_allclose(o.model.oad.values, expected)

@@ -1,0 +1,107 @@
+import json
+
+import numpy as np
+import pytest
+
+from aom_torch.core.errors import InputError
+from aom_torch.mapping.objects import AttributedObjectMap, Box3D, Observation
+
+
+def _map(tmp_path):
+    amap = AttributedObjectMap(attribute_names=("wood", "metal", "shiny"))
+    chair = amap.new_object("chair")
+    rng = np.random.default_rng(0)
+    chair.add_observation(Observation("chair", 10.0, 0, (1, 2, 30, 40), rng.uniform(size=(50, 3))))
+    chair.add_observation(Observation("chair", 12.5, 5, (1, 2, 30, 40), rng.uniform(size=(50, 3))))
+    chair.model.points = rng.uniform(size=(80, 3))
+    chair.model.weights = rng.integers(1, 5, size=80).astype(float)
+    chair.model.box = Box3D.from_points(chair.model.points)
+    chair.model.oad.update([0.7, 0.2, 0.4])
+    chair.modeled = True
+    stairs = amap.new_object("stairway")
+    stairs.modeled = True
+    stairs.number_of_observations = 80
+    stairs.model.box = Box3D([3, 1, 0.43], [1.28, 0.977, 0.86], np.radians(12))
+    stairs.model.parameters = {"step_height": 0.172, "step_depth": 0.257, "width": 0.977, "height": 0.86,
+                               "depth": 1.28, "pitch_deg": 34.0, "num_steps": 5}
+    stairs.model.traversable = True
+    tentative = amap.new_object("bottle")
+    tentative.add_observation(Observation("bottle", 11.0, 2, (0, 0, 3, 3), rng.uniform(size=(5, 3))))
+    return amap
+
+
+def test_map_json_has_the_design_schema(tmp_path):
+    amap = _map(tmp_path)
+    amap.save_json(tmp_path)
+    data = json.loads((tmp_path / "map.json").read_text())
+    assert data["frame"] == "world"
+    chair, stairs = data["objects"]
+    assert chair["class"] == "chair" and chair["observations"] == 2
+    assert set(chair["box"]) == {"center", "size"} and chair["points"] == "objects/0.ply"
+    assert chair["attributes"] == {"wood": 0.7, "metal": 0.2, "shiny": 0.4}
+    assert chair["length_of_observation"] == 2.5
+    assert stairs["box"]["yaw_deg"] == pytest.approx(12.0)
+    assert stairs["parameters"]["num_steps"] == 5 and stairs["traversable"] is True
+    assert (tmp_path / "objects" / "0.ply").is_file()
+    assert all(o["class"] != "bottle" for o in data["objects"]), "tentative objects need --all"
+
+
+def test_map_json_round_trip_keeps_boxes_points_weights_and_attributes(tmp_path):
+    amap = _map(tmp_path)
+    amap.save_json(tmp_path, include_tentative=True)
+    back = AttributedObjectMap.load_json(tmp_path / "map.json")
+    assert [o.class_name for o in back.objects] == ["chair", "stairway", "bottle"]
+    c0, c1 = amap.objects[0], back.objects[0]
+    np.testing.assert_allclose(c1.model.points, c0.model.points, atol=1e-6)
+    np.testing.assert_allclose(c1.model.weights, c0.model.weights)
+    np.testing.assert_allclose(c1.model.box.center, c0.model.box.center, atol=1e-6)
+    np.testing.assert_allclose(c1.model.oad.values, c0.model.oad.values)
+    assert c1.model.oad.count == 1 and c1.number_of_observations == 2
+    assert back.objects[1].model.box.yaw == pytest.approx(np.radians(12))
+    assert back.objects[1].model.parameters == amap.objects[1].model.parameters
+    assert back.objects[2].modeled is False
+    assert back.next_id == 3
+    back.save_json(tmp_path / "again", include_tentative=True)
+    assert json.loads((tmp_path / "again" / "map.json").read_text()) == json.loads((tmp_path / "map.json").read_text())
+
+
+@pytest.mark.parametrize("path", ["../../etc/passwd", "/etc/passwd", "objects/../../x.ply"])
+def test_point_cloud_paths_outside_the_map_folder_are_refused(tmp_path, path):
+    (tmp_path / "map.json").write_text(json.dumps(
+        {"frame": "world", "objects": [{"id": 0, "class": "chair", "points": path}]}))
+    with pytest.raises(InputError, match="refusing point-cloud path"):
+        AttributedObjectMap.load_json(tmp_path / "map.json")
+
+
+def test_symlink_leading_outside_the_map_folder_is_refused(tmp_path):
+    (tmp_path / "m").mkdir()
+    (tmp_path / "secret.ply").write_text("x")
+    (tmp_path / "m" / "0.ply").symlink_to(tmp_path / "secret.ply")
+    (tmp_path / "m" / "map.json").write_text(json.dumps(
+        {"objects": [{"id": 0, "class": "chair", "points": "0.ply"}]}))
+    with pytest.raises(InputError, match="outside"):
+        AttributedObjectMap.load_json(tmp_path / "m" / "map.json")
+
+
+@pytest.mark.parametrize("text,match", [
+    ("{", "not valid JSON"),
+    ('{"objects": 3}', "'objects' list"),
+    ('{"objects": [{"id": 0, "class": "giraffe"}]}', "known 'class'"),
+    ('{"objects": [{"id": 0, "class": "chair"}, {"id": 0, "class": "sofa"}]}', "duplicate id"),
+    ('{"objects": [{"id": 0, "class": "chair", "box": {"center": [0, 0], "size": [1, 1, 1]}}]}', "box.center"),
+    ('{"objects": [{"id": 0, "class": "chair", "attributes": {"wood": 3}}]}', "attributes"),
+])
+def test_malformed_map_json_is_a_one_line_error_naming_the_file(tmp_path, text, match):
+    (tmp_path / "map.json").write_text(text)
+    with pytest.raises(InputError, match=match) as info:
+        AttributedObjectMap.load_json(tmp_path / "map.json")
+    assert "map.json" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_box_intersection_is_symmetric_and_handles_touching_and_yaw():
+    a = Box3D([0, 0, 0], [2, 2, 2])
+    assert a.intersects(Box3D([2, 0, 0], [2, 2, 2]))  # touching faces
+    assert not a.intersects(Box3D([2.01, 0, 0], [2, 2, 2]))
+    yawed = Box3D([1.8, 0, 0], [2, 0.2, 1], np.radians(90))  # thin along x once turned
+    assert not a.intersects(yawed) and not yawed.intersects(a)
+    assert a.intersects(Box3D([1.8, 0, 0], [2, 0.2, 1]))
