@@ -61,6 +61,8 @@ class Mapper:
     cfg: Config
     amap: AttributedObjectMap = field(default_factory=AttributedObjectMap)
     fitters: dict[str, Fitter] = field(default_factory=dict)
+    matchers: dict[str, Callable[[ObjectModel, Observation], bool]] = field(default_factory=dict)
+    """Per-class assignment rule replacing the box test of Alg. 5.1 (stairways: centroid distance)."""
     merges: list[MergeRecord] = field(default_factory=list)
     on_refit: Optional[Callable[[ObjectModel], None]] = None
 
@@ -72,6 +74,9 @@ class Mapper:
         return self.fitters.get(class_name) or VoxelFitter()
 
     def _intersects(self, obj: ObjectModel, obs: Observation) -> bool:
+        match = self.matchers.get(obs.class_name)
+        if match is not None:
+            return match(obj, obs)
         if obs.box is None:
             return False
         if obj.modeled and obj.model.box is not None:
