@@ -1,0 +1,128 @@
+"""``aom demo``: the built-in synthetic scene through every stage that exists."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from aom_torch.cli.common import add_config_arg, prepare_out_dir
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "demo", help="run the full pipeline on the built-in synthetic scene (no downloads)",
+        description="Render the built-in synthetic scene (a lounge with a bottle, chair, sofa, "
+        "dining table, TV monitor and a stairway), then map it with every stage this version "
+        "has, write OUT/map.json, and compare the map with the scene's ground truth.")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--scene", default="default", help="simulator scene (default: default)")
+    p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    p.add_argument("--frames", type=int, default=None, help="number of frames (default: the scene's)")
+    p.add_argument("--width", type=int, default=640, help="image width (default 640)")
+    p.add_argument("--height", type=int, default=480, help="image height (default 480)")
+    add_config_arg(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from aom_torch.config import load_config, save_config
+    from aom_torch.io.detections import DetectionIndex
+    from aom_torch.io.tum import TumSequence
+    from aom_torch.mapping.pipeline import build_map, format_map_table
+    from aom_torch.sim import generate_sequence
+
+    cfg = load_config(args.config)
+    out = prepare_out_dir(args.out)
+    seq_dir = out / "sequence"
+    t0 = time.perf_counter()
+    generate_sequence(seq_dir, scene=args.scene, seed=args.seed, num_frames=args.frames,
+                      width=args.width, height=args.height, progress=not args.quiet, overwrite=True)
+    t_sim = time.perf_counter() - t0
+    gt = json.loads((seq_dir / "groundtruth.json").read_text())
+
+    seq = TumSequence(seq_dir, depth_scale=cfg.general.depth_scale, max_dt=cfg.general.max_dt)
+    k = seq[0].intrinsics
+    index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height,
+                                     max_dt=cfg.general.max_dt)
+
+    t0 = time.perf_counter()
+    mapper, stats = build_map(seq, lambda f: index.for_timestamp(f.timestamp), GroundTruthSegmenter(seq_dir, gt),
+                              cfg, progress=not args.quiet, total=len(seq))
+    t_map = time.perf_counter() - t0
+    map_path = mapper.amap.save_json(out)
+    save_config(cfg, out / "config.yaml")
+
+    print(format_map_table(mapper))
+    print()
+    print(compare_with_ground_truth(mapper.amap, gt))
+    print()
+    print(f"stages: simulator -> TUM reader -> detections -> segmentation (ground-truth masks; the "
+          f"chapter-2 MRF is not in this version) -> mapper (Alg. 5.1/5.2)")
+    print(f"{stats.frames} frames rendered in {t_sim:.1f} s, mapped in {t_map:.1f} s "
+          f"({stats.frames / max(t_map, 1e-9):.1f} frames/s), {stats.observations} observations")
+    print(f"sequence: {seq_dir}\nmap:      {map_path}")
+    return 0
+
+
+class GroundTruthSegmenter:
+    """The simulator's instance mask of the object each detection was made for.
+
+    A false-positive detection (no object) gets an empty mask and is dropped by the mapper.
+    """
+
+    def __init__(self, seq_dir: Path, gt: dict):
+        from aom_torch.core.types import clamp_box
+
+        self.seq_dir = seq_dir
+        self.by_time: dict[float, tuple[str, dict]] = {}
+        w, h = int(gt["intrinsics"]["width"]), int(gt["intrinsics"]["height"])
+        for f in gt["frames"]:
+            owners = {}
+            for d in f.get("detections", []):
+                if d.get("object") is not None:
+                    owners[(d["class"], clamp_box(d["box"], w, h))] = int(d["object"])
+            self.by_time[round(float(f["timestamp"]), 6)] = (f["mask"], owners)
+
+    def segment(self, frame, detections):
+        import numpy as np
+
+        from aom_torch.io.images import read_depth_raw
+
+        mask_file, owners = self.by_time.get(round(frame.timestamp, 6), (None, {}))
+        labels = read_depth_raw(self.seq_dir / mask_file) if mask_file else None
+        out = []
+        for d in detections:
+            oid = owners.get((d.class_name, d.box))
+            m = np.zeros(frame.depth.shape, dtype=bool)
+            if labels is not None and oid is not None:
+                x0, y0, x1, y1 = d.box
+                m[y0:y1, x0:x1] = (labels[y0:y1, x0:x1] == oid + 1) & (frame.depth[y0:y1, x0:x1] > 0)
+            out.append(m)
+        return out
+
+
+def compare_with_ground_truth(amap, gt: dict) -> str:
+    """Per ground-truth object: the nearest modeled object of its class and the centre error."""
+    import numpy as np
+
+    lines = ["ground truth       matched  centre error (m)"]
+    modeled = [o for o in amap.objects if o.modeled and o.current_box() is not None]
+    for g in gt["objects"]:
+        cls = g["class"]
+        centre = np.asarray(g["box"]["center"], dtype=float)
+        cands = [o for o in modeled if o.class_name == cls]
+        if not cands:
+            lines.append(f"{cls:<12} #{g['id']:<4} -        -")
+            continue
+        errs = [float(np.linalg.norm(o.current_box().center - centre)) for o in cands]
+        j = int(np.argmin(errs))
+        lines.append(f"{cls:<12} #{g['id']:<4} id {cands[j].id:<4} {errs[j]:.3f}")
+    n_gt = len(gt["objects"])
+    n_map = len(modeled)
+    lines.append(f"{n_map} modeled objects for {n_gt} ground-truth objects")
+    return "\n".join(lines)

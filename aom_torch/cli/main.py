@@ -1,0 +1,50 @@
+"""Entry point of the ``aom`` console script.
+
+Each command lives in its own module with ``register(subparsers)``, which adds a parser and
+sets ``func`` to a ``run(args) -> int``. Errors of our own (:class:`AomError`) become one line
+on stderr and exit status 2; nothing else is caught.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Optional, Sequence
+
+from aom_torch import __version__
+from aom_torch.core.errors import AomError
+
+COMMANDS = ("demo", "sim", "map", "stairs", "segment", "query", "train", "export")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import importlib
+
+    parser = argparse.ArgumentParser(
+        prog="aom",
+        description="Attributed object maps from RGB-D streams: build, query and draw a map of "
+        "localized, attributed objects (Delmerico 2013).",
+    )
+    parser.add_argument("--version", action="version", version=f"aom_torch {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"aom_torch.cli.{name}_cmd").register(sub)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except AomError as exc:
+        print(f"aom {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"aom {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

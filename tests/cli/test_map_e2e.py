@@ -1,0 +1,47 @@
+"""End to end: a small simulated sequence through ``aom map`` and ``aom demo``."""
+
+import json
+
+import pytest
+
+from aom_torch.cli.main import main
+from aom_torch.sim import generate_sequence
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    return generate_sequence(tmp_path_factory.mktemp("seq") / "s", scene="default", seed=3, num_frames=12,
+                             width=160, height=120, progress=False)
+
+
+def test_aom_map_writes_map_json_and_a_second_run_extends_it(seq, tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("mapping:\n  modeling_period: 3\n")
+    out = tmp_path / "out"
+    assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
+    first = json.loads((out / "map.json").read_text())
+    assert first["frame"] == "world" and first["objects"], "no object was modeled"
+    for o in first["objects"]:
+        assert (out / o["points"]).is_file() and len(o["box"]["size"]) == 3
+    assert (out / "config.yaml").is_file()
+    n1 = sum(o["observations"] for o in first["objects"])
+    assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
+    second = json.loads((out / "map.json").read_text())
+    assert sum(o["observations"] for o in second["objects"]) > n1
+    assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet", "--fresh"]) == 0
+    fresh = json.loads((out / "map.json").read_text())
+    assert sum(o["observations"] for o in fresh["objects"]) == n1
+
+
+def test_aom_map_without_detections_names_the_missing_file(seq, tmp_path, capsys):
+    rc = main(["map", str(seq), "--out", str(tmp_path / "o"), "--detections", str(tmp_path / "none.jsonl")])
+    assert rc == 2 and "none.jsonl" in capsys.readouterr().err
+
+
+def test_aom_demo_runs_end_to_end_on_a_small_scene(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "d"), "--frames", "12", "--width", "160", "--height", "120",
+                 "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "modeled objects for" in out
+    data = json.loads((tmp_path / "d" / "map.json").read_text())
+    assert data["objects"] and all(o["class"] != "stairway" for o in data["objects"])
