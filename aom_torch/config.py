@@ -74,7 +74,7 @@ class SegmentationConfig:
     alpha: float = 500.0
     """Weight of the OSH unary term, eq. 2.3 (§2.3.2)."""
     beta: float = 0.5
-    """Weight of the XYZ pairwise distance, eq. 2.5."""
+    """Weight of the XYZ pairwise distance, eq. 2.5, distances in metres (16 did ~0.01 F1 better on validation seeds)."""
     gamma: float = 2000.0
     """Weight of the HSV colour pairwise distance, eq. 2.6."""
     kappa: float = 250.0
@@ -87,14 +87,35 @@ class SegmentationConfig:
     """Weight of the convexity/normal potential (Lai et al.) in HCSN."""
     hcsn_epsilon: float = 0.1
     """Epsilon of the convexity/normal potential in HCSN."""
+    osh_file: str = ""
+    """OSH model (.npz with its .yaml beside it); empty = the model shipped in aom_torch/models/osh.npz."""
+    osh_scale_max: float = 3.0
+    """Upper edge of the d_n (object scale) axis of newly trained OSHs; a model file keeps its own."""
+    osh_smoothing: float = 1.0
+    """Gaussian blur of the OSH counts at load time, in bins (0 = raw counts as the dissertation; 1 tuned on validation seeds)."""
+    hsv_scale: float = 255.0
+    """Units of saturation and value in D_color, eq. 2.6 (255 = OpenCV's 8-bit HSV)."""
+    xyz_distance_floor: float = 0.001
+    """Smallest 3D distance in D_XYZ, metres (equal points give beta / floor, not inf)."""
+    colour_distance_floor: float = 1.0
+    """Smallest HSV distance in D_color, in hsv_scale units (equal colours give gamma / floor)."""
+    min_box_size: int = 2
+    """Boxes narrower or lower than this many pixels after clamping get an empty mask."""
+    missing_osh: Literal["gaussian", "error"] = "gaussian"
+    """A class without OSH: use the centred Gaussian prior of GCS (with a warning), or fail."""
 
     def validate(self, prefix: str) -> None:
-        for name in ("alpha", "kappa", "empty_bin_probability"):
+        for name in ("alpha", "kappa", "empty_bin_probability", "osh_scale_max", "xyz_distance_floor",
+                     "colour_distance_floor", "hsv_scale"):
             _positive(f"{prefix}.{name}", getattr(self, name))
-        for name in ("beta", "gamma", "hcsn_lambda", "hcsn_epsilon"):
+        for name in ("beta", "gamma", "hcsn_lambda", "hcsn_epsilon", "osh_smoothing"):
             _non_negative(f"{prefix}.{name}", getattr(self, name))
         if not 2 <= self.osh_bins <= 1000:
             raise ConfigError(f"{prefix}.osh_bins: must lie in [2, 1000], got {self.osh_bins}")
+        if not self.empty_bin_probability < 1:
+            raise ConfigError(f"{prefix}.empty_bin_probability: must lie in (0, 1), got {self.empty_bin_probability}")
+        if self.min_box_size < 1:
+            raise ConfigError(f"{prefix}.min_box_size: must be >= 1, got {self.min_box_size}")
 
 
 @dataclass
@@ -111,14 +132,28 @@ class AttributesConfig:
     """HOG block step in pixels."""
     hog_scales_per_octave: int = 2
     """HOG scales per octave."""
+    hog_octaves: int = 1
+    """Octaves of the HOG pyramid (scales 2^(-i/scales_per_octave)); 1 = scales 1 and 1/sqrt(2)."""
+    pixel_stride: int = 2
+    """Colour and texton features on every pixel (1) or on 2x2-mean pixels (2, faster)."""
     l1_strength: float = 1e-3
     """L1 regularisation weight of the attribute logistic regressions (eq. 4.3)."""
+    model: Optional[str] = None
+    """Attribute model folder (safetensors + YAML); None = the simulator model shipped with aom_torch."""
+    device: str = "cpu"
+    """Torch device of the attribute stage (cpu, cuda, cuda:1, ...)."""
 
     def validate(self, prefix: str) -> None:
         for name in ("colour_centres", "texton_centres", "hog_centres", "hog_cell", "hog_step",
-                     "hog_scales_per_octave"):
+                     "hog_scales_per_octave", "hog_octaves"):
             _positive(f"{prefix}.{name}", getattr(self, name))
         _non_negative(f"{prefix}.l1_strength", self.l1_strength)
+        if self.pixel_stride not in (1, 2):
+            raise ConfigError(f"{prefix}.pixel_stride: must be 1 or 2, got {self.pixel_stride}")
+        if self.hog_cell % self.hog_step:
+            raise ConfigError(f"{prefix}.hog_step: must divide hog_cell ({self.hog_cell}), got {self.hog_step}")
+        if not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise ConfigError(f"{prefix}.device: must be 'cpu' or 'cuda[:N]', got {self.device!r}")
 
 
 @dataclass
@@ -131,11 +166,16 @@ class ReconstructionConfig:
     """Neighbours K for the mean k-NN distance."""
     outlier_std: float = 1.0
     """Points farther than this many standard deviations from the mean/mode are removed."""
+    outlier_two_sided: bool = False
+    """Also remove points denser than mean/mode minus outlier_std deviations (Fig. 2.4's ±s)."""
+    outlier_bins: int = 0
+    """Histogram bins of the mode method; 0 = Freedman-Diaconis rule."""
 
     def validate(self, prefix: str) -> None:
         _positive(f"{prefix}.voxel_size", self.voxel_size)
         _positive(f"{prefix}.outlier_k", self.outlier_k)
         _positive(f"{prefix}.outlier_std", self.outlier_std)
+        _non_negative(f"{prefix}.outlier_bins", self.outlier_bins)
 
 
 @dataclass
@@ -155,37 +195,97 @@ class MappingConfig:
 
 @dataclass
 class StairsConfig:
-    canny_low: float = 50.0
-    """Lower Canny threshold on the 8-bit scaled depth image."""
-    canny_high: float = 150.0
-    """Upper Canny threshold."""
-    hough_threshold: int = 40
+    min_depth: float = 0.4
+    """Nearest usable depth, metres; nearer pixels count as invalid (Kinect: about 0.4 m)."""
+    max_depth: float = 5.0
+    """Farthest usable depth, metres; farther pixels count as invalid."""
+    canny_low: float = 20.0
+    """Lower Canny threshold on the Sobel gradient of inverse depth 1000/z (units of 1e-3 per metre; a jump from z to z + dz gives about 4000 dz / (z (z + dz)), a plane at distance c about 8000 / (f c)), after the excess step."""
+    canny_high: float = 40.0
+    """Upper Canny threshold, same units."""
+    gradient_excess: float = 1.5
+    """Canny sees the gradient in excess of this many times its local mean (a discontinuity is a thin ridge, an oblique surface a plateau); 0: the plain gradient."""
+    excess_window: int = 9
+    """Side of the square of that local mean, pixels."""
+    fill_holes: int = 3
+    """Invalid pixels up to this many pixels from valid depth are filled with the farthest depth around them before Canny (Kinect dropouts along edges, projector shadows)."""
+    boundary_margin: int = 2
+    """Edges within this many pixels of invalid depth are boundary edges and removed (Alg. 3.1 l. 3)."""
+    hough_threshold: int = 30
     """Accumulator votes for probabilistic Hough lines."""
-    hough_min_length: int = 40
+    hough_min_length: int = 30
     """Shortest Hough line, pixels."""
     hough_max_gap: int = 10
     """Largest gap inside one Hough line, pixels."""
+    merge_angle_deg: float = 3.0
+    """Collinear merging: largest direction difference, degrees (Alg. 3.1 l. 5)."""
+    merge_distance: float = 3.0
+    """Collinear merging: largest distance of an end point to the other line, pixels."""
+    merge_gap: float = 40.0
+    """Collinear merging: largest gap between the two segments along the line, pixels."""
+    min_jump: float = 0.04
+    """Occlusion test: a line must separate depths z and z + dz with dz / (z + dz) at least this (median along the line); 0 turns the test off."""
+    slope_bin_deg: float = 10.0
+    """Width of a bin of the slope histogram, degrees (Alg. 3.1 l. 5-6)."""
     min_lines: int = 3
-    """Fewest vertically overlapping lines for a detection (Alg. 3.1)."""
+    """Fewest vertically overlapping lines for a detection (Alg. 3.1 l. 9)."""
+    extent: Literal["full", "overlap"] = "full"
+    """Edge points of each line over its full length, or only in the column window where all lines overlap (the dissertation, which underestimates the width, §3.3.1)."""
+    edge_band: int = 1
+    """Edge pixels up to this many pixels from a line belong to it."""
+    near_radius: int = 3
+    """An edge pixel takes the nearest valid depth within this many rows (the nosing, not the riser behind it)."""
+    snap_to_lines: bool = True
+    """Project each line's edge points onto the 3D line fitted to them (removes per-pixel depth noise; the dissertation keeps the raw points)."""
+    max_plane_residual: float = 0.04
+    """Detections with a line whose centroid lies farther than this from the edge plane are rejected (metres; nosings are collinear in the cross-section)."""
+    min_pitch_deg: float = 15.0
+    """Detections whose edge plane is flatter than this are rejected (no flight is flatter)."""
+    max_pitch_deg: Optional[float] = None
+    """Detections whose edge plane is steeper are rejected (Alg. 3.1 l. 12); null: robot.max_pitch_deg, as the dissertation. Set it higher to map stairways the robot cannot climb."""
     voxel_size: float = 0.01
-    """Voxel grid of the aggregated edge points, metres (1 cm)."""
-    cluster_support: int = 250
-    """Fewest points of a step-edge cluster (§3.2.2)."""
+    """Voxel grid of the aggregated edge points, metres (1 cm, §3.2.3)."""
     outlier_k: int = 30
     """Neighbours for statistical outlier removal of edge points."""
     outlier_std: float = 1.0
     """Standard deviations for statistical outlier removal of edge points."""
     ransac_distance: float = 0.02
     """RANSAC plane inlier distance, metres."""
+    ransac_iterations: int = 400
+    """RANSAC plane hypotheses."""
+    cluster_tolerance: float = 0.03
+    """Euclidean clustering of the cross-section: largest distance inside a cluster, metres."""
+    cluster_support: int = 250
+    """Fewest edge points of a step-edge cluster (n in §3.2.3); counted as observed, i.e. voxel weights."""
+    seed: int = 0
+    """Seed of the RANSAC sampler (fits are repeatable)."""
 
     def validate(self, prefix: str) -> None:
         if not 0 <= self.canny_low <= self.canny_high:
             raise ConfigError(f"{prefix}.canny_low/canny_high: need 0 <= low <= high, got "
                               f"{self.canny_low}, {self.canny_high}")
-        for name in ("hough_threshold", "hough_min_length", "min_lines", "voxel_size",
-                     "cluster_support", "outlier_k", "outlier_std", "ransac_distance"):
+        if not 0 <= self.min_depth < self.max_depth:
+            raise ConfigError(f"{prefix}.min_depth/max_depth: need 0 <= min < max, got "
+                              f"{self.min_depth}, {self.max_depth}")
+        for name in ("hough_threshold", "hough_min_length", "min_lines", "voxel_size", "merge_distance",
+                     "slope_bin_deg", "cluster_support", "outlier_k", "outlier_std", "ransac_distance",
+                     "ransac_iterations", "cluster_tolerance", "max_plane_residual"):
             _positive(f"{prefix}.{name}", getattr(self, name))
-        _non_negative(f"{prefix}.hough_max_gap", self.hough_max_gap)
+        if self.excess_window < 1 or self.excess_window % 2 == 0:
+            raise ConfigError(f"{prefix}.excess_window: must be an odd number >= 1, got {self.excess_window}")
+        if self.min_depth < 0.25:
+            raise ConfigError(f"{prefix}.min_depth: must be >= 0.25 m (inverse depth must fit the int16 gradients), "
+                              f"got {self.min_depth}")
+        for name in ("hough_max_gap", "fill_holes", "gradient_excess", "boundary_margin", "merge_angle_deg", "merge_gap", "edge_band",
+                     "near_radius", "min_pitch_deg", "seed"):
+            _non_negative(f"{prefix}.{name}", getattr(self, name))
+        if not 0 <= self.min_jump < 1:
+            raise ConfigError(f"{prefix}.min_jump: must lie in [0, 1), got {self.min_jump}")
+        if self.slope_bin_deg > 90:
+            raise ConfigError(f"{prefix}.slope_bin_deg: must be <= 90, got {self.slope_bin_deg}")
+        if self.max_pitch_deg is not None and not self.min_pitch_deg < self.max_pitch_deg < 90:
+            raise ConfigError(f"{prefix}.max_pitch_deg: must be null or lie in (min_pitch_deg, 90), "
+                              f"got {self.max_pitch_deg}")
 
 
 @dataclass
@@ -196,12 +296,15 @@ class RobotConfig:
     """Steepest stairway the robot climbs, degrees (also rejects detections, Alg. 3.1 l. 12)."""
     min_width: float = 0.55
     """Narrowest stairway the robot fits on, metres."""
+    safety_sigma: float = 0.0
+    """Judge traversability on the estimate plus this many standard deviations (0: the estimate)."""
 
     def validate(self, prefix: str) -> None:
         _positive(f"{prefix}.max_step_height", self.max_step_height)
         if not 0 < self.max_pitch_deg < 90:
             raise ConfigError(f"{prefix}.max_pitch_deg: must lie in (0, 90), got {self.max_pitch_deg}")
         _positive(f"{prefix}.min_width", self.min_width)
+        _non_negative(f"{prefix}.safety_sigma", self.safety_sigma)
 
 
 @dataclass

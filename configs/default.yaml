@@ -20,7 +20,7 @@ segmentation:
   method: hcs
   # Weight of the OSH unary term, eq. 2.3 (§2.3.2).
   alpha: 500.0
-  # Weight of the XYZ pairwise distance, eq. 2.5.
+  # Weight of the XYZ pairwise distance, eq. 2.5, distances in metres (16 did ~0.01 F1 better on validation seeds).
   beta: 0.5
   # Weight of the HSV colour pairwise distance, eq. 2.6.
   gamma: 2000.0
@@ -34,6 +34,22 @@ segmentation:
   hcsn_lambda: 1.0
   # Epsilon of the convexity/normal potential in HCSN.
   hcsn_epsilon: 0.1
+  # OSH model (.npz with its .yaml beside it); empty = the model shipped in aom_torch/models/osh.npz.
+  osh_file: ''
+  # Upper edge of the d_n (object scale) axis of newly trained OSHs; a model file keeps its own.
+  osh_scale_max: 3.0
+  # Gaussian blur of the OSH counts at load time, in bins (0 = raw counts as the dissertation; 1 tuned on validation seeds).
+  osh_smoothing: 1.0
+  # Units of saturation and value in D_color, eq. 2.6 (255 = OpenCV's 8-bit HSV).
+  hsv_scale: 255.0
+  # Smallest 3D distance in D_XYZ, metres (equal points give beta / floor, not inf).
+  xyz_distance_floor: 0.001
+  # Smallest HSV distance in D_color, in hsv_scale units (equal colours give gamma / floor).
+  colour_distance_floor: 1.0
+  # Boxes narrower or lower than this many pixels after clamping get an empty mask.
+  min_box_size: 2
+  # A class without OSH: use the centred Gaussian prior of GCS (with a warning), or fail.
+  missing_osh: gaussian
 
 attributes:
   # k-means centres of the LAB colour codebook (Alg. 4.1).
@@ -48,8 +64,16 @@ attributes:
   hog_step: 4
   # HOG scales per octave.
   hog_scales_per_octave: 2
+  # Octaves of the HOG pyramid (scales 2^(-i/scales_per_octave)); 1 = scales 1 and 1/sqrt(2).
+  hog_octaves: 1
+  # Colour and texton features on every pixel (1) or on 2x2-mean pixels (2, faster).
+  pixel_stride: 2
   # L1 regularisation weight of the attribute logistic regressions (eq. 4.3).
   l1_strength: 0.001
+  # Attribute model folder (safetensors + YAML); None = the simulator model shipped with aom_torch.
+  model: null
+  # Torch device of the attribute stage (cpu, cuda, cuda:1, ...).
+  device: cpu
 
 reconstruction:
   # Voxel grid size during model fitting, metres (0.5 cm, §5.2).
@@ -60,6 +84,10 @@ reconstruction:
   outlier_k: 30
   # Points farther than this many standard deviations from the mean/mode are removed.
   outlier_std: 1.0
+  # Also remove points denser than mean/mode minus outlier_std deviations (Fig. 2.4's ±s).
+  outlier_two_sided: false
+  # Histogram bins of the mode method; 0 = Freedman-Diaconis rule.
+  outlier_bins: 0
 
 mapping:
   # k: observations accumulated between refits (§5.1.3); a model is 'modeled' after k.
@@ -70,28 +98,70 @@ mapping:
   min_points: 50
 
 stairs:
-  # Lower Canny threshold on the 8-bit scaled depth image.
-  canny_low: 50.0
-  # Upper Canny threshold.
-  canny_high: 150.0
+  # Nearest usable depth, metres; nearer pixels count as invalid (Kinect: about 0.4 m).
+  min_depth: 0.4
+  # Farthest usable depth, metres; farther pixels count as invalid.
+  max_depth: 5.0
+  # Lower Canny threshold on the Sobel gradient of inverse depth 1000/z (units of 1e-3 per metre; a jump from z to z + dz gives about 4000 dz / (z (z + dz)), a plane at distance c about 8000 / (f c)), after the excess step.
+  canny_low: 20.0
+  # Upper Canny threshold, same units.
+  canny_high: 40.0
+  # Canny sees the gradient in excess of this many times its local mean (a discontinuity is a thin ridge, an oblique surface a plateau); 0: the plain gradient.
+  gradient_excess: 1.5
+  # Side of the square of that local mean, pixels.
+  excess_window: 9
+  # Invalid pixels up to this many pixels from valid depth are filled with the farthest depth around them before Canny (Kinect dropouts along edges, projector shadows).
+  fill_holes: 3
+  # Edges within this many pixels of invalid depth are boundary edges and removed (Alg. 3.1 l. 3).
+  boundary_margin: 2
   # Accumulator votes for probabilistic Hough lines.
-  hough_threshold: 40
+  hough_threshold: 30
   # Shortest Hough line, pixels.
-  hough_min_length: 40
+  hough_min_length: 30
   # Largest gap inside one Hough line, pixels.
   hough_max_gap: 10
-  # Fewest vertically overlapping lines for a detection (Alg. 3.1).
+  # Collinear merging: largest direction difference, degrees (Alg. 3.1 l. 5).
+  merge_angle_deg: 3.0
+  # Collinear merging: largest distance of an end point to the other line, pixels.
+  merge_distance: 3.0
+  # Collinear merging: largest gap between the two segments along the line, pixels.
+  merge_gap: 40.0
+  # Occlusion test: a line must separate depths z and z + dz with dz / (z + dz) at least this (median along the line); 0 turns the test off.
+  min_jump: 0.04
+  # Width of a bin of the slope histogram, degrees (Alg. 3.1 l. 5-6).
+  slope_bin_deg: 10.0
+  # Fewest vertically overlapping lines for a detection (Alg. 3.1 l. 9).
   min_lines: 3
-  # Voxel grid of the aggregated edge points, metres (1 cm).
+  # Edge points of each line over its full length, or only in the column window where all lines overlap (the dissertation, which underestimates the width, §3.3.1).
+  extent: full
+  # Edge pixels up to this many pixels from a line belong to it.
+  edge_band: 1
+  # An edge pixel takes the nearest valid depth within this many rows (the nosing, not the riser behind it).
+  near_radius: 3
+  # Project each line's edge points onto the 3D line fitted to them (removes per-pixel depth noise; the dissertation keeps the raw points).
+  snap_to_lines: true
+  # Detections with a line whose centroid lies farther than this from the edge plane are rejected (metres; nosings are collinear in the cross-section).
+  max_plane_residual: 0.04
+  # Detections whose edge plane is flatter than this are rejected (no flight is flatter).
+  min_pitch_deg: 15.0
+  # Detections whose edge plane is steeper are rejected (Alg. 3.1 l. 12); null: robot.max_pitch_deg, as the dissertation. Set it higher to map stairways the robot cannot climb.
+  max_pitch_deg: null
+  # Voxel grid of the aggregated edge points, metres (1 cm, §3.2.3).
   voxel_size: 0.01
-  # Fewest points of a step-edge cluster (§3.2.2).
-  cluster_support: 250
   # Neighbours for statistical outlier removal of edge points.
   outlier_k: 30
   # Standard deviations for statistical outlier removal of edge points.
   outlier_std: 1.0
   # RANSAC plane inlier distance, metres.
   ransac_distance: 0.02
+  # RANSAC plane hypotheses.
+  ransac_iterations: 400
+  # Euclidean clustering of the cross-section: largest distance inside a cluster, metres.
+  cluster_tolerance: 0.03
+  # Fewest edge points of a step-edge cluster (n in §3.2.3); counted as observed, i.e. voxel weights.
+  cluster_support: 250
+  # Seed of the RANSAC sampler (fits are repeatable).
+  seed: 0
 
 robot:
   # Highest step the robot climbs, metres.
@@ -100,3 +170,5 @@ robot:
   max_pitch_deg: 40.0
   # Narrowest stairway the robot fits on, metres.
   min_width: 0.55
+  # Judge traversability on the estimate plus this many standard deviations (0: the estimate).
+  safety_sigma: 0.0
