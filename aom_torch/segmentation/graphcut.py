@@ -1,0 +1,92 @@
+"""Binary MRF energy minimisation on a 4-connected lattice with PyMaxflow's grid API.
+
+The energy (eq. 2.2) of a labelling ``y`` (True = foreground) is::
+
+    E(y) = sum_i unary[y_i, i] + sum_{i -> right(i)} w_right_i [y_i != y_right(i)]
+                               + sum_{i -> down(i)}  w_down_i  [y_i != y_down(i)]
+
+It is built in one call per array (``add_grid_nodes``, two ``add_grid_edges`` with a one-entry
+``structure`` and the per-site ``weights``, ``add_grid_tedges``) and solved by Boykov-Kolmogorov
+max-flow: no Python loop over pixels.
+
+Construction: the source side is foreground. A node that ends on the sink side (background)
+cuts its source link, so the source capacity is the cost of the background label and the sink
+capacity the cost of the foreground label (both minus their minimum, which changes E by a
+constant only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aom_torch.core.errors import InputError
+
+_RIGHT = np.array([[0, 0, 0], [0, 0, 1], [0, 0, 0]], dtype=np.float64)
+_DOWN = np.array([[0, 0, 0], [0, 0, 0], [0, 1, 0]], dtype=np.float64)
+
+
+def _maxflow():
+    try:
+        import maxflow
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise ImportError("the graph cut needs PyMaxflow: pip install 'aom-torch[seg]'") from None
+    return maxflow
+
+
+def _check(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> tuple[int, int]:
+    if unary.ndim != 3 or unary.shape[0] != 2:
+        raise InputError(f"unary must have shape (2, h, w), got {unary.shape}")
+    h, w = unary.shape[1:]
+    if w_right.shape != (h, w) or w_down.shape != (h, w):
+        raise InputError(f"w_right and w_down must have shape ({h}, {w}), got {w_right.shape} and {w_down.shape}")
+    if h == 0 or w == 0:
+        raise InputError(f"the lattice is empty ({w}x{h})")
+    return h, w
+
+
+def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> np.ndarray:
+    """Minimum-energy binary labelling of a lattice.
+
+    Args:
+        unary: ``(2, h, w)`` cost of foreground (0) and background (1) at each site.
+        w_right: ``(h, w)`` weight of the edge to the right neighbour (last column ignored).
+        w_down: ``(h, w)`` weight of the edge to the lower neighbour (last row ignored).
+            Weights must be >= 0 (a submodular energy).
+    Returns:
+        ``(h, w)`` bool, True = foreground.
+
+    >>> u = np.zeros((2, 1, 3)); u[1, 0, 0] = 5.0; u[0, 0, 1:] = 0.5, 5.0   # fg left, bg right
+    >>> grid_cut(u, np.full((1, 3), 1.0), np.zeros((1, 3))).astype(int).tolist()
+    [[1, 0, 0]]
+    """
+    h, w = _check(unary, w_right, w_down)
+    unary = np.asarray(unary, dtype=np.float64)
+    wr = np.array(w_right, dtype=np.float64)
+    wd = np.array(w_down, dtype=np.float64)
+    if not (np.all(np.isfinite(unary)) and np.all(np.isfinite(wr)) and np.all(np.isfinite(wd))):
+        raise InputError("MRF terms must be finite")
+    if wr.min(initial=0.0) < 0 or wd.min(initial=0.0) < 0:
+        raise InputError("pairwise weights must be >= 0")
+    wr[:, -1] = 0.0
+    wd[-1, :] = 0.0
+    m = np.minimum(unary[0], unary[1])
+    maxflow = _maxflow()
+    g = maxflow.Graph[float](h * w, 2 * h * w)
+    ids = g.add_grid_nodes((h, w))
+    if w > 1:
+        g.add_grid_edges(ids, weights=wr, structure=_RIGHT, symmetric=True)
+    if h > 1:
+        g.add_grid_edges(ids, weights=wd, structure=_DOWN, symmetric=True)
+    g.add_grid_tedges(ids, unary[1] - m, unary[0] - m)
+    g.maxflow()
+    return ~g.get_grid_segments(ids)
+
+
+def mrf_energy(labels: np.ndarray, unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> float:
+    """Energy of a labelling (True = foreground) under the terms of :func:`grid_cut`."""
+    _check(unary, w_right, w_down)
+    y = np.asarray(labels, dtype=bool)
+    e = np.where(y, unary[0], unary[1]).sum()
+    e += (w_right[:, :-1] * (y[:, :-1] != y[:, 1:])).sum()
+    e += (w_down[:-1, :] * (y[:-1, :] != y[1:, :])).sum()
+    return float(e)

@@ -1,0 +1,244 @@
+"""Automatic foreground segmentation inside detection boxes (Alg. 2.1): RGB-D MRF + graph cut.
+
+Stages, for all detections of a frame at once:
+
+1. clamp every box to the image; boxes under ``min_box_size`` px a side are not segmented;
+2. crop RGB and depth into one padded batch ``(N, C, Hm, Wm)``;
+3. unary and pairwise terms in one tensor call (:func:`~.potentials.mrf_potentials`, CPU or
+   CUDA): OSH backprojection (eq. 2.3) or the Gaussian prior (GCS), ``D_XYZ`` (eq. 2.5),
+   ``D_color`` (eq. 2.6), ``kappa`` (eq. 2.4) and, for HCSN, the normal term of Lai et al.;
+4. one graph cut per box on the CPU (:func:`~.graphcut.grid_cut`);
+5. image-sized masks, and the object's points in the camera and world frames.
+
+Fallbacks (never a crash; each is reported in :attr:`Segmentation.status`; with
+``strict=True`` the first two raise :class:`~aom_torch.core.errors.InputError` instead):
+
+- ``"too_small"``: a box under ``min_box_size`` (default 2) px wide or high after clamping, or
+  empty after clamping: an empty mask.
+- ``"no_osh"``: the model has no histogram for the detection's class: the centred Gaussian prior
+  of GCS is used (``segmentation.missing_osh: gaussian``, the default), or
+  :class:`~aom_torch.core.errors.ModelFileError` is raised (``missing_osh: error``).
+- ``"no_depth"``: no pixel of the box has depth: the ``(u_n, v_n)`` marginals of the OSH and the
+  colour and smoothness terms decide; the mask is returned, with no 3D points.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Literal, Optional, Sequence, Union
+
+import numpy as np
+import torch
+
+from aom_torch.config import SegmentationConfig
+from aom_torch.core.errors import InputError, ModelFileError, PathLike
+from aom_torch.core.geometry import backproject, transform_points
+from aom_torch.core.types import Detection, Frame, clamp_box
+from aom_torch.segmentation.graphcut import grid_cut
+from aom_torch.segmentation.osh import ObjectScaleHistograms, load_osh
+from aom_torch.segmentation.potentials import METHODS, Method, MRFPotentials
+
+Status = Literal["ok", "no_osh", "no_depth", "too_small"]
+
+
+@dataclass
+class Segmentation:
+    """Result for one detection.
+
+    Attributes:
+        detection: the input detection.
+        box: the box after clamping, ``(x0, y0, x1, y1)`` (None when it was empty).
+        mask: ``(H, W)`` bool, the object's pixels (image size).
+        points_cam: ``(M, 3)`` float64 camera-frame points of the mask pixels with depth.
+        points_world: ``(M, 3)`` the same in the world frame, or None without a pose.
+        pixel_indices: ``(M,)`` flat pixel index (``v * W + u``) of each point.
+        method: MRF variant used.
+        status: ``"ok"`` or the fallback taken (module docstring).
+    """
+
+    detection: Detection
+    box: Optional[tuple[int, int, int, int]]
+    mask: np.ndarray
+    points_cam: np.ndarray
+    points_world: Optional[np.ndarray]
+    pixel_indices: np.ndarray
+    method: str
+    status: Status = "ok"
+
+
+def crop_batch(frame: Frame, boxes: Sequence[tuple[int, int, int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Padded crops of RGB and depth for a list of (clamped) boxes.
+
+    Returns:
+        rgb ``(N, Hm, Wm, 3)`` uint8 and depth ``(N, Hm, Wm)`` float32, zero-padded.
+    """
+    hm = max(b[3] - b[1] for b in boxes)
+    wm = max(b[2] - b[0] for b in boxes)
+    rgb = np.zeros((len(boxes), hm, wm, 3), dtype=np.uint8)
+    depth = np.zeros((len(boxes), hm, wm), dtype=np.float32)
+    for i, (x0, y0, x1, y1) in enumerate(boxes):  # one slice per box, not per pixel
+        rgb[i, : y1 - y0, : x1 - x0] = frame.rgb[y0:y1, x0:x1]
+        depth[i, : y1 - y0, : x1 - x0] = frame.depth[y0:y1, x0:x1]
+    return rgb, depth
+
+
+class MRFSegmenter:
+    """The chapter-2 segmenter; implements the ``Segmenter`` protocol of :mod:`.baselines`.
+
+    Args:
+        osh: histograms, a path to an OSH model file, or None for ``config.osh_file`` (empty:
+            the model shipped in ``aom_torch/models/osh.npz``). If that file is missing, every
+            class falls back as configured by ``missing_osh``.
+        config: weights and options (``segmentation`` section of the configuration).
+        method: variant of Table 2.1; default ``config.method``.
+        device: where the potentials are computed (``"cpu"``, ``"cuda"``); the cut runs on CPU.
+        strict: raise on a box that is too small or empty after clamping instead of returning an
+            empty mask.
+
+    >>> seg = MRFSegmenter(ObjectScaleHistograms((), np.zeros((0, 2, 4, 4, 4))), method="gcs")
+    >>> rgb = np.zeros((20, 20, 3), np.uint8); rgb[5:15, 5:15] = 200
+    >>> from aom_torch.core.types import CameraIntrinsics
+    >>> f = Frame(rgb, np.ones((20, 20), np.float32), CameraIntrinsics(20, 20, 10, 10, 20, 20), None, 0.0)
+    >>> r = seg.segment_frame(f, [Detection("chair", (2, 2, 18, 18))])[0]
+    >>> r.status, int(r.mask.sum()), r.points_cam.shape
+    ('ok', 100, (100, 3))
+    """
+
+    def __init__(self, osh: Union[ObjectScaleHistograms, PathLike, None] = None,
+                 config: Optional[SegmentationConfig] = None, method: Optional[Method] = None,
+                 device: Union[str, torch.device] = "cpu", strict: bool = False):
+        self.config = config if config is not None else SegmentationConfig()
+        self.config.validate("segmentation")
+        self.method: str = method or self.config.method
+        if self.method not in METHODS:
+            raise InputError(f"method must be one of {list(METHODS)}, got {self.method!r}")
+        self.device = torch.device(device)
+        self.strict = strict
+        if not isinstance(osh, ObjectScaleHistograms):
+            path = osh if osh is not None else (self.config.osh_file or None)
+            try:
+                osh = load_osh(path)
+            except ModelFileError as exc:
+                if self.config.missing_osh == "error" or path is not None:
+                    raise
+                warnings.warn(f"{exc}; every class uses the Gaussian prior (GCS) instead", stacklevel=2)
+                osh = ObjectScaleHistograms((), np.zeros((0, 2, 2, 2, 2)))
+        self.osh = osh
+        c = self.config
+        tables = (None, None)
+        if len(osh.classes) and self.method != "gcs":
+            t3, t2 = osh.neg_log_tables(c.empty_bin_probability, c.osh_smoothing)
+            tables = (torch.from_numpy(t3), torch.from_numpy(t2))
+        self.potentials = MRFPotentials(
+            self.method, tables[0], tables[1], osh.scale_max, alpha=c.alpha, beta=c.beta, gamma=c.gamma,
+            kappa=c.kappa, hsv_scale=c.hsv_scale, xyz_floor=c.xyz_distance_floor,
+            colour_floor=c.colour_distance_floor, lam=c.hcsn_lambda, eps=c.hcsn_epsilon,
+            empty_bin_probability=c.empty_bin_probability).to(self.device)
+        self._warned: set[str] = set()
+        #: seconds spent in the last call: potentials (tensor part) and cuts.
+        self.last_timing: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ helpers
+
+    def _class_index(self, name: str) -> int:
+        if self.method == "gcs":
+            return -1
+        i = self.osh.class_index(name)
+        if i < 0 and self.config.missing_osh == "error":
+            raise ModelFileError(f"the OSH model has no histograms for class {name!r} "
+                                 f"(it has: {', '.join(self.osh.classes) or 'none'})")
+        if i < 0 and name not in self._warned and len(self.osh.classes):
+            self._warned.add(name)
+            warnings.warn(f"no Object Scale Histogram for class {name!r}: using the centred "
+                          "Gaussian prior (GCS) for it", stacklevel=3)
+        return i
+
+    def _clamp(self, frame: Frame, det: Detection) -> Optional[tuple[int, int, int, int]]:
+        try:
+            box = clamp_box(det.box, frame.width, frame.height)
+        except InputError:
+            if self.strict:
+                raise
+            return None
+        w, h = box[2] - box[0], box[3] - box[1]
+        k = self.config.min_box_size
+        if w < k or h < k:
+            if self.strict:
+                raise InputError(f"box {list(det.box)} is {w}x{h} px after clamping to the "
+                                 f"{frame.width}x{frame.height} image; need at least {k}x{k}")
+            return None
+        return box
+
+    # ------------------------------------------------------------------ API
+
+    @torch.no_grad()
+    def segment_frame(self, frame: Frame, detections: Sequence[Detection]) -> list[Segmentation]:
+        """Segment every detection of a frame (one tensor call for the potentials of all)."""
+        t0 = time.perf_counter()
+        boxes = [self._clamp(frame, d) for d in detections]
+        todo = [i for i, b in enumerate(boxes) if b is not None]
+        results: list[Optional[Segmentation]] = [None] * len(detections)
+        for i, d in enumerate(detections):
+            if boxes[i] is None:
+                results[i] = self._empty(frame, d, None, "too_small")
+        t_pot = t_cut = 0.0
+        if todo:
+            kept = [boxes[i] for i in todo]
+            cls = [self._class_index(detections[i].class_name) for i in todo]
+            rgb_np, depth_np = crop_batch(frame, kept)  # type: ignore[arg-type]
+            dev = self.device
+            rgb = torch.from_numpy(rgb_np).to(dev).permute(0, 3, 1, 2).float().div_(255.0)
+            depth = torch.from_numpy(depth_np).to(dev)[:, None]
+            k = frame.intrinsics
+            unary, wr, wd = self.potentials(
+                rgb, depth, torch.tensor(kept, dtype=torch.float32, device=dev),
+                torch.tensor(cls, dtype=torch.int64, device=dev),
+                torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32, device=dev),
+                torch.tensor([frame.width, frame.height], dtype=torch.float32, device=dev))
+            unary, wr, wd = unary.cpu().numpy(), wr.cpu().numpy(), wd.cpu().numpy()
+            t1 = time.perf_counter()
+            t_pot = t1 - t0
+            for j, i in enumerate(todo):
+                x0, y0, x1, y1 = kept[j]  # type: ignore[misc]
+                h, w = y1 - y0, x1 - x0
+                fg = grid_cut(unary[j, :, :h, :w], wr[j, :h, :w], wd[j, :h, :w])
+                mask = np.zeros((frame.height, frame.width), dtype=bool)
+                mask[y0:y1, x0:x1] = fg
+                status: Status = "ok"
+                if cls[j] < 0 and self.method != "gcs":
+                    status = "no_osh"
+                elif not (depth_np[j, :h, :w] > 0).any():
+                    status = "no_depth"
+                results[i] = self._finish(frame, detections[i], kept[j], mask, status)
+            t_cut = time.perf_counter() - t1
+        self.last_timing = {"potentials": t_pot, "cut": t_cut}
+        return [r for r in results if r is not None]
+
+    def segment(self, frame: Frame, detections: Sequence[Detection]) -> list[np.ndarray]:
+        """``Segmenter`` protocol: one ``(H, W)`` bool mask per detection."""
+        return [r.mask for r in self.segment_frame(frame, detections)]
+
+    # ------------------------------------------------------------------ results
+
+    def _finish(self, frame: Frame, det: Detection, box: Optional[tuple[int, int, int, int]],
+                mask: np.ndarray, status: Status) -> Segmentation:
+        pts, idx = backproject(frame.depth, frame.intrinsics.K, mask)
+        world = transform_points(frame.T_world_cam, pts) if frame.T_world_cam is not None else None
+        return Segmentation(det, box, mask, pts, world, idx, self.method, status)
+
+    def _empty(self, frame: Frame, det: Detection, box: Optional[tuple[int, int, int, int]],
+               status: Status) -> Segmentation:
+        return self._finish(frame, det, box, np.zeros((frame.height, frame.width), dtype=bool), status)
+
+
+def segment_frame(frame: Frame, detections: Sequence[Detection], method: Optional[Method] = None,
+                  osh: Union[ObjectScaleHistograms, PathLike, None] = None,
+                  config: Optional[SegmentationConfig] = None) -> list[Segmentation]:
+    """One-call form: build an :class:`MRFSegmenter` and segment every detection of a frame.
+
+    Loading the histograms costs far more than segmenting a frame; keep an
+    :class:`MRFSegmenter` for a stream of frames.
+    """
+    return MRFSegmenter(osh, config, method).segment_frame(frame, detections)

@@ -1,0 +1,66 @@
+"""Graph cut on the lattice (PyMaxflow grid API) against a brute-force minimum."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from aom_torch.core.errors import InputError
+from aom_torch.segmentation.graphcut import grid_cut, mrf_energy
+
+
+def _brute_force_minimum(unary, wr, wd):
+    h, w = unary.shape[1:]
+    best = np.inf
+    for bits in itertools.product([False, True], repeat=h * w):
+        best = min(best, mrf_energy(np.array(bits).reshape(h, w), unary, wr, wd))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_cut_reaches_the_brute_force_minimum_energy_on_tiny_grids(seed):
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
+    unary = rng.random((2, h, w)) * 10
+    wr, wd = rng.random((h, w)) * 6, rng.random((h, w)) * 6
+    if seed % 5 == 0:
+        wr[:] = 0.0  # disconnected columns
+    y = grid_cut(unary, wr, wd)
+    assert y.shape == (h, w) and y.dtype == bool
+    assert mrf_energy(y, unary, wr, wd) == pytest.approx(_brute_force_minimum(unary, wr, wd), rel=1e-9, abs=1e-9)
+
+
+def test_weights_on_the_last_column_and_row_are_ignored():
+    rng = np.random.default_rng(0)
+    unary = rng.random((2, 3, 3))
+    wr, wd = rng.random((3, 3)), rng.random((3, 3))
+    wr2, wd2 = wr.copy(), wd.copy()
+    wr2[:, -1] = 1e6
+    wd2[-1, :] = 1e6
+    np.testing.assert_array_equal(grid_cut(unary, wr, wd), grid_cut(unary, wr2, wd2))
+
+
+def test_strong_smoothness_gives_one_label_and_none_gives_the_unary_argmin():
+    rng = np.random.default_rng(1)
+    unary = rng.random((2, 6, 7))
+    y = grid_cut(unary, np.full((6, 7), 1e4), np.full((6, 7), 1e4))
+    assert y.all() or not y.any()
+    np.testing.assert_array_equal(grid_cut(unary, np.zeros((6, 7)), np.zeros((6, 7))), unary[0] < unary[1])
+
+
+def test_a_single_pixel_takes_its_cheaper_label():
+    assert grid_cut(np.array([[[1.0]], [[2.0]]]), np.zeros((1, 1)), np.zeros((1, 1))).tolist() == [[True]]
+
+
+@pytest.mark.parametrize("args, message", [
+    ((np.zeros((3, 2, 2)), np.zeros((2, 2)), np.zeros((2, 2))), r"unary must have shape \(2, h, w\)"),
+    ((np.zeros((2, 2, 2)), np.zeros((2, 3)), np.zeros((2, 2))), r"w_right and w_down must have shape \(2, 2\)"),
+    ((np.zeros((2, 2, 2)), -np.ones((2, 2)), np.zeros((2, 2))), r"pairwise weights must be >= 0"),
+    ((np.full((2, 2, 2), np.nan), np.zeros((2, 2)), np.zeros((2, 2))), r"MRF terms must be finite"),
+    ((np.zeros((2, 0, 2)), np.zeros((0, 2)), np.zeros((0, 2))), r"the lattice is empty"),
+])
+def test_bad_terms_are_rejected_with_a_clear_message(args, message):
+    with pytest.raises(InputError, match=message):
+        grid_cut(*args)
