@@ -1,0 +1,53 @@
+"""The attribute stage of the mapping pipeline: a scorer for :func:`aom_torch.mapping.pipeline.build_map`.
+
+``AttributeScorer(frame, detections, masks) -> (D, K)`` probabilities in the order of the
+configuration's attribute list (``general.attributes``), ready for the OAD (eq. 4.8).
+Features come from the full boxes, as in the dissertation (§4.2.1; the masks are not used, see
+§A of chapter 6's discussion: HOG needs the background at object boundaries).
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from aom_torch.attributes.model import AttributeModel, load_attribute_model
+from aom_torch.core.errors import ModelFileError, PathLike
+from aom_torch.core.types import Detection, Frame
+
+
+class AttributeScorer:
+    """Loads an attribute model once and scores every frame's detections in one batch.
+
+    Args:
+        model: a loaded :class:`AttributeModel`, a model folder, or None for the shipped one.
+        names: attribute order of the output (default: the model's); every name must be in
+            the model.
+        device: torch device of the stage.
+    """
+
+    def __init__(self, model: AttributeModel | PathLike | None = None, names: Optional[Sequence[str]] = None,
+                 device: str | torch.device = "cpu") -> None:
+        self.model = model.to(device) if isinstance(model, AttributeModel) else load_attribute_model(model, device)
+        self.model.eval()
+        self.names = tuple(names) if names is not None else self.model.names
+        missing = [n for n in self.names if n not in self.model.names]
+        if missing:
+            raise ModelFileError(f"the attribute model has no classifier for {missing}; it knows "
+                                 f"{list(self.model.names)}")
+        self._order = torch.tensor([self.model.names.index(n) for n in self.names], dtype=torch.long)
+
+    @classmethod
+    def from_config(cls, cfg) -> "AttributeScorer":
+        """From a :class:`~aom_torch.config.Config` (``attributes.model``, ``attributes.device``)."""
+        return cls(cfg.attributes.model, cfg.general.attributes, cfg.attributes.device)
+
+    def __call__(self, frame: Frame, detections: Sequence[Detection],
+                 masks: Optional[Sequence[np.ndarray]] = None) -> Optional[np.ndarray]:
+        if not detections:
+            return None
+        boxes = [d.box for d in detections]
+        p = self.model.predict(frame.rgb, boxes)
+        return p[:, self._order.to(p.device)].double().cpu().numpy()

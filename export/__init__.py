@@ -1,0 +1,3 @@
+"""Export of tensor stages to ONNX for the robot runtime (not installed with the package).
+
+Needs the ``onnx`` extra (``onnx``, ``onnxruntime``)."""
