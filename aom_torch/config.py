@@ -186,8 +186,21 @@ class MappingConfig:
     """Stair observations join a model within this distance of its centroid, metres (§3.2.3)."""
     min_points: int = 50
     """Observations with fewer 3D points are dropped."""
+    fitter: Literal["reconstruction", "voxel"] = "reconstruction"
+    """Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone."""
+    view_voxel: float = 0.005
+    """Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point)."""
+    view_component_voxel: float = 0.04
+    """Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off)."""
+    view_component_min_points: int = 2
+    """Points a voxel of that grid needs to count as occupied."""
 
     def validate(self, prefix: str) -> None:
+        if self.fitter not in ("reconstruction", "voxel"):
+            raise ConfigError(f"{prefix}.fitter must be 'reconstruction' or 'voxel', got {self.fitter!r}")
+        _non_negative(f"{prefix}.view_voxel", self.view_voxel)
+        _non_negative(f"{prefix}.view_component_voxel", self.view_component_voxel)
+        _positive(f"{prefix}.view_component_min_points", self.view_component_min_points)
         _positive(f"{prefix}.modeling_period", self.modeling_period)
         _positive(f"{prefix}.stair_join_distance", self.stair_join_distance)
         _non_negative(f"{prefix}.min_points", self.min_points)

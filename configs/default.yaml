@@ -96,6 +96,14 @@ mapping:
   stair_join_distance: 2.0
   # Observations with fewer 3D points are dropped.
   min_points: 50
+  # Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone.
+  fitter: reconstruction
+  # Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point).
+  view_voxel: 0.005
+  # Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off).
+  view_component_voxel: 0.04
+  # Points a voxel of that grid needs to count as occupied.
+  view_component_min_points: 2
 
 stairs:
   # Nearest usable depth, metres; nearer pixels count as invalid (Kinect: about 0.4 m).

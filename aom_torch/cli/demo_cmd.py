@@ -12,17 +12,25 @@ from aom_torch.cli.common import add_config_arg, prepare_out_dir
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from aom_torch.mapping.pipeline import SEGMENTERS
+
     p = sub.add_parser(
         "demo", help="run the full pipeline on the built-in synthetic scene (no downloads)",
-        description="Render the built-in synthetic scene (a lounge with a bottle, chair, sofa, "
-        "dining table, TV monitor and a stairway), then map it with every stage this version "
-        "has, write OUT/map.json, and compare the map with the scene's ground truth.")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+        description="Render the built-in synthetic scene (a lounge with bottles, chairs, a sofa, "
+        "a dining table, a TV monitor and a stairway, seen on a robot-like tour), then map it with "
+        "every stage: chapter-2 MRF segmentation (HCS), chapter-4 attributes, chapter-3 stairways, "
+        "Alg. 5.1-5.3 mapping into OUT/map.db and OUT/map.json, and compare the map with the "
+        "scene's ground truth.")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (an earlier demo's map in it is replaced)")
     p.add_argument("--scene", default="default", help="simulator scene (default: default)")
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     p.add_argument("--frames", type=int, default=None, help="number of frames (default: the scene's)")
     p.add_argument("--width", type=int, default=640, help="image width (default 640)")
     p.add_argument("--height", type=int, default=480, help="image height (default 480)")
+    p.add_argument("--segmentation", choices=SEGMENTERS + ("gt",), default="hcs",
+                   help="segmenter (default hcs, the chapter-2 MRF; gt: the simulator's instance masks)")
+    p.add_argument("--no-attributes", action="store_true", help="skip the attribute stage")
+    p.add_argument("--no-stairs", action="store_true", help="skip stairway detection and modelling")
     add_config_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -33,11 +41,13 @@ def run(args: argparse.Namespace) -> int:
     from aom_torch.config import load_config, save_config
     from aom_torch.io.detections import DetectionIndex
     from aom_torch.io.tum import TumSequence
-    from aom_torch.mapping.pipeline import build_map, format_map_table
+    from aom_torch.mapping.pipeline import StageTimer, build_map, format_map_table, load_scorer, make_segmenter
+    from aom_torch.mapping.store import MapStore
     from aom_torch.sim import generate_sequence
 
     cfg = load_config(args.config)
     out = prepare_out_dir(args.out)
+    clear_previous_map(out)
     seq_dir = out / "sequence"
     t0 = time.perf_counter()
     generate_sequence(seq_dir, scene=args.scene, seed=args.seed, num_frames=args.frames,
@@ -49,10 +59,15 @@ def run(args: argparse.Namespace) -> int:
     k = seq[0].intrinsics
     index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height,
                                      max_dt=cfg.general.max_dt)
-
+    segmenter = (GroundTruthSegmenter(seq_dir, gt) if args.segmentation == "gt"
+                 else make_segmenter(args.segmentation, cfg))
+    scorer = None if args.no_attributes else load_scorer(cfg)
+    timer = StageTimer()
     t0 = time.perf_counter()
-    mapper, stats = build_map(seq, lambda f: index.for_timestamp(f.timestamp), GroundTruthSegmenter(seq_dir, gt),
-                              cfg, progress=not args.quiet, total=len(seq))
+    with MapStore(out / "map.db") as store:
+        mapper, stats = build_map(seq, lambda f: index.for_timestamp(f.timestamp), segmenter, cfg,
+                                  scorer=scorer, progress=not args.quiet, total=len(seq),
+                                  stairs=not args.no_stairs, store=store, timer=timer)
     t_map = time.perf_counter() - t0
     map_path = mapper.amap.save_json(out)
     save_config(cfg, out / "config.yaml")
@@ -61,12 +76,29 @@ def run(args: argparse.Namespace) -> int:
     print()
     print(compare_with_ground_truth(mapper.amap, gt))
     print()
-    print(f"stages: simulator -> TUM reader -> detections -> segmentation (ground-truth masks; the "
-          f"chapter-2 MRF is not in this version) -> mapper (Alg. 5.1/5.2)")
+    stages = ["simulator", "TUM reader", "detections",
+              "segmentation (" + ("ground-truth masks" if args.segmentation == "gt" else args.segmentation.upper()) + ")",
+              "attributes (" + ("off" if scorer is None else "chapter 4") + ")",
+              "stairways (" + ("off" if args.no_stairs else "chapter 3") + ")",
+              "mapper (Alg. 5.1-5.3)", "SQLite store"]
+    print("stages: " + " -> ".join(stages))
     print(f"{stats.frames} frames rendered in {t_sim:.1f} s, mapped in {t_map:.1f} s "
-          f"({stats.frames / max(t_map, 1e-9):.1f} frames/s), {stats.observations} observations")
-    print(f"sequence: {seq_dir}\nmap:      {map_path}")
+          f"({stats.frames / max(t_map, 1e-9):.1f} frames/s), {stats.observations} observations, "
+          f"{stats.stair_observations} stairway observations, {len(mapper.merges)} merges")
+    print(timer.summary(stats.frames))
+    print(f"sequence: {seq_dir}\nmap:      {map_path}\n          {out / 'map.db'}")
     return 0
+
+
+def clear_previous_map(out: Path) -> None:
+    """Remove the map files of an earlier demo run in ``out`` (only those: nothing else is touched)."""
+    import shutil
+
+    for name in ("map.db", "map.db-wal", "map.db-shm", "map.json"):
+        (out / name).unlink(missing_ok=True)
+    for name in ("map.points", "objects"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
 
 
 class GroundTruthSegmenter:

@@ -45,6 +45,33 @@ class VoxelFitter:
             obj.model.box = Box3D.from_points(cen)
 
 
+class ReconstructionFitter:
+    """Non-parametric fit of Alg. 5.3: model + queued views, weighted outlier removal, voxel grid.
+
+    The model's voxel centroids keep their populations ``m_i``; queued views count with their
+    point weights (a view voxel-downsampled on arrival carries how many raw points each voxel
+    stands for). The k-NN statistics, the mean or mode outlier removal and the voxel size
+    come from ``cfg.reconstruction``. The box is the axis-aligned box of the new model.
+    """
+
+    def __init__(self, device: str = "cpu") -> None:
+        self.device = device
+
+    def fit(self, obj: ObjectModel, cfg: Config) -> None:
+        from aom_torch.reconstruction.multiview import reconstruct_online
+
+        views = [o for o in obj.observations if len(o.points)]
+        mp = obj.model.points
+        mw = obj.model.weights if len(obj.model.weights) == len(mp) else np.ones(len(mp))
+        if not views and not len(mp):
+            return
+        pts, w = reconstruct_online(mp, mw, [o.points for o in views], cfg.reconstruction, self.device,
+                                    observation_weights=[o.weights for o in views])
+        if len(pts):
+            obj.model.points, obj.model.weights = pts, w
+            obj.model.box = Box3D.from_points(pts)
+
+
 @dataclass
 class MergeRecord:
     """One merge of the audit log: ``absorbed`` was merged into ``kept`` at ``time``."""
@@ -71,7 +98,11 @@ class Mapper:
             self.amap.attribute_names = tuple(self.cfg.general.attributes)
 
     def fitter_for(self, class_name: str) -> Fitter:
-        return self.fitters.get(class_name) or VoxelFitter()
+        f = self.fitters.get(class_name)
+        if f is None:
+            f = VoxelFitter() if self.cfg.mapping.fitter == "voxel" else ReconstructionFitter()
+            self.fitters[class_name] = f
+        return f
 
     def _intersects(self, obj: ObjectModel, obs: Observation) -> bool:
         match = self.matchers.get(obs.class_name)

@@ -125,6 +125,7 @@ class Observation:
         box: world box of ``points``.
         attributes: ``(K,)`` attribute probabilities of this view, or None.
         score: detector score.
+        weights: point weights (see below).
     """
 
     class_name: str
@@ -135,9 +136,15 @@ class Observation:
     box: Optional[Box3D] = None
     attributes: Optional[np.ndarray] = None
     score: float = 1.0
+    weights: Optional[np.ndarray] = None
+    """``(N,)`` how many raw points each of ``points`` stands for (a voxel-downsampled view), or None: 1 each."""
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        if self.weights is not None:
+            self.weights = np.asarray(self.weights, dtype=np.float64).reshape(-1)
+            if len(self.weights) != len(self.points):
+                raise InputError(f"observation has {len(self.points)} points but {len(self.weights)} weights")
         if self.box is None and len(self.points):
             self.box = Box3D.from_points(self.points)
 

@@ -7,6 +7,7 @@ Stages that later issues replace are passed in: the segmenter (chapter 2 MRF, or
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Optional, Sequence
 
@@ -17,6 +18,8 @@ from aom_torch.core.geometry import backproject, transform_points
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import Observation
+from aom_torch.reconstruction.clusters import main_component
+from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 from aom_torch.segmentation.baselines import Segmenter
 
 log = logging.getLogger(__name__)
@@ -33,51 +36,157 @@ class RunStats:
     detections: int = 0
     observations: int = 0
     dropped_small: int = 0
+    stair_observations: int = 0
     by_class: dict[str, int] = field(default_factory=dict)
 
 
 def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points: int,
-                     attributes: Optional[np.ndarray] = None) -> Optional[Observation]:
-    """World points of the masked pixels as an :class:`Observation`; None if too few points."""
+                     attributes: Optional[np.ndarray] = None, cfg: Optional[Config] = None) -> Optional[Observation]:
+    """World points of the masked pixels as an :class:`Observation`; None if too few points.
+
+    With ``cfg``, the view is cleaned and thinned as ``cfg.mapping`` says: only its main
+    connected component is kept (``view_component_voxel``: flying pixels at depth edges and
+    background seen through glass would otherwise stretch its box), then it is voxel-
+    downsampled with weights (``view_voxel``).
+    """
     pts_cam, _ = backproject(frame.depth, frame.intrinsics.K, mask)
     if len(pts_cam) < max(1, min_points) or frame.T_world_cam is None:
         return None
     pts = transform_points(frame.T_world_cam, pts_cam)
+    weights = None
+    if cfg is not None:
+        m = cfg.mapping
+        if m.view_component_voxel > 0:
+            pts = pts[main_component(pts, m.view_component_voxel, m.view_component_min_points)]
+            if len(pts) < max(1, min_points):
+                return None
+        if m.view_voxel > 0:
+            pts, weights, _ = voxel_downsample_weighted(pts, m.view_voxel, np.ones(len(pts)), origin=np.zeros(3))
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
-                       attributes=attributes, score=det.score)
+                       attributes=attributes, score=det.score, weights=weights)
+
+
+class StageTimer:
+    """Wall time per stage, summed over a run (``timer.add("segmentation", seconds)``)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def add(self, stage: str, seconds: float) -> None:
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + seconds
+
+    def summary(self, frames: int) -> str:
+        total = sum(self.seconds.values())
+        parts = [f"{k} {1000 * v / max(frames, 1):.1f}" for k, v in self.seconds.items()]
+        return f"ms per frame: {', '.join(parts)} (total {1000 * total / max(frames, 1):.1f})"
 
 
 def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[Detection]],
               segmenter: Segmenter, cfg: Config, mapper: Optional[Mapper] = None,
               scorer: Optional[AttributeScorer] = None, progress: bool = True,
-              total: Optional[int] = None) -> tuple[Mapper, RunStats]:
-    """Run every frame through segmentation and the mapper; returns the mapper and counters."""
+              total: Optional[int] = None, stairs: bool = False, store=None,
+              timer: Optional[StageTimer] = None) -> tuple[Mapper, RunStats]:
+    """Run every frame through segmentation, attributes and the mapper; returns the mapper and counters.
+
+    Args:
+        frames: the sequence (lazy).
+        detections_for: the detections of a frame.
+        segmenter: masks of a frame's detections (chapter 2 MRF or a baseline).
+        cfg: configuration.
+        mapper: a mapper to extend (a resumed map); default a new one.
+        scorer: attribute probabilities of a frame's detections (chapter 4), or None.
+        progress: show a progress bar.
+        total: number of frames, for the bar.
+        stairs: also detect and model stairways from depth (chapter 3) in every frame.
+        store: a :class:`~aom_torch.mapping.store.MapStore`: every refit is committed to it in
+            one transaction (objects, merges, the observation history since the last commit).
+        timer: collects the wall time of each stage.
+    """
     from tqdm import tqdm
 
     mapper = mapper or Mapper(cfg)
     stats = RunStats()
+    timer = timer if timer is not None else StageTimer()
     classes = set(cfg.general.classes)
+    hook = None
+    if stairs and "stairway" in classes:
+        from aom_torch.stairs.mapping import StairwayHook
+
+        hook = StairwayHook(mapper)
+    pending: list[tuple[Observation, object]] = []
+    merges_seen = len(mapper.merges)
+    refitted: list = []
+    if store is not None:
+        previous = mapper.on_refit
+
+        def on_refit(obj) -> None:
+            refitted.append(obj)
+            if previous is not None:
+                previous(obj)
+
+        mapper.on_refit = on_refit
+
+    def commit() -> None:
+        nonlocal merges_seen
+        if store is None or not refitted:
+            return
+        t = time.perf_counter()
+        live = {o.id: o for o in mapper.amap.objects}
+        objs = list({o.id: live[o.id] for o in refitted if o.id in live}.values())
+        merges = mapper.merges[merges_seen:]
+        with store.transaction():
+            store.record_observations([(obj.id, ob) for ob, obj in pending])
+            store.save_refit(objs, merges)
+        pending.clear()
+        refitted.clear()
+        merges_seen = len(mapper.merges)
+        timer.add("store", time.perf_counter() - t)
+
     for frame in tqdm(frames, total=total, desc="mapping", unit="frame", disable=not progress, leave=False):
         stats.frames += 1
         if frame.T_world_cam is None:
             stats.frames_without_pose += 1
             continue
+        if hook is not None:
+            t = time.perf_counter()
+            model = hook(frame)
+            timer.add("stairs", time.perf_counter() - t)
+            if model is not None:
+                stats.stair_observations += 1
+                commit()
         dets = [d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         if not dets:
             continue
         stats.detections += len(dets)
+        t = time.perf_counter()
         masks = segmenter.segment(frame, dets)
+        t1 = time.perf_counter()
+        timer.add("segmentation", t1 - t)
         probs = scorer(frame, dets, masks) if scorer is not None else None
+        t2 = time.perf_counter()
+        if scorer is not None:
+            timer.add("attributes", t2 - t1)
         for i, (det, mask) in enumerate(zip(dets, masks)):
+            t3 = time.perf_counter()
             obs = lift_observation(frame, det, mask, cfg.mapping.min_points,
-                                   None if probs is None else probs[i])
+                                   None if probs is None else probs[i], cfg)
+            t4 = time.perf_counter()
+            timer.add("lifting", t4 - t3)
             if obs is None:
                 stats.dropped_small += 1
                 continue
-            mapper.add(obs)
+            obj = mapper.add(obs)
+            timer.add("mapper", time.perf_counter() - t4)
+            pending.append((obs, obj))
             stats.observations += 1
             stats.by_class[det.class_name] = stats.by_class.get(det.class_name, 0) + 1
+        commit()
+    t = time.perf_counter()
     mapper.finish()
+    timer.add("mapper", time.perf_counter() - t)
+    commit()
+    if store is not None:
+        store.set_map_info(frame=mapper.amap.frame, attribute_names=mapper.amap.attribute_names)
     if stats.frames_without_pose:
         log.warning("%d of %d frames had no pose and were skipped", stats.frames_without_pose, stats.frames)
     return mapper, stats
@@ -98,3 +207,54 @@ def format_map_table(mapper: Mapper, top: int = 3) -> str:
         rows.append((str(o.id), o.class_name, str(o.number_of_observations), centre, size, attrs))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows)
+
+
+SEGMENTERS = ("hcs", "hc", "hs", "gcs", "hcsn", "grabcut", "box", "wholebox")
+"""Segmenters ``aom map``/``aom demo`` know: the Table 2.1 variants of the chapter-2 MRF and baselines."""
+
+
+def make_segmenter(name: str, cfg: Config, device: str = "cpu") -> Segmenter:
+    """A segmenter by name: an MRF variant (``hcs`` is the default of the text) or a baseline.
+
+    ``box`` keeps the valid-depth pixels of the box (DetOnly), ``wholebox`` every pixel,
+    ``grabcut`` OpenCV's GrabCut initialised with the box.
+    """
+    from aom_torch.core.errors import InputError
+
+    name = name.lower()
+    if name in ("hcs", "hc", "hs", "gcs", "hcsn"):
+        from aom_torch.segmentation.mrf import MRFSegmenter
+
+        return MRFSegmenter(config=cfg.segmentation, method=name, device=device)  # type: ignore[arg-type]
+    if name == "box":
+        from aom_torch.segmentation.baselines import BoxSegmenter
+
+        return BoxSegmenter()
+    if name == "wholebox":
+        from aom_torch.segmentation.baselines import WholeBoxSegmenter
+
+        return WholeBoxSegmenter()
+    if name == "grabcut":
+        from aom_torch.segmentation.baselines import GrabCutSegmenter
+
+        return GrabCutSegmenter()
+    raise InputError(f"unknown segmenter {name!r}; choose from {list(SEGMENTERS)}")
+
+
+def load_scorer(cfg: Config, required: bool = False):
+    """The attribute scorer of ``cfg.attributes`` (default: the shipped model), or None.
+
+    Without a model file (and ``required`` False) the map is built without attributes and a
+    warning says so; a model file that does not load is always an error.
+    """
+    from aom_torch.attributes.model import default_model_dir
+    from aom_torch.attributes.scorer import AttributeScorer
+    from aom_torch.core.errors import ModelFileError
+
+    if not cfg.attributes.model and not default_model_dir().is_dir():
+        if required:
+            raise ModelFileError("no attribute model: train one with `aom train attributes` and set "
+                                 "attributes.model", default_model_dir())
+        log.warning("no attribute model shipped (%s): objects get no attributes", default_model_dir())
+        return None
+    return AttributeScorer.from_config(cfg)

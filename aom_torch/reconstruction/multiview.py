@@ -107,7 +107,9 @@ def reconstruct_offline(observation_clouds: Sequence[ArrayLike], cfg: Reconstruc
 
 def reconstruct_online(model_points: Optional[ArrayLike], model_weights: Optional[ArrayLike],
                        observation_clouds: Sequence[ArrayLike], cfg: ReconstructionConfig,
-                       device: Union[str, torch.device] = "cpu") -> tuple[np.ndarray, np.ndarray]:
+                       device: Union[str, torch.device] = "cpu",
+                       observation_weights: Optional[Sequence[Optional[ArrayLike]]] = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Alg. 5.3, one refit: the previous model plus the queued observations -> the new model.
 
     Args:
@@ -118,6 +120,8 @@ def reconstruct_online(model_points: Optional[ArrayLike], model_weights: Optiona
         cfg: the ``reconstruction`` section (``voxel_size``, ``outlier_method``,
             ``outlier_k``, ``outlier_std``, ``outlier_two_sided``, ``outlier_bins``).
         device: where the k-NN runs.
+        observation_weights: per cloud, ``(N_v,)`` weights of its points (a view already
+            voxel-downsampled: how many raw points each stands for) or None (1 each).
     Returns:
         ``(points (M', 3), weights (M',))`` float64: the new model. The weights add up to
         the weight that survived the outlier removal (observation points count 1, model
@@ -144,7 +148,19 @@ def reconstruct_online(model_points: Optional[ArrayLike], model_weights: Optiona
             raise InputError("model weights must be finite and >= 0")
     obs = [_as_points(c, f"observation cloud {i}") for i, c in enumerate(observation_clouds)]
     allp = np.concatenate([mp] + obs)
-    w = np.concatenate([mw] + [np.ones(len(o)) for o in obs])
+    ow = list(observation_weights) if observation_weights is not None else [None] * len(obs)
+    if len(ow) != len(obs):
+        raise InputError(f"{len(obs)} observation clouds but {len(ow)} weight arrays")
+    wl = []
+    for i, (o, wo) in enumerate(zip(obs, ow)):
+        if wo is None:
+            wl.append(np.ones(len(o)))
+            continue
+        wo = np.asarray(wo.detach().cpu().numpy() if isinstance(wo, torch.Tensor) else wo, dtype=np.float64).reshape(-1)
+        if len(wo) != len(o) or not np.all(np.isfinite(wo)) or np.any(wo < 0):
+            raise InputError(f"observation cloud {i}: weights must be {len(o)} finite values >= 0")
+        wl.append(wo)
+    w = np.concatenate([mw] + wl)
     keep = remove_outliers_weighted(allp, w, cfg, device)
     model = _voxels(allp[keep], w[keep], cfg.voxel_size)
     return model.points, model.weights

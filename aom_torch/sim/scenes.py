@@ -104,7 +104,8 @@ _ALL = {c: 1 for c in NONPARAMETRIC_CLASSES}
 register_scene(SceneSpec(
     "default", "lounge",
     "lounge with a split-level stairway and at least one bottle, chair, sofa, dining table and TV (aom demo)",
-    num_frames=120, fps=15.0, required={**_ALL, "stairway": 1},
+    # 5 frames/s (a robot's keyframe rate) over 48 s: the tour reaches every target object
+    num_frames=240, fps=5.0, required={**_ALL, "stairway": 1},
     size=((6.2, 7.4), (5.4, 6.4), (2.6, 2.9)),
     trajectory=TrajectoryConfig(style="tour", height=(0.8, 1.2), speed=0.5, max_targets=8,
                                 view_distance=(1.4, 3.0))))

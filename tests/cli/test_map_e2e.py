@@ -31,6 +31,10 @@ def test_aom_map_writes_map_json_and_a_second_run_extends_it(seq, tmp_path, caps
     assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet", "--fresh"]) == 0
     fresh = json.loads((out / "map.json").read_text())
     assert sum(o["observations"] for o in fresh["objects"]) == n1
+    from aom_torch.mapping.store import MapStore
+
+    with MapStore(out / "map.db", readonly=True) as st:
+        assert st.check() == [] and len(st.load_map().objects) == len(fresh["objects"])
 
 
 def test_aom_map_without_detections_names_the_missing_file(seq, tmp_path, capsys):
@@ -44,4 +48,9 @@ def test_aom_demo_runs_end_to_end_on_a_small_scene(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "modeled objects for" in out
     data = json.loads((tmp_path / "d" / "map.json").read_text())
-    assert data["objects"] and all(o["class"] != "stairway" for o in data["objects"])
+    assert data["objects"]
+    from aom_torch.mapping.store import MapStore
+
+    with MapStore(tmp_path / "d" / "map.db", readonly=True) as st:
+        stored = st.load_map()
+    assert sorted(o.id for o in stored.objects) == sorted(o["id"] for o in data["objects"])

@@ -11,6 +11,7 @@ import pytest
 from aom_torch.core.errors import InputError
 from aom_torch.io.images import read_depth, read_rgb
 from aom_torch.sim import generate_sequence, get_scene, list_scenes
+from aom_torch.sim.sequence import Simulator
 
 
 def _hash_dir(p: Path) -> dict:
@@ -118,8 +119,18 @@ def test_registry_has_one_scene_per_room_type_and_the_default_requirements():
     for n in ("default", "office", "lounge", "kitchen", "corridor", "bedroom", "stairwell", "stairs"):
         assert n in names
     d = get_scene("default")
-    assert d.room_type == "lounge" and 100 <= d.num_frames <= 150
+    assert d.room_type == "lounge" and 100 <= d.num_frames <= 300
     assert all(d.required.get(c, 0) >= 1 for c in ("bottle", "chair", "sofa", "diningtable", "tvmonitor", "stairway"))
+
+
+def test_default_sequence_is_long_enough_for_the_whole_tour():
+    """The demo's frames cover the planned tour (not cut off before its last target)."""
+    def covered(n):
+        P = Simulator("default", seed=0, width=64, height=48, num_frames=n).trajectory.poses[:, :3, 3]
+        return float(np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1).sum())
+
+    d = get_scene("default")
+    assert covered(d.num_frames) >= 0.9 * covered(4 * d.num_frames)
 
 
 def test_default_scene_contains_every_class(small_sim):
