@@ -188,6 +188,8 @@ class MappingConfig:
     """Observations with fewer 3D points are dropped."""
     fitter: Literal["reconstruction", "voxel"] = "reconstruction"
     """Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone."""
+    refit_voxel_first: bool = True
+    """Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point)."""
     view_voxel: float = 0.005
     """Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point)."""
     view_component_voxel: float = 0.04

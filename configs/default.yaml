@@ -98,6 +98,8 @@ mapping:
   min_points: 50
   # Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone.
   fitter: reconstruction
+  # Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point).
+  refit_voxel_first: true
   # Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point).
   view_voxel: 0.005
   # Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off).

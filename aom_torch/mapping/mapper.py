@@ -48,6 +48,10 @@ class VoxelFitter:
 class ReconstructionFitter:
     """Non-parametric fit of Alg. 5.3: model + queued views, weighted outlier removal, voxel grid.
 
+    With ``mapping.refit_voxel_first`` (default) the model and the queued views are pooled in
+    the voxel grid before the outlier removal instead of after it (lines 6-10 of Alg. 5.3 in
+    the order 6, 10, 7-9, 10): the weighted statistics see every voxel once with its
+    population, and the k-NN runs on the model's size instead of ten views' worth of points.
     The model's voxel centroids keep their populations ``m_i``; queued views count with their
     point weights (a view voxel-downsampled on arrival carries how many raw points each voxel
     stands for). The k-NN statistics, the mean or mode outlier removal and the voxel size
@@ -65,6 +69,14 @@ class ReconstructionFitter:
         mw = obj.model.weights if len(obj.model.weights) == len(mp) else np.ones(len(mp))
         if not views and not len(mp):
             return
+        if cfg.mapping.refit_voxel_first:
+            # pool model and views in the voxel grid first: overlapping views collapse into the
+            # model's voxels, so the k-NN of the outlier removal sees ~one point per voxel
+            allp = np.concatenate([mp] + [o.points for o in views])
+            allw = np.concatenate([mw] + [o.weights if o.weights is not None else np.ones(len(o.points))
+                                          for o in views])
+            mp, mw, _ = voxel_downsample_weighted(allp, cfg.reconstruction.voxel_size, allw, origin=np.zeros(3))
+            views = []
         pts, w = reconstruct_online(mp, mw, [o.points for o in views], cfg.reconstruction, self.device,
                                     observation_weights=[o.weights for o in views])
         if len(pts):
