@@ -120,6 +120,8 @@ class Simulator:
     Args:
         scene: a registered scene name or a :class:`~aom_torch.sim.scenes.SceneSpec`.
         seed: random seed (same seed, same sequence, byte for byte).
+        noise_seed: another draw of the per-frame randomness (sensor noise, detections) for
+            the same room and camera path (repeated trials, Table 5.1); None: from ``seed``.
         width, height: image size; the Kinect intrinsics (fx = fy = 525 at 640x480) are scaled.
         num_frames: override the scene's frame count.
         intrinsics: use these instead of the scaled Kinect default.
@@ -130,7 +132,8 @@ class Simulator:
     """
 
     def __init__(self, scene: Union[str, SceneSpec] = "default", seed: int = 0, width: int = 640, height: int = 480,
-                 num_frames: Optional[int] = None, intrinsics: Optional[CameraIntrinsics] = None) -> None:
+                 num_frames: Optional[int] = None, intrinsics: Optional[CameraIntrinsics] = None,
+                 noise_seed: Optional[int] = None) -> None:
         spec = get_scene(scene)
         if num_frames is not None:
             if int(num_frames) < 1:
@@ -142,6 +145,7 @@ class Simulator:
             intrinsics = CameraIntrinsics.kinect_default(int(width), int(height))
         self.spec = spec
         self.seed = int(seed)
+        self.noise_seed = None if noise_seed is None else int(noise_seed)
         self.K = intrinsics
         self.world = build_world(spec, self.seed)
         self.renderer = Renderer(self.world, intrinsics, spec.render)
@@ -174,7 +178,8 @@ class Simulator:
         if not 0 <= i < len(self):
             raise InputError(f"frame index {i} is out of range 0..{len(self) - 1}")
         T = self.trajectory.poses[i]
-        seeds = np.random.SeedSequence([self.seed, int(i)]).spawn(4)
+        key = [self.seed, int(i)] if self.noise_seed is None else [self.seed, int(i), 0x401, self.noise_seed]
+        seeds = np.random.SeedSequence(key).spawn(4)
         r_render, r_depth, r_rgb, r_det = (np.random.default_rng(s) for s in seeds)
         out = self.renderer.render(T, r_render)
         spec = self.spec

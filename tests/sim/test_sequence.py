@@ -180,3 +180,12 @@ def test_frames_rendered_in_worker_processes_are_identical(tmp_path, monkeypatch
     b = generate_sequence(tmp_path / "parallel", workers=2, **kw)
     assert writer.LAST_WORKER_CHUNKS == 3
     assert _hash_dir(a) == _hash_dir(b)
+
+
+def test_noise_seed_redraws_noise_and_detections_but_keeps_room_and_path():
+    a = Simulator("random", seed=4, width=64, height=48, num_frames=2)
+    b = Simulator("random", seed=4, width=64, height=48, num_frames=2, noise_seed=1)
+    np.testing.assert_array_equal(a.trajectory.poses, b.trajectory.poses)
+    fa, fb = a.frame(1), b.frame(1)
+    np.testing.assert_array_equal(fa.depth_clean, fb.depth_clean)
+    assert not np.array_equal(fa.depth, fb.depth)
