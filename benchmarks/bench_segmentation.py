@@ -17,8 +17,10 @@ Usage::
     python benchmarks/bench_segmentation.py --test-seeds 1000-1003 --frames 6   # quick look
 
 Writes ``docs/segmentation/table_2_1.md``, ``table_2_1.json`` and ``fig_2_5_time_vs_pixels.png``
-(``--out`` to change the folder). Timings here are one core (torch and OpenCV set to 1 thread)
-but are taken on a shared machine: use ``bench_segmentation_timing.py`` for the figures.
+(``--out`` to change the folder). Timings here are one thread (torch and OpenCV set to 1 thread);
+the figure plots the thread's CPU time (``time.thread_time``), which a shared, overloaded machine
+distorts less than wall time (both are in the JSON records). ``bench_segmentation_timing.py``
+gives the speed figures of the issue.
 """
 
 from __future__ import annotations
@@ -87,12 +89,14 @@ def evaluate(images: Iterable[LabelledImage], segmenters: dict, min_pixels: int,
                 if name not in warm:  # the first call pays for lazy initialisation
                     seg.segment(frame, [det])
                     warm.add(name)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 m = seg.segment(frame, [det])[0]
+                dc = time.thread_time() - c0
                 dt = time.perf_counter() - t0
                 p, r = precision_recall(m[y0:y1, x0:x1], truth)
                 records.append({"image": img.name, "box": bi, "class": b.class_name, "method": name,
-                                "pixels": (x1 - x0) * (y1 - y0), "precision": p, "recall": r, "seconds": dt})
+                                "pixels": (x1 - x0) * (y1 - y0), "precision": p, "recall": r, "seconds": dt,
+                                "cpu_seconds": dc})
         if progress and n_img % 10 == 0:
             print(f"  {n_img} images, {len(records) // max(len(segmenters), 1)} boxes", file=sys.stderr, flush=True)
     return records
@@ -132,6 +136,39 @@ def table_markdown(summary: dict, methods: Iterable[str]) -> str:
     return "\n".join(lines)
 
 
+PUBLISHED = Path("/work/shared/reference/seed-tables.json")
+
+
+def published_markdown(path: Path = PUBLISHED) -> str:
+    """Table 2.1 of the dissertation (RGB-D Object Dataset classes), from the transcribed tables."""
+    if not path.is_file():
+        return f"(published table not found: {path})"
+    t = json.loads(path.read_text(encoding="utf-8"))["table_2_1_foreground_segmentation_precision_recall_percent"]
+    classes = t["classes"]
+    head = "| Method (published) | " + " | ".join(c if c != "overall" else "Overall P/R" for c in classes) + " | Overall F1 |"
+    lines = [head, "|" + " --- |" * (len(classes) + 2)]
+    for m in ("GCS", "HS", "HC", "HCS", "HCSN"):
+        cells = [f"{pr[0]:.1f}/{pr[1]:.1f}" for pr in t[m]]
+        p_, r_ = t[m][-1]
+        lines.append(f"| {m} | " + " | ".join(cells) + f" | {2 * p_ * r_ / (p_ + r_):.1f} |")
+    return "\n".join(lines)
+
+
+def goals_markdown(summary: dict) -> str:
+    """The issue's accuracy goals, checked on this run."""
+    if not all(m in summary for m in ("hcs", "gcs", "wholebox", "grabcut")):
+        return ""
+    f1 = {m: summary[m]["overall"][2] for m in ("hcs", "wholebox", "grabcut")}
+    rows = [("HCS overall F1 >= 0.85", f"{f1['hcs']:.3f}", f1["hcs"] >= 0.85),
+            ("HCS F1 > GrabCut F1", f"{f1['hcs']:.3f} vs {f1['grabcut']:.3f}", f1["hcs"] > f1["grabcut"]),
+            ("HCS F1 > whole-box F1", f"{f1['hcs']:.3f} vs {f1['wholebox']:.3f}", f1["hcs"] > f1["wholebox"]),
+            ("HCS precision > GCS precision", f"{summary['hcs']['overall'][0]:.3f} vs {summary['gcs']['overall'][0]:.3f}",
+             summary["hcs"]["overall"][0] > summary["gcs"]["overall"][0])]
+    lines = ["| goal | measured | met |", "| --- | --- | --- |"]
+    lines += [f"| {g} | {v} | {'yes' if ok else 'NO'} |" for g, v, ok in rows]
+    return "\n".join(lines)
+
+
 def plot_time_vs_pixels(records: list[dict], methods: Iterable[str], path: Path) -> None:
     import matplotlib
 
@@ -144,7 +181,7 @@ def plot_time_vs_pixels(records: list[dict], methods: Iterable[str], path: Path)
         if not rs:
             continue
         px = np.array([r["pixels"] for r in rs], dtype=float)
-        ms = np.array([r["seconds"] for r in rs]) * 1e3
+        ms = np.array([r.get("cpu_seconds", r["seconds"]) for r in rs]) * 1e3
         order = np.argsort(px)
         # running median over pixel-count bins, plus the raw points
         edges = np.geomspace(max(px.min(), 1), px.max() + 1, 12)
@@ -159,8 +196,8 @@ def plot_time_vs_pixels(records: list[dict], methods: Iterable[str], path: Path)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("pixels per box")
-    ax.set_ylabel("time per box (ms), one core")
-    ax.set_title("Segmentation time vs box size (cf. Fig. 2.5)")
+    ax.set_ylabel("CPU time per box (ms), one thread")
+    ax.set_title("Segmentation time vs box size (cf. Fig. 2.5); line: median per size bin")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -223,10 +260,17 @@ def main(argv: Optional[list[str]] = None) -> int:
     (out / "table_2_1.md").write_text(
         "Precision/recall (%) per class on the held-out synthetic set "
         f"(seeds {args.test_seeds}, rooms {', '.join(rooms)}), "
-        f"{info['boxes']} boxes. Reproduce: `python benchmarks/bench_segmentation.py`.\n\n" + md + "\n")
+        f"{info['boxes']} boxes. Reproduce: `python benchmarks/bench_segmentation.py`.\n\n" + md + "\n\n"
+        "Goals of issue 3 on this run:\n\n" + goals_markdown(summary) + "\n\n"
+        "Published Table 2.1 (dissertation; RGB-D Object Dataset, other classes, so compare the "
+        "ordering of the variants, not the numbers):\n\n" + published_markdown() + "\n")
     (out / "table_2_1.json").write_text(json.dumps({"info": info, "summary": summary, "records": records}, indent=0))
     plot_time_vs_pixels(records, [m for m in methods if m != "wholebox"], out / "fig_2_5_time_vs_pixels.png")
     print(md)
+    print()
+    print(goals_markdown(summary))
+    print()
+    print(published_markdown())
     print(f"{info['boxes']} boxes, {info['seconds']:.0f} s; wrote {out}/table_2_1.md, .json, fig_2_5_time_vs_pixels.png")
     return 0
 

@@ -2,7 +2,8 @@
 
 Frames: the NYU Depth v2 basement frame (chairs, the table, bottles) and Redwood frames 0 and 4
 (the chair). The boxes below were drawn by looking at the images. For each frame the script
-writes ``docs/segmentation/real_<frame>.png``: left HCS, right GrabCut (5 iterations) on the same
+writes ``docs/segmentation/real_<frame>.png``
+(and ``real_<frame>_frame.png``, the whole frame with the boxes and the HCS masks): left HCS, right GrabCut (5 iterations) on the same
 boxes, for comparison: one row per box with the crop, the HCS mask, the GrabCut mask and the
 depth, and the share of each box kept as foreground.
 
@@ -111,6 +112,8 @@ def main(argv: Optional[list[str]] = None) -> int:
                   f"{100 * r.mask.sum() / area:5.1f}% ({len(r.points_cam)} points, status {r.status}), "
                   f"GrabCut {100 * g.sum() / area:5.1f}%, depth valid in box {100 * depth_ok:.0f}%")
         write_rgb(out / f"real_{name}.png", _tiles(frame, dets, masks, gmasks, labels, glabels, args.method))
+        write_rgb(out / f"real_{name}_frame.png", draw_overlay(frame.rgb, masks, [d.box for d in dets],
+                                                               [d.class_name for d in dets]))
     print(f"wrote {out}/real_*.png")
     return 0
 

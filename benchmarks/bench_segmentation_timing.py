@@ -1,22 +1,34 @@
 """One-core time per box of the chapter-2 segmenter (prior + pairwise + cut) against GrabCut.
 
-Boxes of exactly 100x100 and 200x200 px centred on objects of held-out simulator frames (or of
-hand-made scenes with ``--synthetic``). Each method segments each box ``--repeats`` times; the
-figure is the median over all calls, and each run of the whole script is one sample: run it
-several times (``--runs``) and the medians of the runs are reported with their spread.
-torch and OpenCV run on one thread. The time is ``MRFSegmenter.segment_frame`` end to end
-(crop, potentials, cut, mask and 3D points) for the MRF variants, and
-``GrabCutSegmenter.segment`` (5 iterations, on the box grown by 10 %) for GrabCut.
+Boxes of exactly 100x100 and 200x200 px centred on objects of held-out simulator frames (the
+seeds / rooms of ``bench_segmentation.py``, so its frame cache is reused). Each method segments
+each box ``--repeats`` times; a method's figure is the median over all calls of one run, and the
+script makes ``--runs`` runs, interleaving the methods, and reports the median of the runs with
+their spread. torch and OpenCV run on one thread.
+
+Two clocks: wall time (``perf_counter``) and the thread's CPU time (``thread_time``; on a shared,
+overloaded machine the CPU time is the better estimate of what a quiet core would give).
+
+What is timed:
+
+- ``core`` (the figure of the issue, prior + pairwise + cut): crop, :class:`MRFPotentials`
+  (unary and pairwise tensors) and :func:`grid_cut`, for one box;
+- ``e2e``: ``MRFSegmenter.segment_frame`` end to end (adds the image-sized mask and the 3D
+  points in camera and world frames);
+- GrabCut: ``GrabCutSegmenter.segment`` (5 iterations, on the box grown by 10 %);
+- ``frame``: the mapping pipeline's call, ``MRFSegmenter.segment`` on a 640x480 frame with 5
+  boxes of 300x300 px (HCS).
 
 Usage::
 
-    python benchmarks/bench_segmentation_timing.py            # 3 runs, writes docs/segmentation/timing.md
+    python benchmarks/bench_segmentation_timing.py            # writes docs/segmentation/timing.md/.json
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -30,11 +42,13 @@ sys.path.insert(0, str(ROOT))
 
 from aom_torch.core.types import CameraIntrinsics, Detection, Frame  # noqa: E402
 from aom_torch.segmentation.baselines import GrabCutSegmenter  # noqa: E402
-from aom_torch.segmentation.mrf import MRFSegmenter  # noqa: E402
+from aom_torch.segmentation.graphcut import grid_cut  # noqa: E402
+from aom_torch.segmentation.mrf import MRFSegmenter, crop_batch  # noqa: E402
 from aom_torch.segmentation.osh import load_osh  # noqa: E402
 
 METHODS = ("hcs", "hc", "hs", "gcs", "hcsn", "grabcut")
 SIZES = (100, 200)
+ROOMS = ("lounge", "corridor", "office", "kitchen", "diningroom", "bedroom")
 
 
 def frames_and_boxes(seeds: list[int], frames: int, size: int):
@@ -42,7 +56,7 @@ def frames_and_boxes(seeds: list[int], frames: int, size: int):
     from training.train_osh import sim_frames
 
     out = []
-    for img in sim_frames(seeds, ["lounge", "office", "kitchen", "bedroom"], frames, 640, 480):
+    for img in sim_frames(seeds, ROOMS, frames, 640, 480):
         k = img.intrinsics or CameraIntrinsics.kinect_default(640, 480)
         f = Frame(img.rgb, img.depth, k, np.eye(4), 0.0)
         for b in img.boxes:
@@ -56,27 +70,61 @@ def frames_and_boxes(seeds: list[int], frames: int, size: int):
     return out
 
 
-def one_run(cases: dict, osh, repeats: int) -> dict:
+def core_call(seg: MRFSegmenter, frame: Frame, cls: str, box):
+    """Prior + pairwise + cut for one box: what the speed goal of the issue counts."""
+    import torch
+
+    rgb_np, depth_np = crop_batch(frame, [box])
+    rgb = torch.from_numpy(rgb_np).permute(0, 3, 1, 2).float().div_(255.0)
+    depth = torch.from_numpy(depth_np)[:, None]
+    k = frame.intrinsics
+    with torch.no_grad():
+        u, wr, wd = seg.potentials(rgb, depth, torch.tensor([box], dtype=torch.float32),
+                                   torch.tensor([seg._class_index(cls)]),
+                                   torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32),
+                                   torch.tensor([float(frame.width), float(frame.height)]))
+    return grid_cut(u[0].numpy(), wr[0].numpy(), wd[0].numpy())
+
+
+def timed(fn, repeats: int) -> tuple[list[float], list[float]]:
+    fn()  # warm-up
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        fn()
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - t0)
+    return wall, cpu
+
+
+def one_run(cases: dict, segs: dict, repeats: int, frame_case) -> dict:
     res: dict = {}
-    for m in METHODS:
-        seg = GrabCutSegmenter(5) if m == "grabcut" else MRFSegmenter(osh, method=m)
+    for m, seg in segs.items():
         for size, items in cases.items():
-            ts = []
+            acc = {"e2e": ([], []), "core": ([], [])}
             for f, cls, box in items:
                 det = [Detection(cls, box)]
-                seg.segment(f, det)  # warm-up
-                for _ in range(repeats if m != "grabcut" else max(1, repeats // 3)):
-                    t0 = time.perf_counter()
-                    seg.segment(f, det)
-                    ts.append(time.perf_counter() - t0)
-            res[(m, size)] = float(np.median(ts))
+                r = repeats if m != "grabcut" else max(1, repeats // 3)
+                w, c = timed(lambda: seg.segment(f, det), r)
+                acc["e2e"][0].extend(w)
+                acc["e2e"][1].extend(c)
+                if m != "grabcut":
+                    w, c = timed(lambda: core_call(seg, f, cls, box), r)
+                    acc["core"][0].extend(w)
+                    acc["core"][1].extend(c)
+            for kind, (w, c) in acc.items():
+                if w:
+                    res[(m, kind, size)] = (float(np.median(w)), float(np.median(c)))
+    f, dets = frame_case
+    w, c = timed(lambda: segs["hcs"].segment(f, dets), max(3, repeats // 3))
+    res[("hcs", "frame", 0)] = (float(np.median(w)), float(np.median(c)))
     return res
 
 
 def main(argv: Optional[list[str]] = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--seeds", default="1100-1101", help="held-out simulator seeds for the boxes")
-    p.add_argument("--frames", type=int, default=4)
+    p.add_argument("--seeds", default="1000-1003", help="held-out simulator seeds for the boxes")
+    p.add_argument("--frames", type=int, default=10, help="frames per sequence (10 = the cache of bench_segmentation)")
     p.add_argument("--boxes", type=int, default=8, help="boxes per size")
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--runs", type=int, default=3)
@@ -92,30 +140,61 @@ def main(argv: Optional[list[str]] = None) -> int:
     torch.set_num_threads(1)
     cv2.setNumThreads(1)
     osh = load_osh(args.osh)
-    cases = {s: frames_and_boxes(parse_seeds(args.seeds), args.frames, s)[: args.boxes] for s in SIZES}
-    runs = [one_run(cases, osh, args.repeats) for _ in range(args.runs)]
-    lines = ["| method | 100x100 ms (median of runs, min-max) | ratio to GrabCut | 200x200 ms | ratio to GrabCut |",
-             "| --- | --- | --- | --- | --- |"]
+    seeds = parse_seeds(args.seeds)
+    cases = {s: frames_and_boxes(seeds, args.frames, s)[: args.boxes] for s in SIZES}
+    f0 = cases[200][0][0]
+    frame_case = (f0, [Detection(c, (x, y, x + 300, y + 300)) for c, x, y in
+                       [("chair", 0, 0), ("sofa", 340, 0), ("diningtable", 170, 90), ("tvmonitor", 340, 180),
+                        ("bottle", 0, 180)]])
+    segs = {m: (GrabCutSegmenter(5) if m == "grabcut" else MRFSegmenter(osh, method=m)) for m in METHODS}
+    load0 = os.getloadavg()
+    runs = [one_run(cases, segs, args.repeats, frame_case) for _ in range(args.runs)]
+    load1 = os.getloadavg()
+
+    def stat(key, clock):
+        v = np.array([r[key][clock] for r in runs]) * 1e3
+        return float(np.median(v)), v
+
+    lines = ["| method | clock | 100x100 core ms (min-max) | GrabCut / core | 100x100 e2e ms | "
+             "200x200 core ms (min-max) | GrabCut / core | 200x200 e2e ms |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     table: dict = {}
     for m in METHODS:
-        row = [m.upper() if m != "grabcut" else "GrabCut (5 it.)"]
-        for s in SIZES:
-            v = np.array([r[(m, s)] for r in runs]) * 1e3
-            g = np.array([r[("grabcut", s)] for r in runs]) * 1e3
-            table[f"{m}@{s}"] = {"median_ms": float(np.median(v)), "runs_ms": v.tolist(),
-                                 "grabcut_ratio": float(np.median(g) / np.median(v))}
-            row += [f"{np.median(v):.2f} ({v.min():.2f}-{v.max():.2f})", f"{np.median(g) / np.median(v):.1f}x"]
-        lines.append("| " + " | ".join(row) + " |")
+        for clock, cname in ((0, "wall"), (1, "cpu")):
+            row = [m.upper() if m != "grabcut" else "GrabCut (5 it.)", cname]
+            for s in SIZES:
+                g, _ = stat(("grabcut", "e2e", s), clock)
+                e, ev = stat((m, "e2e", s), clock)
+                if m == "grabcut":
+                    row += [f"{e:.2f} ({ev.min():.2f}-{ev.max():.2f})", "1.0x", f"{e:.2f}"]
+                    table[f"{m}@{s}:{cname}"] = {"median_ms": e, "runs_ms": ev.tolist()}
+                    continue
+                c, cv = stat((m, "core", s), clock)
+                table[f"{m}@{s}:{cname}"] = {"core_median_ms": c, "core_runs_ms": cv.tolist(), "e2e_median_ms": e,
+                                             "grabcut_ms": g, "grabcut_over_core": g / c}
+                row += [f"{c:.2f} ({cv.min():.2f}-{cv.max():.2f})", f"{g / c:.1f}x", f"{e:.2f}"]
+            lines.append("| " + " | ".join(row) + " |")
+    fw, _ = stat(("hcs", "frame", 0), 0)
+    fc, _ = stat(("hcs", "frame", 0), 1)
+    table["hcs_frame_5x300"] = {"wall_ms": fw, "cpu_ms": fc}
+    table["loadavg"] = [load0, load1]
     md = "\n".join(lines)
+    frame_line = (f"HCS on a 640x480 frame with 5 boxes of 300x300 (`MRFSegmenter.segment`): "
+                  f"{fw:.1f} ms wall, {fc:.1f} ms CPU per frame.")
+    load_line = f"Load average at start {load0[0]:.2f}, at end {load1[0]:.2f} (1-min)."
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cpu = platform.processor() or platform.machine()
     (out / "timing.md").write_text(
-        f"One-core time per box (torch and OpenCV on 1 thread; {cpu}; {len(cases[100])} and {len(cases[200])} "
-        f"boxes of held-out frames x {args.repeats} repeats, {args.runs} runs). "
-        "Reproduce: `python benchmarks/bench_segmentation_timing.py`.\n\n" + md + "\n")
+        f"One-core time per box (torch and OpenCV on 1 thread; {cpu}, {os.cpu_count()} cores; "
+        f"{len(cases[100])} and {len(cases[200])} boxes of held-out frames x {args.repeats} repeats, "
+        f"{args.runs} runs; median of runs). core = crop + prior + pairwise + cut; e2e = "
+        "`segment_frame` with mask and 3D points. Reproduce: `python benchmarks/bench_segmentation_timing.py`.\n\n"
+        + md + "\n\n" + frame_line + "\n\n" + load_line + "\n")
     (out / "timing.json").write_text(json.dumps(table, indent=1))
     print(md)
+    print(frame_line)
+    print(load_line)
     return 0
 
 

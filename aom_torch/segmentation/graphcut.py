@@ -60,16 +60,18 @@ def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> np.n
     [[1, 0, 0]]
     """
     h, w = _check(unary, w_right, w_down)
-    unary = np.asarray(unary, dtype=np.float64)
+    unary = np.asarray(unary)
     wr = np.array(w_right, dtype=np.float64)
     wd = np.array(w_down, dtype=np.float64)
-    if not (np.all(np.isfinite(unary)) and np.all(np.isfinite(wr)) and np.all(np.isfinite(wd))):
+    # a sum is finite iff every term is (inf - inf and NaN give NaN): three reductions, no masks
+    if not np.isfinite(float(unary.sum(dtype=np.float64)) + float(wr.sum()) + float(wd.sum())):
         raise InputError("MRF terms must be finite")
     if wr.min(initial=0.0) < 0 or wd.min(initial=0.0) < 0:
         raise InputError("pairwise weights must be >= 0")
     wr[:, -1] = 0.0
     wd[-1, :] = 0.0
-    m = np.minimum(unary[0], unary[1])
+    # t-links: cost of the other label minus the smaller cost (one of the two is 0)
+    diff = unary[1].astype(np.float64) - unary[0]
     maxflow = _maxflow()
     g = maxflow.Graph[float](h * w, 2 * h * w)
     ids = g.add_grid_nodes((h, w))
@@ -77,7 +79,7 @@ def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> np.n
         g.add_grid_edges(ids, weights=wr, structure=_RIGHT, symmetric=True)
     if h > 1:
         g.add_grid_edges(ids, weights=wd, structure=_DOWN, symmetric=True)
-    g.add_grid_tedges(ids, unary[1] - m, unary[0] - m)
+    g.add_grid_tedges(ids, np.maximum(diff, 0.0), np.maximum(-diff, 0.0))
     g.maxflow()
     return ~g.get_grid_segments(ids)
 

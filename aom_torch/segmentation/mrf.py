@@ -224,7 +224,18 @@ class MRFSegmenter:
 
     def _finish(self, frame: Frame, det: Detection, box: Optional[tuple[int, int, int, int]],
                 mask: np.ndarray, status: Status) -> Segmentation:
-        pts, idx = backproject(frame.depth, frame.intrinsics.K, mask)
+        if box is None:
+            pts, idx = backproject(frame.depth, frame.intrinsics.K, mask)
+        else:  # only the box can hold mask pixels: back-project its crop (same points, less work)
+            x0, y0, x1, y1 = box
+            sub = frame.depth[y0:y1, x0:x1]
+            local = np.flatnonzero((sub > 0) & mask[y0:y1, x0:x1])
+            v, u = np.divmod(local, x1 - x0)
+            v, u = v + y0, u + x0
+            k = frame.intrinsics.K
+            z = sub.reshape(-1)[local].astype(np.float64)
+            pts = np.stack([(u - k[0, 2]) * z / k[0, 0], (v - k[1, 2]) * z / k[1, 1], z], axis=1)
+            idx = v * frame.width + u
         world = transform_points(frame.T_world_cam, pts) if frame.T_world_cam is not None else None
         return Segmentation(det, box, mask, pts, world, idx, self.method, status)
 

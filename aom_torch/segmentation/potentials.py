@@ -81,20 +81,41 @@ def rgb_to_hsv(rgb: Tensor) -> Tensor:
     if rgb.dim() < 3 or rgb.shape[-3] != 3:
         raise InputError(f"rgb must have shape (..., 3, H, W), got {tuple(rgb.shape)}")
     rgb = rgb.to(float_dtype(rgb))
+    h, s, maxc = _hsv_parts(rgb)
+    return torch.stack([h, s, maxc], dim=-3)
+
+
+def _hsv_parts(rgb: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Hue (radians), saturation and value of ``(..., 3, H, W)`` RGB, with few tensor ops.
+
+    Grey pixels (``delta = 0``) give 0 / tiny = 0 in the hue formulas, so no mask is needed.
+    """
     r, g, b = rgb.unbind(-3)
     maxc = torch.maximum(torch.maximum(r, g), b)
     minc = torch.minimum(torch.minimum(r, g), b)
     delta = maxc - minc
-    safe_delta = torch.where(delta > 0, delta, torch.ones_like(delta))
-    safe_max = torch.where(maxc > 0, maxc, torch.ones_like(maxc))
-    s = torch.where(maxc > 0, delta / safe_max, torch.zeros_like(maxc))
-    hr = (g - b) / safe_delta
-    hg = (b - r) / safe_delta + 2.0
-    hb = (r - g) / safe_delta + 4.0
-    h = torch.where(maxc == r, hr, torch.where(maxc == g, hg, hb))
-    h = torch.where(h < 0, h + 6.0, h)
-    h = torch.where(delta > 0, h, torch.zeros_like(h)) * (math.pi / 3.0)
-    return torch.stack([h, s, maxc], dim=-3)
+    inv = 1.0 / torch.clamp(delta, min=1e-12)
+    s = delta / torch.clamp(maxc, min=1e-12)
+    h = torch.where(maxc == r, (g - b) * inv, torch.where(maxc == g, (b - r) * inv + 2.0, (r - g) * inv + 4.0))
+    h = torch.remainder(h, 6.0) * (math.pi / 3.0)
+    return h, s, maxc
+
+
+def hsv_cone(rgb: Tensor, scale: float = 255.0) -> Tensor:
+    """Cartesian coordinates ``(s cos h, s sin h, v) * scale`` of the HSV cylinder of eq. 2.6.
+
+    The Euclidean distance of two of these is exactly :func:`hsv_distance` of their HSV
+    colours, so the lattice needs one ``cos`` and one ``sin`` per pixel instead of one ``cos``
+    per edge.
+
+    Args:
+        rgb: ``(N, 3, H, W)`` in [0, 1].
+    Returns:
+        ``(N, 3, H, W)``.
+    """
+    h, s, v = _hsv_parts(rgb.to(float_dtype(rgb)))
+    s = s * scale
+    return torch.stack([s * torch.cos(h), s * torch.sin(h), v * scale], dim=1)
 
 
 def hsv_distance(hsv_a: Tensor, hsv_b: Tensor, scale: float = 255.0) -> Tensor:
@@ -273,20 +294,44 @@ def pairwise_weights(xyz: Tensor, hsv: Tensor, valid: Tensor, sizes: Tensor, *, 
         / lower neighbour; 0 on the last column / row of each box and in the padding. Finite
         and >= 0 for any input (no inf for equal points or colours, no NaN for missing depth).
     """
-    _, _, hm, wm = xyz.shape
-    dxr, dxd, dcr, dcd, vr, vd = lattice_distances(xyz, hsv, valid, hsv_scale)
+    h, sat, v = hsv.unbind(-3)
+    sat = sat * hsv_scale
+    cone = torch.stack([sat * torch.cos(h), sat * torch.sin(h), v * hsv_scale], dim=1)
+    return _pairwise_from_cone(xyz, cone, valid, sizes, beta=beta, gamma=gamma, kappa=kappa, colour=colour,
+                               spatial=spatial, normal=normal, xyz_floor=xyz_floor,
+                               colour_floor=colour_floor, lam=lam, eps=eps)
+
+
+def _pairwise_from_cone(xyz: Tensor, cone: Tensor, valid: Tensor, sizes: Tensor, *, beta: float,
+                        gamma: float, kappa: float, colour: bool, spatial: bool, normal: bool,
+                        xyz_floor: float, colour_floor: float, lam: float, eps: float
+                        ) -> tuple[Tensor, Tensor]:
+    """:func:`pairwise_weights` with the colours given as :func:`hsv_cone` coordinates.
+
+    Differences are taken between the ``W - 1`` (``H - 1``) real neighbour pairs of each row
+    (column) and padded with one zero column (row), so no site is compared with itself.
+    """
+    n, _, hm, wm = xyz.shape
     er, ed = edge_masks(sizes, hm, wm)
-    wr = torch.full_like(dxr, kappa)
-    wd = torch.full_like(dxd, kappa)
-    if colour and gamma > 0:
-        wr = wr + gamma / torch.clamp(dcr, min=colour_floor)
-        wd = wd + gamma / torch.clamp(dcd, min=colour_floor)
-    if spatial and beta > 0:
-        wr = wr + torch.where(vr, beta / torch.clamp(dxr, min=xyz_floor), torch.zeros_like(dxr))
-        wd = wd + torch.where(vd, beta / torch.clamp(dxd, min=xyz_floor), torch.zeros_like(dxd))
+    out = []
+    for axis, pad in ((3, (0, 1)), (2, (0, 0, 0, 1))):
+        length = xyz.shape[axis]
+        w: Optional[Tensor] = None
+        if colour and gamma > 0:
+            dc = cone.narrow(axis, 1, length - 1) - cone.narrow(axis, 0, length - 1)
+            w = gamma / torch.clamp(_norm(dc), min=colour_floor)
+        if spatial and beta > 0:
+            dx = xyz.narrow(axis, 1, length - 1) - xyz.narrow(axis, 0, length - 1)
+            both = valid.narrow(axis - 1, 1, length - 1) & valid.narrow(axis - 1, 0, length - 1)
+            ds = torch.where(both, beta / torch.clamp(_norm(dx), min=xyz_floor), torch.zeros_like(dx[:, 0]))
+            w = ds if w is None else w + ds
+        if w is None:
+            w = torch.zeros_like(xyz[:, 0].narrow(axis - 1, 0, length - 1))
+        out.append(F.pad(w + kappa, pad))
+    wr, wd = out
     if normal and lam > 0:
-        n, ok = surface_normals(xyz, valid)
-        cr, cd = convexity_weights(xyz, n, ok, lam, eps)
+        nrm, ok = surface_normals(xyz, valid)
+        cr, cd = convexity_weights(xyz, nrm, ok, lam, eps)
         wr, wd = wr + cr, wd + cd
     zero = torch.zeros_like(wr)
     return torch.where(er, wr, zero), torch.where(ed, wd, zero)
@@ -363,19 +408,34 @@ def osh_unary(depth: Tensor, sizes: Tensor, image_size: Tensor, class_index: Ten
     """
     b2, b3 = int(neglog2.shape[-1]), int(neglog3.shape[-1])
     bins = math.isqrt(b2)
-    coords = osh_coordinates(depth, sizes, image_size)
-    i3, i2 = osh_bin_index(coords, bins, scale_max)
-    n, hm, wm = i3.shape
+    check_shape(depth, "N,1,H,W", "depth")
+    dt = float_dtype(depth)
+    n, _, hm, wm = depth.shape
+    dev = depth.device
+    # The (u_n, v_n) bins depend on the column / row only: two small vectors, then one broadcast
+    # (the same float operations as osh_coordinates + osh_bin_index, so the same bins).
+    s = sizes.to(device=dev, dtype=dt)
+    im = image_size.to(device=dev, dtype=dt)
+    w, h = s[:, 0].view(-1, 1, 1), s[:, 1].view(-1, 1, 1)
+    cols = torch.arange(wm, device=dev, dtype=dt).view(1, 1, -1) + 0.5
+    rows = torch.arange(hm, device=dev, dtype=dt).view(1, -1, 1) + 0.5
+    iu = torch.clamp(torch.floor(cols / w * bins), 0, bins - 1).to(torch.int64)  # (N, 1, Wm)
+    iv = torch.clamp(torch.floor(rows / h * bins), 0, bins - 1).to(torch.int64)  # (N, Hm, 1)
+    i2 = iu * bins + iv  # (N, Hm, Wm)
+    diag = torch.sqrt(w * w + h * h) / torch.sqrt(im[0] * im[0] + im[1] * im[1])
+    inv_scale = torch.tensor(1.0 / scale_max, device=dev, dtype=dt)
+    idd = torch.clamp(torch.floor(depth.to(dt)[:, 0] * diag * inv_scale * bins), 0, bins - 1).to(torch.int64)
+    i3 = i2 * bins + idd
     # one flat gather: row (class, label) of the table, then the bin
-    c = class_index.to(device=depth.device, dtype=torch.int64).view(-1, 1, 1) * 2
-    lab = torch.arange(2, device=depth.device, dtype=torch.int64).view(1, 2, 1)
-    rows = c + lab  # (N, 2, 1)
-    f3 = (rows * b3 + i3.reshape(n, 1, hm * wm)).reshape(-1)
-    f2 = (rows * b2 + i2.reshape(n, 1, hm * wm)).reshape(-1)
+    c = class_index.to(device=dev, dtype=torch.int64).view(-1, 1, 1) * 2
+    lab = torch.arange(2, device=dev, dtype=torch.int64).view(1, 2, 1)
+    rows2 = c + lab  # (N, 2, 1)
+    f3 = (rows2 * b3 + i3.reshape(n, 1, hm * wm)).reshape(-1)
+    f2 = (rows2 * b2 + i2.reshape(n, 1, hm * wm)).reshape(-1)
     g3 = torch.index_select(neglog3.reshape(-1), 0, f3).reshape(n, 2, hm * wm)
     g2 = torch.index_select(neglog2.reshape(-1), 0, f2).reshape(n, 2, hm * wm)
     valid = (depth.reshape(n, 1, hm * wm) > 0)
-    return (alpha * torch.where(valid, g3, g2).to(coords.dtype)).reshape(n, 2, hm, wm)
+    return (alpha * torch.where(valid, g3, g2).to(dt)).reshape(n, 2, hm, wm)
 
 
 def gaussian_unary(sizes: Tensor, height: int, width: int, alpha: float, floor: float = 1e-6,
@@ -446,18 +506,22 @@ def mrf_potentials(rgb: Tensor, depth: Tensor, boxes: Tensor, class_index: Tenso
     inside = inside_mask(sizes, hm, wm)
     valid = (depth[:, 0] > 0) & inside
     vdepth = depth.to(dt) * valid[:, None].to(dt)
-    unary = gaussian_unary(sizes, hm, wm, alpha, empty_bin_probability, dt)
     if method != "gcs" and neglog3 is not None and neglog2 is not None:
         ci = class_index.to(device=depth.device, dtype=torch.int64)
-        hist = osh_unary(vdepth, sizes, image_size, torch.clamp(ci, min=0), neglog3, neglog2,
-                         scale_max, alpha)
-        unary = torch.where((ci >= 0).view(-1, 1, 1, 1), hist, unary)
+        unary = osh_unary(vdepth, sizes, image_size, torch.clamp(ci, min=0), neglog3, neglog2,
+                          scale_max, alpha)
+        # the Gaussian prior for classes without OSH (always in a traced / exported graph)
+        if torch.jit.is_tracing() or torch.onnx.is_in_onnx_export() or bool((ci < 0).any()):
+            gauss = gaussian_unary(sizes, hm, wm, alpha, empty_bin_probability, dt)
+            unary = torch.where((ci >= 0).view(-1, 1, 1, 1), unary, gauss)
+    else:
+        unary = gaussian_unary(sizes, hm, wm, alpha, empty_bin_probability, dt)
     unary = unary * inside[:, None].to(dt)
     xyz = crop_xyz(vdepth, boxes, intrinsics)
-    hsv = rgb_to_hsv(rgb.to(dt))
-    wr, wd = pairwise_weights(xyz, hsv, valid, sizes, beta=beta, gamma=gamma, kappa=kappa,
-                              colour=colour, spatial=spatial, normal=normal, hsv_scale=hsv_scale,
-                              xyz_floor=xyz_floor, colour_floor=colour_floor, lam=lam, eps=eps)
+    cone = hsv_cone(rgb.to(dt), hsv_scale)
+    wr, wd = _pairwise_from_cone(xyz, cone, valid, sizes, beta=beta, gamma=gamma, kappa=kappa,
+                                 colour=colour, spatial=spatial, normal=normal, xyz_floor=xyz_floor,
+                                 colour_floor=colour_floor, lam=lam, eps=eps)
     return unary, wr, wd
 
 

@@ -53,6 +53,16 @@ def test_one_call_segments_every_detection_like_one_call_each(scene_maker, tiny_
     assert all(m.shape == (s.frame.height, s.frame.width) and m.dtype == bool for m in masks)
 
 
+def test_points_equal_the_core_backprojection_of_the_mask(scene_maker, tiny_osh):
+    from aom_torch.core.geometry import backproject
+
+    s = scene_maker(np.random.default_rng(14))
+    for r in MRFSegmenter(tiny_osh).segment_frame(s.frame, [Detection("chair", s.box), Detection("chair", (0, 0, 50, 40))]):
+        pts, idx = backproject(s.frame.depth, s.frame.intrinsics.K, r.mask)
+        np.testing.assert_array_equal(r.pixel_indices, idx)
+        np.testing.assert_allclose(r.points_cam, pts, rtol=0, atol=1e-12)
+
+
 def test_points_are_the_mask_pixels_with_depth_in_camera_and_world_frames(scene_maker, tiny_osh):
     s = scene_maker(np.random.default_rng(13))
     pose = np.eye(4)

@@ -14,7 +14,7 @@ from aom_torch.core.errors import InputError
 from aom_torch.segmentation.osh import osh_bins_numpy
 from aom_torch.segmentation.potentials import (
     MRFPotentials, convexity_weights, crop_xyz, export_potentials_onnx, gaussian_unary, hsv_distance,
-    mrf_potentials, osh_bin_index, osh_coordinates, osh_unary, pairwise_weights, rgb_to_hsv,
+    hsv_cone, mrf_potentials, osh_bin_index, osh_coordinates, osh_unary, pairwise_weights, rgb_to_hsv,
     surface_normals)
 
 K = torch.tensor([525.0, 525.0, 319.5, 239.5])
@@ -77,6 +77,20 @@ def test_cylindrical_hsv_distance_is_the_euclidean_distance_in_the_cone_coordina
         hh, s, v = h.numpy().reshape(3, -1) * np.array([[1.0], [255.0], [255.0]])
         return np.stack([s * np.cos(hh), s * np.sin(hh), v], 1)
     np.testing.assert_allclose(d, np.linalg.norm(cart(ha) - cart(hb), axis=1), rtol=1e-9, atol=1e-6)
+
+
+def test_hsv_cone_distances_equal_the_cylindrical_hsv_distance_of_opencv_hsv():
+    rng = np.random.default_rng(5)
+    a, b = _colours(rng), _colours(rng)
+    ca = hsv_cone(torch.from_numpy(a.T.reshape(1, 3, -1, 1)).double(), 255.0).numpy().reshape(3, -1).T
+    cb = hsv_cone(torch.from_numpy(b.T.reshape(1, 3, -1, 1)).double(), 255.0).numpy().reshape(3, -1).T
+
+    def cv_hsv(c):  # OpenCV float HSV: hue in degrees, s and v in [0, 1]
+        h = cv2.cvtColor(c.reshape(-1, 1, 3).astype(np.float32), cv2.COLOR_RGB2HSV).reshape(-1, 3).astype(np.float64)
+        return np.radians(h[:, 0]), 255.0 * h[:, 1], 255.0 * h[:, 2]
+    (ha, sa, va), (hb, sb, vb) = cv_hsv(a), cv_hsv(b)
+    ref = np.sqrt(np.maximum(sa ** 2 + sb ** 2 - 2 * sa * sb * np.cos(ha - hb) + (va - vb) ** 2, 0))
+    np.testing.assert_allclose(np.linalg.norm(ca - cb, axis=1), ref, atol=0.05)
 
 
 def test_opposite_hues_of_equal_saturation_are_two_saturations_apart():
