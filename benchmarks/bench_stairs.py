@@ -14,6 +14,10 @@ Usage::
 
     python benchmarks/bench_stairs.py            # everything (about 5-10 min on 2 cores)
     python benchmarks/bench_stairs.py --quick    # fewer frames, no negatives from the simulator
+    python benchmarks/bench_stairs.py --hook 40  # StairwayHook ms/frame on the default scene
+    python benchmarks/bench_stairs.py --hook 150 --scene stairwell  # ... and its model there
+    python benchmarks/bench_stairs.py --tables-only   # rewrite tables.md from results.json
+    python benchmarks/bench_stairs.py --timings-only  # detector and refit timings only
 
 Writes ``docs/stairs/``: ``results.json``, ``tables.md``, ``fig_3_6_convergence.png``,
 ``fig_3_3_model.png``, ``fig_3_2_detection.png``, ``fig_width.png``.
@@ -21,12 +25,19 @@ Writes ``docs/stairs/``: ``results.json``, ``tables.md``, ``fig_3_6_convergence.
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
-import math
-import sys
+import os
+
+# one core: OpenMP (Open3D's k-NN), BLAS and OpenCV / torch (set in run_timings) use one thread
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
 import time
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -295,7 +306,7 @@ def run_negatives(n_frames: int, use_sim: bool, sensor: str = "sim"):
             print(f"  (simulator rooms unavailable: {type(exc).__name__}: {exc})")
     for entry in scenes:
         name, scene, poi = entry[0], entry[1], entry[2]
-        rng = np.random.default_rng(abs(hash(name)) % 2**32)
+        rng = np.random.default_rng(zlib.crc32(name.encode()))  # str hash() is salted per process
         if len(entry) == 4:  # a simulator room: drive from its south end towards the north wall
             W, L = entry[3]
             poses = [camera_pose([W / 2 + 0.4 * math.sin(k / 7), 0.4 + (L - 1.6) * k / n_frames, 0.45],
@@ -368,8 +379,6 @@ def run_timings(depths, poses, repeats: int = 5):
         StairwayFitter().fit(obj, cfg)
         inc_ms.append((time.perf_counter() - t) * 1e3)
         mapper.amap.objects.clear()
-    import os
-
     return {"detector_ms_median": float(np.median(det_ms)), "detector_fps": 1e3 / float(np.median(det_ms)),
             "detector_ms_runs": [round(v, 2) for v in det_ms],
             "detector_cpu_ms_median": float(np.median(det_cpu)), "detector_cpu_fps": 1e3 / float(np.median(det_cpu)),
@@ -411,6 +420,10 @@ def tables(results: list[dict], neg: list[dict], real: list[dict], timings: dict
                      f"{r['runs']['full']['models']} |")
         lines.append(f"| GT | {_cm(t['step_height'])} | {_cm(t['step_depth'])} | {_cm(t['width'])} | "
                      f"{_cm(t['width'])} | {t['pitch_deg']:.1f} | | |")
+        pub = (seed or {}).get("table_3_1_stairway_estimates_cm_deg", {}).get("trials", {}).get(r["trial"])
+        if pub:  # the dissertation's estimate on the real trial (its width: overlap window)
+            ph, pd, pw, pp = pub["estimate"]
+            lines.append(f"| dissertation | {ph} | {pd} | | {pw} | {pp} | < 100 | |")
         for k in PARAMS:
             scale = 1.0 if k == "pitch_deg" else 100.0
             errs[k].append(abs(e[k] - t[k]) * scale)
@@ -418,12 +431,20 @@ def tables(results: list[dict], neg: list[dict], real: list[dict], timings: dict
             errs_w_overlap.append(abs(eo["width"] - t["width"]) * 100)
     mae = {k: float(np.mean(v)) if v else float("nan") for k, v in errs.items()}
     sd = {k: float(np.std(v, ddof=1)) if len(v) > 1 else float("nan") for k, v in errs.items()}
+    if seed and "table_3_1_stairway_estimates_cm_deg" in seed:
+        t31 = seed["table_3_1_stairway_estimates_cm_deg"]
+        m, s_ = t31["mean_abs_error"], t31["std_dev"]
+        pub_rows = [f"| Mean Error, dissertation | {m[0]} | {m[1]} | | {m[2]} | {m[3]} | | |",
+                    f"| Std. Dev., dissertation | {s_[0]} | {s_[1]} | | {s_[2]} | {s_[3]} | | |"]
+    else:
+        pub_rows = []
     mae_wo = float(np.mean(errs_w_overlap)) if errs_w_overlap else float("nan")
     sd_wo = float(np.std(errs_w_overlap, ddof=1)) if len(errs_w_overlap) > 1 else float("nan")
     lines.append(f"| Mean Error | {mae['step_height']:.2f} | {mae['step_depth']:.2f} | {mae['width']:.1f} | "
                  f"{mae_wo:.1f} | {mae['pitch_deg']:.2f} | | |")
     lines.append(f"| Std. Dev. | {sd['step_height']:.2f} | {sd['step_depth']:.2f} | {sd['width']:.1f} | "
                  f"{sd_wo:.1f} | {sd['pitch_deg']:.2f} | | |")
+    lines += pub_rows
     lines += ["", "Goals (mean absolute error within 100 observations): step height <= 1.0 cm, step depth <= 1.0 cm, "
               "width <= 5 cm, pitch <= 1.5 deg. Dissertation: 1.7 cm, 1.2 cm, 17.3 cm, 2.3 deg.", ""]
     goals = {"step_height": 1.0, "step_depth": 1.0, "width": 5.0, "pitch_deg": 1.5}
@@ -457,7 +478,9 @@ def tables(results: list[dict], neg: list[dict], real: list[dict], timings: dict
     lines.append(f"| Pitch Error (deg) | {mae['pitch_deg']:.2f} ± {sd['pitch_deg']:.2f} | "
                  f"{refcell('this_method', 'pitch_deg')} | | |")
     lines.append(f"| Width Error, overlap window (cm) | {mae_wo:.1f} ± {sd_wo:.1f} | | | |")
-    lines.append(f"| Rate | detector {timings.get('detector_fps', float('nan')):.0f} Hz on one core | 20 Hz | "
+    lines.append(f"| Rate | detector {timings.get('detector_fps', float('nan')):.0f} Hz wall, "
+                 f"{timings.get('detector_cpu_fps', float('nan')):.0f} Hz CPU, one core, load "
+                 f"{timings.get('load_average_1min', float('nan')):.1f} | 20 Hz | "
                  f"40 Hz | 0.32 Hz |")
     # negatives
     lines += ["", "## Negative scenes", "", "| Scene | frames | accepted detections | stairway models |",
@@ -474,7 +497,9 @@ def tables(results: list[dict], neg: list[dict], real: list[dict], timings: dict
                   f"- detector (Alg. 3.1), 640x480: {timings['detector_ms_median']:.2f} ms/frame wall = "
                   f"{timings['detector_fps']:.0f} frames/s; CPU {timings['detector_cpu_ms_median']:.2f} ms/frame = "
                   f"{timings['detector_cpu_fps']:.0f} frames/s (wall runs: {timings['detector_ms_runs']})",
-                  f"- OpenCV Canny + HoughLinesP alone: {timings['opencv_canny_hough_ms_median']:.2f} ms/frame",
+                  f"- OpenCV Canny + HoughLinesP alone (8-bit depth): {timings['opencv_canny_hough_ms_median']:.2f} ms/frame; "
+                  f"detector / that = {timings['detector_ms_median'] / timings['opencv_canny_hough_ms_median']:.2f} "
+                  f"(wall, same run)",
                   f"- refit (Alg. 3.2) from {timings['refit_observations']} observations "
                   f"({timings['refit_points']} edge points): {timings['refit_100_obs_ms_median']:.1f} ms wall, "
                   f"{timings['refit_100_obs_cpu_ms_median']:.1f} ms CPU (wall runs: {timings['refit_100_obs_ms_runs']})",
@@ -643,6 +668,50 @@ def fig_width(results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def run_hook_cost(n_frames: int, scene: str = "default") -> dict:
+    """Per-frame cost of ``StairwayHook`` (what ``aom map`` adds per frame) on 640x480 frames of
+    ``aom sim --scene SCENE``, one core, beside OpenCV's Canny + HoughLinesP on the same frames;
+    with the stairway models it made and the scene's ground truth."""
+    import torch
+
+    from aom_torch.sim.sequence import Simulator
+    from aom_torch.stairs.mapping import StairwayHook
+
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)
+    sim = Simulator(scene, seed=0, width=640, height=480)
+    idx = np.linspace(0, len(sim) - 1, min(n_frames, len(sim))).round().astype(int)
+    frames = []
+    for i in idx:
+        f = sim.frame(int(i))
+        frames.append(Frame(f.rgb, f.depth, sim.K, f.T_world_cam, f.timestamp, int(i)))
+    cfg = Config()
+    hook_ms, hook_cpu, cv_ms = [], [], []
+    for _ in range(3):
+        hook = StairwayHook(Mapper(cfg))
+        for f in frames:
+            t, c = time.perf_counter(), time.process_time()
+            hook(f)
+            hook_ms.append((time.perf_counter() - t) * 1e3)
+            hook_cpu.append((time.process_time() - c) * 1e3)
+            t = time.perf_counter()
+            img = cv2.convertScaleAbs(f.depth, alpha=255 / 5.0)
+            cv2.HoughLinesP(cv2.Canny(img, 50, 150), 1, np.pi / 180, 30, minLineLength=30, maxLineGap=10)
+            cv_ms.append((time.perf_counter() - t) * 1e3)
+    out = {"frames": len(frames), "hook_ms_median": float(np.median(hook_ms)), "hook_ms_mean": float(np.mean(hook_ms)),
+           "hook_ms_max": float(np.max(hook_ms)), "hook_cpu_ms_median": float(np.median(hook_cpu)),
+           "opencv_canny_hough_ms_median": float(np.median(cv_ms)),
+           "ratio_hook_to_canny_hough": float(np.median(hook_ms) / np.median(cv_ms)),
+           "detections": hook.observer.detections, "rejections": hook.observer.rejections,
+           "load_average_1min": os.getloadavg()[0], "scene": scene,
+           "truth": [o.obj.meta.get("parameters") for o in sim.world.targets if o.category == "stairway"]}
+    hook.mapper.finish()
+    out["models"] = [{"observations": o.number_of_observations, "parameters": o.model.parameters,
+                      "uncertainty": o.model.uncertainty, "traversable": o.model.traversable}
+                     for o in hook.mapper.amap.objects if o.class_name == "stairway" and o.modeled]
+    return out
+
+
 # ----------------------------------------------------------------------------- main
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -651,9 +720,35 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--trials", nargs="*", help="names of trials to run (default all)")
     ap.add_argument("--sensor", choices=("sim", "simple"), default="sim",
                     help="depth sensor model: the simulator's Kinect model (default) or the simple one")
+    ap.add_argument("--hook", type=int, default=0, metavar="N",
+                    help="only time StairwayHook per frame on N 640x480 frames of the default scene")
+    ap.add_argument("--timings-only", action="store_true",
+                    help="only the one-core detector and refit timings (on the first trial's frames)")
+    ap.add_argument("--scene", default="default", help="simulator scene of --hook (default: default)")
+    ap.add_argument("--tables-only", action="store_true", help="rewrite tables.md from OUT/results.json")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.hook:
+        print(json.dumps(run_hook_cost(args.hook, args.scene), indent=1, default=float))
+        return 0
+    if args.timings_only:  # the first trial's frames (as the full run), then only the timings
+        trial = TRIALS[0]
+        rng = np.random.default_rng(trial.seed)
+        scene, base, yaw, rect, _ = trial_scene(trial, rng)
+        true_poses = teleop_path(trial, base, yaw, rect, 200, rng)
+        drift = add_pose_drift(true_poses, rng, trans_per_sqrt_m=0.02, yaw_deg_per_sqrt_m=0.5, tilt_deg_per_sqrt_m=0.05)
+        depths = [sensor_depth(scene, T, rng, args.sensor) for T in true_poses]
+        t = run_timings(depths, drift, repeats=5)
+        t["detector_over_canny_hough"] = t["detector_ms_median"] / t["opencv_canny_hough_ms_median"]
+        print(json.dumps(t, indent=1))
+        return 0
+    if args.tables_only:
+        saved = json.loads((out / "results.json").read_text())
+        text, _ = tables(saved["trials"], saved["negatives"], saved["real"], saved["timings"])
+        (out / "tables.md").write_text(text)
+        print(text)
+        return 0
     n_frames = 110 if args.quick else 200
     results, keeps = [], {}
     for trial in TRIALS:

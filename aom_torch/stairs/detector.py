@@ -28,9 +28,11 @@ Stages (one function each, composed by :func:`detect_stair_edges`):
        (the nosing, in front of the riser it occludes);
     8. optionally (``snap_to_lines``, default) each line's points projected onto the 3D line
        fitted to them (:func:`snap_to_lines`);
-    9. a least-squares plane through the points; every line's centroid must lie within
-       ``max_plane_residual`` of it (the nosings of a flight are collinear in its
-       cross-section; a few parallel edges of furniture at different depths are not); a pitch outside ``[min_pitch_deg,
+    9. a least-squares plane through the points; lines whose centroid lies farther than
+       ``max_plane_residual`` from it are dropped, the farthest first, and the plane refitted,
+       while more than ``min_lines`` remain; ``min_lines`` lines still off the plane are a
+       rejection (the nosings of a flight are collinear in its cross-section; a few parallel
+       edges of furniture at different depths are not); a pitch outside ``[min_pitch_deg,
        max_pitch_deg]`` is a rejection (line 12).
 
 Notes:
@@ -54,7 +56,9 @@ Notes:
       depth, and their points lie on the tread behind the nosing, which biases the plane.
     * The plane-residual test is an addition (Alg. 3.1 fits the plane and tests its angle only):
       a desk top, a chair seat and a chair base give three parallel, stacked lines whose plane
-      may well have a stair's pitch.
+      may well have a stair's pitch. Lines off the plane are dropped one at a time, the
+      farthest first, while more than ``min_lines`` remain (:func:`_coplanar_lines`); the
+      frame is rejected only when ``min_lines`` lines are still not coplanar.
     * Alg. 3.1 line 12 rejects planes steeper than the robot can climb. That would hide the
       stairways that are not traversable because of their pitch, so the limit of the
       detector is ``stairs.max_pitch_deg`` when set, else ``robot.max_pitch_deg`` (the
@@ -397,6 +401,34 @@ def fit_plane_lsq(points: np.ndarray, weights: Optional[np.ndarray] = None) -> t
     return n, float(n @ c)
 
 
+def _coplanar_lines(pts: np.ndarray, pix: np.ndarray, idx: np.ndarray, n_lines: int, min_lines: int,
+                    max_residual: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """The least-squares plane of the edge points, after dropping the lines off it.
+
+    The distance of each line's centroid to the plane of all points is its residual; while the
+    largest residual exceeds ``max_residual`` and more than ``min_lines`` lines remain, the
+    line farthest off is dropped and the plane refitted (a short crease at the foot of the
+    flight or a piece of railing that passed the earlier tests would otherwise reject a frame
+    whose other lines are a good flight).
+
+    Returns:
+        the kept points, pixels and line indices, the plane ``n . x = off`` and the largest
+        residual of the kept lines.
+    """
+    while True:
+        n, off = fit_plane_lsq(pts)
+        cnt = np.bincount(idx, minlength=n_lines).astype(np.float64)
+        has = np.flatnonzero(cnt > 0)
+        cen = np.stack([np.bincount(idx, weights=pts[:, k], minlength=n_lines) for k in range(3)], 1)[has]
+        cen /= cnt[has, None]
+        res = np.abs(cen @ n - off)
+        worst = int(np.argmax(res))
+        if res[worst] <= max_residual or len(has) <= min_lines:
+            return pts, pix, idx, n, off, float(res[worst])
+        keep = idx != has[worst]
+        pts, pix, idx = pts[keep], pix[keep], idx[keep]
+
+
 def detect_stair_edges(depth: np.ndarray, intrinsics: CameraIntrinsics, T_world_cam: Optional[np.ndarray],
                        cfg: StairsConfig, max_pitch_deg: float, up: np.ndarray = np.array([0.0, 0.0, 1.0]),
                        keep_images: bool = False, source: str = "depth") -> StairDetection:
@@ -468,13 +500,8 @@ def detect_stair_edges(depth: np.ndarray, intrinsics: CameraIntrinsics, T_world_
         if len(np.unique(idx)) < cfg.min_lines:
             return StairDetection(False, f"fewer than {cfg.min_lines} straight 3D edges",
                                   lines=lines, selected=selected, edges=keep)
-    n, off = fit_plane_lsq(pts_cam)
-    # how well the edges lie on one plane: distance of each line's centroid to it
-    cnt = np.bincount(idx, minlength=len(selected)).astype(np.float64)
-    has = cnt > 0
-    cen = np.stack([np.bincount(idx, weights=pts_cam[:, k], minlength=len(selected)) for k in range(3)], 1)[has]
-    cen /= cnt[has, None]
-    residual = float(np.abs(cen @ n - off).max())
+    pts_cam, pix, idx, n, off, residual = _coplanar_lines(pts_cam, pix, idx, len(selected), cfg.min_lines,
+                                                          cfg.max_plane_residual)
     cos_t = abs(float(n @ up_cam)) / max(float(np.linalg.norm(up_cam)), 1e-12)
     pitch = math.degrees(math.acos(min(1.0, cos_t)))
     pts = pts_cam if T_world_cam is None else transform_points(T_world_cam, pts_cam)

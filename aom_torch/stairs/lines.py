@@ -27,8 +27,8 @@ def segment_angles(lines: np.ndarray) -> np.ndarray:
     Returns:
         ``(N,)``.
 
-    >>> segment_angles(np.array([[0, 0, 10, 0], [0, 0, 0, 10], [0, 0, 10, -10]]))
-    array([ 0., 90., 135.])
+    >>> segment_angles(np.array([[0, 0, 10, 0], [0, 0, 0, 10], [0, 0, 10, -10]])).tolist()
+    [0.0, 90.0, 135.0]
     """
     seg = _as_segments(lines)
     a = np.degrees(np.arctan2(seg[:, 3] - seg[:, 1], seg[:, 2] - seg[:, 0]))

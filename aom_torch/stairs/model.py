@@ -28,15 +28,18 @@ Notes:
     * Clustering (line 11) runs on the 1 cm cells of the cross-section (weighted centroids),
       not on every point: a cluster is then a chain of cells closer than the tolerance, which
       differs from point-level single linkage by at most a cell diagonal.
-    * Width: the median over the supported clusters of their extent along ``t`` (from the 1 %
-      and 99 % quantiles of their points, by weight, corrected for an even spread). The extent is taken before statistical
-      outlier removal, which shortens every line (its end points have neighbours on one side
-      only): each plane point that lies on a cluster's cross-section counts. The dissertation
-      takes the box of all points.
+    * Width: from the supported clusters' extents along ``t`` (each from the 1 % and 99 %
+      quantiles of its points, voxel weights capped at their median, corrected for an even
+      spread), the most extreme end on each side (:func:`_flight_width`): a step's extent
+      can only fall short of the flight's sides (image border, occlusion, fewer views of the
+      ends), and all steps of a straight flight share them. The extent is taken before
+      statistical outlier removal, which shortens every line (its end points have neighbours
+      on one side only): each plane point that lies on a cluster's cross-section counts. The
+      dissertation takes the box of all points.
     * Uncertainty: the sample standard deviation of the per-step values (step heights and
-      depths of adjacent clusters, cluster widths, and the pitch of each pair of adjacent
-      clusters), i.e. the spread of the steps around the estimate; with the number of steps
-      and of observations behind it.
+      depths of adjacent clusters, the three most extreme step ends on each side for the
+      width, and the pitch of each pair of adjacent clusters), i.e. the spread of the steps
+      around the estimate; with the number of steps and of observations behind it.
     * Pitch: the plane's inclination (Alg. 3.2 line 7); ``pitch_source="steps"`` uses the
       line through the cluster centres instead.
 """
@@ -235,7 +238,9 @@ def fit_stairway(points: np.ndarray, weights: Optional[np.ndarray], cfg: StairsC
     widths, t_mid, ends_t = [], [], []
     for g in good:
         m = ext_lab == g
-        lo, hi = _extent(ext_t[m], ext_w[m])
+        # voxel weights capped at their median: the middle of a flight is seen in many more
+        # views than its ends, and the ends of a line must not vanish into a weighted quantile
+        lo, hi = _extent(ext_t[m], np.minimum(ext_w[m], np.median(ext_w[m])))
         widths.append(hi - lo)
         t_mid.append((lo + hi) / 2)
         ends_t.append((lo, hi))
@@ -252,9 +257,9 @@ def fit_stairway(points: np.ndarray, weights: Optional[np.ndarray], cfg: StairsC
         h = float(dz.sum() / k.sum())
         d = float(ds.sum() / k.sum())
         per_h, per_d = dz / k, ds / k
-        width = float(np.median(widths))
+        width, width_sd, t_c = _flight_width(np.asarray(ends_t))
         params.update(step_height=h, step_depth=d, width=width)
-        unc.update(step_height=_std(per_h, k), step_depth=_std(per_d, k), width=_std(np.asarray(widths)))
+        unc.update(step_height=_std(per_h, k), step_depth=_std(per_d, k), width=width_sd)
         unc["pitch_deg"] = _std(np.degrees(np.arctan2(per_h, per_d)), k)
         if pitch_source == "steps" or not math.isfinite(plane_pitch):
             params["pitch_deg"] = math.degrees(math.atan2(h, d))
@@ -269,7 +274,6 @@ def fit_stairway(points: np.ndarray, weights: Optional[np.ndarray], cfg: StairsC
             steps_below = 1
         z_lo, z_hi = z_low - steps_below * h, z_top
         s_lo, s_hi = s_low - (steps_below - 1) * d, s_top + d
-        t_c = float(np.median(t_mid))
         t_lo, t_hi = t_c - width / 2, t_c + width / 2
         params["num_steps"] = int(round((z_hi - z_lo) / h))
         unc["height"] = unc["step_height"] * math.sqrt(params["num_steps"])
@@ -286,12 +290,35 @@ def fit_stairway(points: np.ndarray, weights: Optional[np.ndarray], cfg: StairsC
     box = Box3D(centre, size, yaw if up_axis == "z" else _world_yaw(R, r))
     steps = []
     for g, wd, (lo, hi) in zip(good, widths, ends_t):
-        c_local = r * cs[g] + t_dir * float(np.median(t_mid)) + up * cz[g]
+        c_local = r * cs[g] + t_dir * (t_lo + t_hi) / 2 + up * cz[g]
         e_local = np.stack([r * cs[g] + t_dir * lo + up * cz[g], r * cs[g] + t_dir * hi + up * cz[g]])
         steps.append(StepEdge(R.T @ c_local, e_local @ R, float(support[g]), float(wd)))
     unc["steps"] = float(len(good))
     unc.update(counts)
     return StairwayFit(True, reason, params, unc, box, R.T @ n, float(plane.offset), steps, pts @ R, w)
+
+
+def _flight_width(ends: np.ndarray, spread: int = 3) -> tuple[float, float, float]:
+    """Width of a straight flight from the extents ``(K, 2)`` of its step edges along ``t``.
+
+    All steps of a straight flight end at the same two side planes, while each step's extent
+    can only fall short of them (the ends leave the image, are occluded by the steps or a
+    railing, or are seen in fewer views): each side is the most extreme end over the steps.
+    The standard deviation is that of the ``spread`` most extreme ends on each side, summed
+    in quadrature (how well the steps that define the width agree).
+
+    Returns:
+        width, its standard deviation (NaN with one step) and the centre along ``t``.
+
+    >>> w, sd, c = _flight_width(np.array([[-0.5, 0.3], [-0.45, 0.5], [-0.2, 0.49]]))
+    >>> round(w, 3), round(c, 3)
+    (1.0, 0.0)
+    """
+    lo, hi = float(ends[:, 0].min()), float(ends[:, 1].max())
+    k = min(spread, len(ends))
+    s_lo = _std(np.sort(ends[:, 0])[:k])
+    s_hi = _std(np.sort(ends[:, 1])[-k:])
+    return hi - lo, float(math.hypot(s_lo, s_hi)) if k >= 2 else float("nan"), (lo + hi) / 2
 
 
 def _cross_section_clusters(s: np.ndarray, z: np.ndarray, w: np.ndarray, cell: float, tol: float) -> np.ndarray:

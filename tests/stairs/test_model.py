@@ -98,3 +98,21 @@ def test_degenerate_clouds_are_reported_not_raised():
     assert not fit.ok and "pitch range" in fit.reason
     with pytest.raises(ValueError, match="3 points but 2 weights"):
         fit_stairway(np.zeros((3, 3)), np.ones(2), StairsConfig())
+
+
+def test_steps_seen_only_in_part_give_the_full_width():
+    """Each upper step is seen on one side only (image border, railing): the median of the
+    per-step extents would be 40 % short; the flight's sides are the steps' extreme ends."""
+    rng = np.random.default_rng(4)
+    ends = SPEC.nosings()
+    parts = []
+    for i in range(1, SPEC.num_steps + 1):
+        lo, hi = (0.0, 1.0) if i <= 2 else ((0.0, 0.6) if i % 2 else (0.4, 1.0))
+        a, b = ends[i - 1]
+        t = rng.uniform(lo, hi, int(1200 * (hi - lo)))
+        parts.append(a + t[:, None] * (b - a) + rng.normal(0, 0.003, (len(t), 3)))
+    fit = fit_stairway(np.concatenate(parts), None, StairsConfig())
+    assert fit.parameters["width"] == pytest.approx(SPEC.width, abs=0.02)
+    assert np.median([s.width for s in fit.steps]) < 0.7 * SPEC.width
+    c, size, _ = SPEC.box()
+    np.testing.assert_allclose(fit.box.center, c, atol=0.02)
