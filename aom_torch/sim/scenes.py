@@ -105,9 +105,11 @@ register_scene(SceneSpec(
     "default", "lounge",
     "lounge with a split-level stairway and at least one bottle, chair, sofa, dining table and TV (aom demo)",
     # 5 frames/s (a robot's keyframe rate) over 48 s: the tour reaches every target object
-    num_frames=240, fps=5.0, required={**_ALL, "stairway": 1},
+    # six steps (about 1 m of rise) and a camera 0.55-0.8 m up, as on a small robot: the step
+    # nosings are depth edges from below the top step (Alg. 3.1 needs them)
+    num_frames=240, fps=5.0, required={**_ALL, "stairway": 1}, stairs={"num_steps": 6},
     size=((6.2, 7.4), (5.4, 6.4), (2.6, 2.9)),
-    trajectory=TrajectoryConfig(style="tour", height=(0.8, 1.2), speed=0.5, max_targets=8,
+    trajectory=TrajectoryConfig(style="tour", height=(0.55, 0.8), speed=0.5, max_targets=8,
                                 view_distance=(1.4, 3.0))))
 register_scene(SceneSpec("office", "office", "office: desks, monitors, office chairs, shelves",
                          num_frames=150, fps=15.0, required={"tvmonitor": 1, "chair": 1}))

@@ -1,0 +1,249 @@
+"""3D object segmentation (Table 2.2, Fig. 2.6) and the map of a simulated sequence (chapter 5).
+
+Part 1 — Table 2.2 analog. A held-out simulated sequence (other seed than the OSH training
+set) is rendered; every true-positive detection box (jittered, as a detector gives them) of
+every target object is segmented by HCS and by the raw box (DetOnly: every valid-depth
+pixel), lifted to world points with the ground-truth pose, and each object is reconstructed
+offline by Alg. 2.2 with the mode and with the mean outlier removal, then put on a 1 cm voxel
+grid. Against the object's ground-truth surface (``gt/objects/<id>.ply``):
+
+* precision = fraction of the reconstruction's 1 cm voxels whose centroid lies within
+  ``--tol`` (2 cm) of the object's surface;
+* recall = fraction of the *observed* surface (ground-truth samples within ``--tol`` of a
+  point of the perfectly segmented views: the instance masks with the same depth) that has a
+  reconstruction voxel within ``--tol``.
+
+Fig. 2.6 analog: precision and recall of HCS+Mode and HCS+Mean for a range of thresholds
+``s``, saved as ``docs/reconstruction/fig_2_6_pr_vs_s.png``.
+
+Part 2 — the map (``--map``): the same sequence through ``build_map`` (HCS, attributes if a
+model is shipped, stairways), objects against the ground truth (count, duplicates, centre
+errors) and the wall time per stage.
+
+Usage::
+
+    python benchmarks/bench_mapping.py                   # default scene seed 11, 80 frames, 640x480
+    python benchmarks/bench_mapping.py --frames 40 --width 320 --height 240 --map
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def _views(seq_dir: Path, frames: int, methods):
+    """Per object id and method, the world points of each view; plus the ground-truth mask views."""
+    from aom_torch.cli.demo_cmd import GroundTruthSegmenter
+    from aom_torch.config import load_config
+    from aom_torch.core.geometry import backproject, transform_points
+    from aom_torch.io.detections import DetectionIndex
+    from aom_torch.io.tum import TumSequence
+    from aom_torch.mapping.pipeline import make_segmenter
+
+    gt = json.loads((seq_dir / "groundtruth.json").read_text())
+    cfg = load_config(None)
+    seq = TumSequence(seq_dir)
+    k = seq[0].intrinsics
+    index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height)
+    gts = GroundTruthSegmenter(seq_dir, gt)
+    segs = {m: make_segmenter(m, cfg) for m in methods}
+    views: dict[int, dict[str, list]] = {}
+    times = {m: 0.0 for m in methods}
+    for frame in seq:
+        _, owners = gts.by_time.get(round(frame.timestamp, 6), (None, {}))
+        dets = [d for d in index.for_timestamp(frame.timestamp) if (d.class_name, d.box) in owners]
+        if not dets or frame.T_world_cam is None:
+            continue
+        masks = {"gt": gts.segment(frame, dets)}
+        for m, seg in segs.items():
+            t = time.perf_counter()
+            masks[m] = seg.segment(frame, dets)
+            times[m] += time.perf_counter() - t
+        for i, d in enumerate(dets):
+            oid = owners[(d.class_name, d.box)]
+            for m, ms in masks.items():
+                pc, _ = backproject(frame.depth, frame.intrinsics.K, ms[i])
+                if len(pc):
+                    views.setdefault(oid, {}).setdefault(m, []).append(transform_points(frame.T_world_cam, pc))
+    return gt, views, times
+
+
+def _pr(points: np.ndarray, surface, observed, tol: float) -> tuple[float, float]:
+    from scipy.spatial import cKDTree
+
+    from aom_torch.reconstruction.voxel import voxel_downsample_weighted
+
+    if len(points) == 0:
+        return 0.0, 0.0
+    vox, _, _ = voxel_downsample_weighted(points, 0.01, None, origin=np.zeros(3))
+    d_s, _ = surface.query(vox, distance_upper_bound=tol)
+    prec = float(np.mean(np.isfinite(d_s)))
+    d_o, _ = cKDTree(vox).query(observed, distance_upper_bound=tol)
+    rec = float(np.mean(np.isfinite(d_o))) if len(observed) else 0.0
+    return prec, rec
+
+
+def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int = 5, out_png=None,
+              s_table: float = 1.0):
+    import torch
+    from scipy.spatial import cKDTree
+
+    from aom_torch.io.ply import read_ply
+    from aom_torch.reconstruction.knn import mean_knn_distance
+    from aom_torch.reconstruction.outliers import select_inliers
+    from aom_torch.reconstruction.voxel import voxel_downsample_weighted
+
+    gt, views, times = _views(seq_dir, frames, ["hcs", "box"])
+    objs = {o["id"]: o for o in gt["objects"]}
+    rows = []
+    curves = {"mode": [], "mean": []}
+    for oid, per in sorted(views.items()):
+        if len(per.get("gt", [])) < min_views:
+            continue
+        cls = objs[oid]["class"]
+        surf_pts, _ = read_ply(seq_dir / "gt" / "objects" / f"{oid}.ply")
+        surface = cKDTree(surf_pts)
+        seen = np.concatenate(per["gt"])
+        d, _ = cKDTree(seen).query(surf_pts, distance_upper_bound=tol)
+        observed = surf_pts[np.isfinite(d)]
+        rec = {"id": oid, "class": cls, "views": len(per["gt"])}
+        # Alg. 2.2 per method: one k-NN pass, then the selection for every (outlier method, s)
+        recon = {}
+        for method in ("hcs", "box"):
+            pts = np.concatenate(per[method]) if per.get(method) else np.zeros((0, 3))
+            md = mean_knn_distance(torch.from_numpy(pts), 30) if len(pts) else None
+            recon[method] = (pts, md)
+
+        def model(method, outlier, s):
+            pts, md = recon[method]
+            if outlier is None or md is None:
+                return pts
+            keep = select_inliers(md, s, method=outlier).numpy()
+            return voxel_downsample_weighted(pts[keep], 0.005, None, origin=np.zeros(3))[0] if len(keep) else pts[:0]
+
+        for name, method, outlier in (("HCS+Mode", "hcs", "mode"), ("HCS+Mean", "hcs", "mean"),
+                                      ("HCS only", "hcs", None), ("DetOnly", "box", None)):
+            rec[name] = _pr(model(method, outlier, s_table), surface, observed, tol)
+        for outlier in ("mode", "mean"):
+            curves[outlier].append([_pr(model("hcs", outlier, s), surface, observed, tol) for s in s_values])
+        rows.append(rec)
+    methods = ["HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
+    classes = sorted({r["class"] for r in rows})
+    print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
+          f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g}; {len(rows)} objects with >= {min_views} views")
+    head = f"{'method':<10}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
+    print(head)
+    summary = {}
+    for m in methods:
+        line = f"{m:<10}"
+        for c in classes:
+            v = np.array([r[m] for r in rows if r["class"] == c])
+            line += f"{100 * v[:, 0].mean():>9.1f}/{100 * v[:, 1].mean():<5.1f}"
+        per_class = np.array([np.mean(np.array([r[m] for r in rows if r["class"] == c]), 0) for c in classes])
+        overall = per_class.mean(0)
+        summary[m] = [round(100 * float(overall[0]), 1), round(100 * float(overall[1]), 1)]
+        line += f"{100 * overall[0]:>9.1f}/{100 * overall[1]:<5.1f}"
+        print(line)
+    ref = json.loads((ROOT.parent / "shared" / "reference" / "seed-tables.json").read_text()) if (
+        ROOT.parent / "shared" / "reference" / "seed-tables.json").is_file() else None
+    if ref:
+        t = ref["table_2_2_3d_object_segmentation_precision_recall_percent_1cm_voxels"]
+        print("published (RGB-D Object dataset, overall):",
+              ", ".join(f"{k} {v[-1][0]}/{v[-1][1]}" for k, v in t.items() if isinstance(v, list) and k != "classes"))
+    n_views = sum(r["views"] for r in rows)
+    print(f"segmentation time: HCS {1000 * times['hcs'] / max(n_views, 1):.1f} ms per box, "
+          f"box {1000 * times['box'] / max(n_views, 1):.2f} ms per box ({n_views} boxes)")
+    if out_png and rows:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 5))
+        for outlier, colour in (("mode", "tab:blue"), ("mean", "tab:orange")):
+            arr = np.array(curves[outlier])            # (objects, s, 2)
+            for inst in arr:
+                ax.plot(inst[:, 1], inst[:, 0], color=colour, alpha=0.25, lw=0.8)
+            mean = arr.mean(0)
+            ax.plot(mean[:, 1], mean[:, 0], color=colour, lw=2.5, marker="o", label=f"HCS+{outlier.title()}")
+            for s, (p, r) in zip(s_values, mean):
+                if outlier == "mode":
+                    ax.annotate(f"s={s:g}", (r, p), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        d = summary["DetOnly"]
+        ax.plot([d[1] / 100], [d[0] / 100], "ks", label="DetOnly (raw box)")
+        ax.set_xlabel("recall")
+        ax.set_ylabel("precision")
+        ax.set_title("Fig. 2.6 analog: precision/recall vs. outlier threshold s\n(thin: objects, thick: mean)")
+        ax.legend(loc="lower left")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        Path(out_png).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out_png, dpi=110)
+        print(f"figure: {out_png}")
+    return summary, rows
+
+
+def run_map(seq_dir: Path):
+    from aom_torch.cli.demo_cmd import compare_with_ground_truth
+    from aom_torch.config import load_config
+    from aom_torch.io.detections import DetectionIndex
+    from aom_torch.io.tum import TumSequence
+    from aom_torch.mapping.pipeline import StageTimer, build_map, format_map_table, load_scorer, make_segmenter
+
+    gt = json.loads((seq_dir / "groundtruth.json").read_text())
+    cfg = load_config(None)
+    seq = TumSequence(seq_dir)
+    k = seq[0].intrinsics
+    index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height)
+    timer = StageTimer()
+    t = time.perf_counter()
+    mapper, stats = build_map(seq, lambda f: index.for_timestamp(f.timestamp), make_segmenter("hcs", cfg), cfg,
+                              scorer=load_scorer(cfg), progress=False, stairs=True, timer=timer)
+    wall = time.perf_counter() - t
+    print("\n" + format_map_table(mapper))
+    print(compare_with_ground_truth(mapper.amap, gt))
+    print(f"{stats.frames} frames in {wall:.1f} s = {stats.frames / wall:.2f} frames/s; "
+          f"{stats.detections / max(stats.frames, 1):.1f} detections per frame; {timer.summary(stats.frames)}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scene", default="default")
+    ap.add_argument("--seed", type=int, default=11, help="held out: the shipped OSH model is trained on other seeds")
+    ap.add_argument("--frames", type=int, default=80)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--tol", type=float, default=0.02, help="surface tolerance, metres")
+    ap.add_argument("--s", default="0.1,0.25,0.5,1,1.5,2,3", help="thresholds s of Fig. 2.6")
+    ap.add_argument("--map", action="store_true", help="also build the map of the sequence (part 2)")
+    ap.add_argument("--seq", help="use this simulated sequence instead of rendering one")
+    ap.add_argument("--json", help="write the figures to this file")
+    ap.add_argument("--png", default=str(ROOT / "docs" / "reconstruction" / "fig_2_6_pr_vs_s.png"))
+    args = ap.parse_args(argv)
+    from aom_torch.sim import generate_sequence
+
+    with tempfile.TemporaryDirectory() as tmp:
+        seq_dir = Path(args.seq) if args.seq else generate_sequence(
+            Path(tmp) / "seq", scene=args.scene, seed=args.seed, num_frames=args.frames, width=args.width,
+            height=args.height, progress=False)
+        s_values = [float(v) for v in args.s.split(",")]
+        summary, rows = table_2_2(seq_dir, args.frames, args.tol, s_values, out_png=args.png)
+        if args.map:
+            run_map(seq_dir)
+        if args.json:
+            Path(args.json).write_text(json.dumps({"table_2_2": summary, "objects": rows}, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
