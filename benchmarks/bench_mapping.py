@@ -45,8 +45,9 @@ def _views(seq_dir: Path, frames: int, methods):
     """Per object id and method, the world points of each view; plus the ground-truth mask views."""
     from aom_torch.cli.demo_cmd import GroundTruthSegmenter
     from aom_torch.config import load_config
-    from aom_torch.core.geometry import backproject, transform_points
+    from aom_torch.core.geometry import backproject, invert_rigid, transform_points
     from aom_torch.io.detections import DetectionIndex
+    from aom_torch.mapping.objects import ViewGeometry
     from aom_torch.io.tum import TumSequence
     from aom_torch.mapping.pipeline import make_segmenter
 
@@ -69,8 +70,11 @@ def _views(seq_dir: Path, frames: int, methods):
             t = time.perf_counter()
             masks[m] = seg.segment(frame, dets)
             times[m] += time.perf_counter() - t
+        Kc = frame.intrinsics
         for i, d in enumerate(dets):
             oid = owners[(d.class_name, d.box)]
+            views.setdefault(oid, {}).setdefault("geometry", []).append(
+                ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box)))
             for m, ms in masks.items():
                 pc, _ = backproject(frame.depth, frame.intrinsics.K, ms[i])
                 if len(pc):
@@ -98,7 +102,9 @@ def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int =
     import torch
     from scipy.spatial import cKDTree
 
+    from aom_torch.config import MappingConfig
     from aom_torch.io.ply import read_ply
+    from aom_torch.mapping.objects import box_consistency
     from aom_torch.reconstruction.knn import mean_knn_distance
     from aom_torch.reconstruction.outliers import select_inliers
     from aom_torch.reconstruction.voxel import voxel_downsample_weighted
@@ -134,18 +140,24 @@ def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int =
         for name, method, outlier in (("HCS+Mode", "hcs", "mode"), ("HCS+Mean", "hcs", "mean"),
                                       ("HCS only", "hcs", None), ("DetOnly", "box", None)):
             rec[name] = _pr(model(method, outlier, s_table), surface, observed, tol)
+        # ours beyond the text: the mapper's multi-view box consistency on top of HCS+Mode
+        mcfg = MappingConfig()
+        pm = model("hcs", "mode", s_table)
+        seen, inside = box_consistency(pm, per["geometry"], mcfg.view_consistency_margin)
+        ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
+        rec["HCS+Mode+Views"] = _pr(pm[ok], surface, observed, tol)
         for outlier in ("mode", "mean"):
             curves[outlier].append([_pr(model("hcs", outlier, s), surface, observed, tol) for s in s_values])
         rows.append(rec)
-    methods = ["HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
+    methods = ["HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
     classes = sorted({r["class"] for r in rows})
     print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
           f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g}; {len(rows)} objects with >= {min_views} views")
-    head = f"{'method':<10}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
+    head = f"{'method':<15}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
     print(head)
     summary = {}
     for m in methods:
-        line = f"{m:<10}"
+        line = f"{m:<15}"
         for c in classes:
             v = np.array([r[m] for r in rows if r["class"] == c])
             line += f"{100 * v[:, 0].mean():>9.1f}/{100 * v[:, 1].mean():<5.1f}"

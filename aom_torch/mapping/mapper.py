@@ -16,7 +16,7 @@ import numpy as np
 
 from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.config import Config
-from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectModel, Observation
+from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectModel, Observation, box_consistency
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
 
@@ -52,6 +52,10 @@ class ReconstructionFitter:
     the voxel grid before the outlier removal instead of after it (lines 6-10 of Alg. 5.3 in
     the order 6, 10, 7-9, 10): the weighted statistics see every voxel once with its
     population, and the k-NN runs on the model's size instead of ten views' worth of points.
+    With ``mapping.view_consistency`` > 0 a model point must also project inside the object's
+    detection box in that fraction of the views that see it (multi-view box consistency, not
+    in the text): background caught in one view's mask (the floor behind a chair, the wall
+    seen between its slats) falls outside the boxes of views from other directions.
     The model's voxel centroids keep their populations ``m_i``; queued views count with their
     point weights (a view voxel-downsampled on arrival carries how many raw points each voxel
     stands for). The k-NN statistics, the mean or mode outlier removal and the voxel size
@@ -79,6 +83,12 @@ class ReconstructionFitter:
             views = []
         pts, w = reconstruct_online(mp, mw, [o.points for o in views], cfg.reconstruction, self.device,
                                     observation_weights=[o.weights for o in views])
+        m = cfg.mapping
+        if m.view_consistency > 0 and len(pts) and len(obj.views) >= m.view_consistency_min_views:
+            seen, inside = box_consistency(pts, obj.views[-m.view_consistency_max_views:], m.view_consistency_margin)
+            ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
+            if ok.any():
+                pts, w = pts[ok], w[ok]
         if len(pts):
             obj.model.points, obj.model.weights = pts, w
             obj.model.box = Box3D.from_points(pts)
@@ -187,6 +197,7 @@ def merge_models(a: ObjectModel, b: ObjectModel) -> None:
     wb = b.model.weights if len(b.model.weights) == len(b.model.points) else np.ones(len(b.model.points))
     a.model.weights = np.concatenate([wa, wb])
     a.observations.extend(b.observations)
+    a.views.extend(b.views)
     a.number_of_observations += b.number_of_observations
     for t in (b.initial_observation, b.last_observation):
         if t == t:

@@ -138,6 +138,8 @@ class Observation:
     score: float = 1.0
     weights: Optional[np.ndarray] = None
     """``(N,)`` how many raw points each of ``points`` stands for (a voxel-downsampled view), or None: 1 each."""
+    view: Optional["ViewGeometry"] = None
+    """Where the camera was and what the box covered (for the multi-view box consistency of refits)."""
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
@@ -147,6 +149,47 @@ class Observation:
                 raise InputError(f"observation has {len(self.points)} points but {len(self.weights)} weights")
         if self.box is None and len(self.points):
             self.box = Box3D.from_points(self.points)
+
+
+@dataclass
+class ViewGeometry:
+    """The camera of one observation: world-to-camera transform, intrinsics, image size, box."""
+
+    T_cam_world: np.ndarray
+    K: np.ndarray
+    width: int
+    height: int
+    box2d: tuple[int, int, int, int]
+
+
+def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: float = 0.05,
+                    min_depth: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Per point: in how many ``views`` it lies in the image in front of the camera, and in how
+    many of those it projects inside the view's detection box (grown by ``margin`` of its size).
+
+    >>> v = ViewGeometry(np.eye(4), np.array([[100., 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
+    >>> seen, inside = box_consistency(np.array([[0., 0, 1], [0.3, 0, 1], [0, 0, -1]]), [v])
+    >>> seen.tolist(), inside.tolist()
+    [[1, 1, 0], [1, 0, 0]]
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    seen = np.zeros(len(pts), dtype=np.int32)
+    inside = np.zeros(len(pts), dtype=np.int32)
+    for v in views:
+        R, t = v.T_cam_world[:3, :3], v.T_cam_world[:3, 3]
+        c = pts @ R.T + t
+        z = c[:, 2]
+        front = z > min_depth
+        zs = np.where(front, z, 1.0)
+        u = v.K[0, 0] * c[:, 0] / zs + v.K[0, 2]
+        w = v.K[1, 1] * c[:, 1] / zs + v.K[1, 2]
+        img = front & (u >= 0) & (u < v.width) & (w >= 0) & (w < v.height)
+        x0, y0, x1, y1 = v.box2d
+        mx, my = margin * (x1 - x0) + 2, margin * (y1 - y0) + 2
+        box = img & (u >= x0 - mx) & (u < x1 + mx) & (w >= y0 - my) & (w < y1 + my)
+        seen += img
+        inside += box
+    return seen, inside
 
 
 @dataclass
@@ -175,6 +218,8 @@ class ObjectModel:
     initial_observation: float = float("nan")
     last_observation: float = float("nan")
     observations: list[Observation] = field(default_factory=list)
+    views: list[ViewGeometry] = field(default_factory=list, repr=False)
+    """Camera geometry of every observation of this run (not persisted; refits use it)."""
 
     @property
     def class_name(self) -> str:
@@ -194,6 +239,8 @@ class ObjectModel:
     def add_observation(self, obs: Observation) -> None:
         """Queue an observation until the next refit, and keep the bookkeeping."""
         self.observations.append(obs)
+        if obs.view is not None:
+            self.views.append(obs.view)
         self.number_of_observations += 1
         t = obs.timestamp
         self.initial_observation = t if math.isnan(self.initial_observation) else min(self.initial_observation, t)

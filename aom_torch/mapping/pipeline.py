@@ -14,10 +14,10 @@ from typing import Callable, Iterable, Optional, Sequence
 import numpy as np
 
 from aom_torch.config import Config
-from aom_torch.core.geometry import backproject, transform_points
+from aom_torch.core.geometry import backproject, invert_rigid, transform_points
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
-from aom_torch.mapping.objects import Observation
+from aom_torch.mapping.objects import Observation, ViewGeometry
 from aom_torch.reconstruction.clusters import main_component
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 from aom_torch.segmentation.baselines import Segmenter
@@ -62,8 +62,10 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
                 return None
         if m.view_voxel > 0:
             pts, weights, _ = voxel_downsample_weighted(pts, m.view_voxel, np.ones(len(pts)), origin=np.zeros(3))
+    K = frame.intrinsics
+    view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box))
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
-                       attributes=attributes, score=det.score, weights=weights)
+                       attributes=attributes, score=det.score, weights=weights, view=view)
 
 
 class StageTimer:

@@ -49,3 +49,33 @@ def test_models_that_grow_into_each_other_are_merged_with_the_oad_weighted_by_co
     assert o.initial_observation == 0 and o.length_of_observation == 21
     expected = (2 * np.array([0.9, 0.1]) + 4 * np.array([0.3, 0.6]) + 2 * np.array([0.5, 0.5])) / 8
     np.testing.assert_allclose(o.model.oad.values, expected)
+
+
+def test_box_consistency_drops_background_seen_in_one_view_only():
+    """A model point outside the object's box in the other views is removed at the refit."""
+    from aom_torch.config import Config
+    from aom_torch.core.geometry import invert_rigid, look_at
+    from aom_torch.mapping.mapper import Mapper
+    from aom_torch.mapping.objects import Observation, ViewGeometry
+
+    cfg = Config()
+    cfg.mapping.modeling_period = 6
+    cfg.reconstruction.outlier_std = 3.0
+    rng = np.random.default_rng(0)
+    chair = rng.uniform([-0.25, -0.25, 0.0], [0.25, 0.25, 0.9], size=(3000, 3))
+    floor_behind = np.array([[0.0, 1.2, 0.0]]) + rng.uniform(-0.05, 0.05, size=(200, 3))  # only in view 0's mask
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    m = Mapper(cfg)
+    for i, ang in enumerate(np.linspace(0, np.pi, 6)):
+        eye = np.array([2.5 * np.cos(ang), -2.5 * np.sin(ang) if i else -2.5, 0.8])
+        T = look_at(eye, np.array([0.0, 0.0, 0.45]))
+        Tcw = invert_rigid(T)
+        c = chair @ Tcw[:3, :3].T + Tcw[:3, 3]
+        u, v = 300 * c[:, 0] / c[:, 2] + 160, 300 * c[:, 1] / c[:, 2] + 120
+        box = (int(u.min()), int(v.min()), int(np.ceil(u.max())), int(np.ceil(v.max())))
+        pts = np.concatenate([chair, floor_behind]) if i == 0 else chair
+        m.add(Observation("chair", float(i), i, box, pts, view=ViewGeometry(Tcw, K, 320, 240, box)))
+    (obj,) = m.amap.objects
+    assert obj.modeled
+    assert obj.model.box.max[1] < 0.4, "background behind the chair stayed in the model"
+    assert obj.model.box.size[2] > 0.8
