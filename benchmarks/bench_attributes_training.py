@@ -2,10 +2,11 @@
 held-out ROC-AUC on unseen simulated objects, and a bar plot of one object's OAD (Fig. 4.2).
 
 Data: simulated sequences rendered by :mod:`training.sim_attributes` (training seeds
-100-115, held-out seeds 9000-9001: other rooms and other object instances), features with
-codebooks trained on the training seeds. Everything is cached under ``--work`` (default
-``~/.cache/aom_torch/sim_attributes``); the first run renders about 100 sequences (an hour on
-2 cores).
+100-111 of 6 room types, 40 frames each; held-out seeds 9000-9001 of 7 room types, 30 frames
+each: other rooms and other object instances), features with codebooks trained on training
+seeds 100-103. Everything is cached under ``--work`` (default
+``~/.cache/aom_torch/sim_attributes``); the first run renders about 86 sequences (about 20
+minutes with 2 processes on 2 cores; ``--no-render`` uses what is there).
 
 Prints, for the 20 attributes of Table 1.1 on N training boxes (5000 by default):
 ROC-AUC of both on the held-out boxes, their difference, the non-zero weight fractions and the
@@ -30,37 +31,43 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-TRAIN_SEEDS = range(100, 116)
+TRAIN_SEEDS = tuple(range(100, 112))
 HELD_OUT_SEEDS = (9000, 9001)
+CODEBOOK_SEEDS = (100, 101, 102, 103)
+TRAIN_FRAMES, HELD_OUT_FRAMES = 40, 30
 
 
-def feature_sets(work: Path, names, progress: bool = True, render: bool = True):
+def feature_sets(work: Path, names, progress: bool = True, render: bool = True, train_seeds=TRAIN_SEEDS,
+                 held_out_seeds=HELD_OUT_SEEDS, codebook_seeds=CODEBOOK_SEEDS):
     """Per-sequence feature files of the training and held-out seeds (made when missing; with
     ``render=False`` only the sequences and feature files already there are used)."""
     from training.attribute_data import AttributeFeatureSet, extract_feature_set, load_codebooks, save_codebooks
     from training.sim_attributes import (HELD_OUT_SCENES, TRAIN_SCENES, RenderSettings, labelled_images,
-                                         render_sequence, train_codebooks)
+                                         object_group, render_sequence, train_codebooks)
     from aom_torch.core.errors import InputError
 
     sim, feat = work / "sim", work / "feat"
     feat.mkdir(parents=True, exist_ok=True)
     folders = {"train": [], "held_out": []}
-    for split, scenes, seeds in (("train", TRAIN_SCENES, TRAIN_SEEDS), ("held_out", HELD_OUT_SCENES, HELD_OUT_SEEDS)):
+    if set(train_seeds) & set(held_out_seeds):
+        raise SystemExit(f"training and held-out seeds overlap: {sorted(set(train_seeds) & set(held_out_seeds))}")
+    for split, scenes, seeds, frames in (("train", TRAIN_SCENES, train_seeds, TRAIN_FRAMES),
+                                         ("held_out", HELD_OUT_SCENES, held_out_seeds, HELD_OUT_FRAMES)):
         for seed in seeds:
             for scene in scenes:
                 if not render:
                     done = sim / f"{scene}_{seed}"
-                    if (done / "annotations.json").is_file() and (feat / f"{done.name}.safetensors").is_file():
+                    if (done / "annotations.json").is_file():
                         folders[split].append(done)
                     continue
                 try:
-                    folders[split].append(render_sequence(sim, scene, seed, RenderSettings()))
+                    folders[split].append(render_sequence(sim, scene, seed, RenderSettings(frames=frames)))
                 except InputError as exc:                 # no camera path for this seed
                     if progress:
                         print(f"  skip {scene} {seed}: {exc}")
     cbf = work / "codebooks.safetensors"
     if not cbf.is_file():
-        first = [f for f in folders["train"] if int(f.name.rsplit("_", 1)[1]) < 108]
+        first = [f for f in folders["train"] if int(f.name.rsplit("_", 1)[1]) in set(codebook_seeds)]
         save_codebooks(train_codebooks(labelled_images(first, names), (128, 256, 1000)), cbf)
     codebooks = load_codebooks(cbf)
     out = {}
@@ -72,12 +79,16 @@ def feature_sets(work: Path, names, progress: bool = True, render: bool = True):
             p = feat / f"{f.name}.safetensors"
             if not p.is_file():
                 extract_feature_set(labelled_images([f], names), codebooks, names).save(p)
-            sets.append(AttributeFeatureSet.load(p))
+            fs_ = AttributeFeatureSet.load(p)
+            scene, seed = f.name.rsplit("_", 1)
+            # group = object instance (files of older versions grouped by seed * 1000 + id only)
+            fs_.groups = torch.tensor([object_group(scene, int(seed), int(g) % 1000) for g in fs_.groups.tolist()])
+            sets.append(fs_)
         out[split] = AttributeFeatureSet.concat(sets)
     return codebooks, out["train"], out["held_out"]
 
 
-def liblinear(train, test, cols, c):
+def liblinear(train, test, cols, c, intercept_scaling: float = 1.0):
     from sklearn.linear_model import LogisticRegression
     from sklearn.metrics import roc_auc_score
 
@@ -85,7 +96,11 @@ def liblinear(train, test, cols, c):
     aucs, nnz = [], []
     t = time.perf_counter()
     for k in cols:
-        clf = LogisticRegression(C=c, l1_ratio=1.0, solver="liblinear")
+        if not 0 < int(train.labels[:, k].sum()) < len(train):     # one class only: nothing to fit (ours: untrained)
+            aucs.append(float("nan"))
+            nnz.append(0.0)
+            continue
+        clf = LogisticRegression(C=c, l1_ratio=1.0, solver="liblinear", intercept_scaling=intercept_scaling)
         clf.fit(x, train.labels[:, k].numpy())
         y = test.labels[:, k].numpy()
         aucs.append(roc_auc_score(y, clf.decision_function(xt)) if 0 < y.sum() < len(y) else float("nan"))
@@ -102,6 +117,12 @@ def main(argv=None) -> int:
     ap.add_argument("--save", type=Path, default=None, help="write the 30-attribute model here")
     ap.add_argument("--plot", type=Path, default=None, help="write a Fig. 4.2-like OAD bar plot here")
     ap.add_argument("--skip-liblinear", action="store_true")
+    ap.add_argument("--intercept-scaling", type=float, default=1.0,
+                    help="liblinear's intercept_scaling (it penalises the intercept; ours does not; large values "
+                         "make both solve the same problem but slow liblinear down)")
+    ap.add_argument("--train-seeds", default="100-111", help="training seeds, e.g. 100-111")
+    ap.add_argument("--held-out-seeds", default="9000-9001", help="held-out seeds (disjoint from the training ones)")
+    ap.add_argument("--codebook-seeds", default="100-103", help="training seeds whose frames train the codebooks")
     ap.add_argument("--no-render", action="store_true", help="use only sequences and features already in --work")
     ap.add_argument("--sweep", type=float, nargs="*", default=None,
                     help="choose alpha for the 30-attribute model among these by validation on training seeds")
@@ -111,12 +132,16 @@ def main(argv=None) -> int:
     from aom_torch.config import ATTRIBUTES_TABLE_1_1, Config
     from training.attribute_data import FeatureSetDataModule
     from training.attributes import assemble_model, evaluate, fit_attributes
-    from training.metrics import roc_auc
+    from training.sim_attributes import HELD_OUT_SCENES, TRAIN_SCENES
 
     cfg = Config()
     names = tuple(cfg.general.attributes)
     lam = cfg.attributes.l1_strength if args.l1 is None else args.l1
-    codebooks, train, test = feature_sets(args.work, names, render=not args.no_render)
+    from aom_torch.cli.train_cmd import parse_seeds
+
+    train_seeds, held_seeds = parse_seeds(args.train_seeds), parse_seeds(args.held_out_seeds)
+    codebooks, train, test = feature_sets(args.work, names, render=not args.no_render, train_seeds=train_seeds,
+                                          held_out_seeds=held_seeds, codebook_seeds=parse_seeds(args.codebook_seeds))
     print(f"data: {len(train)} training boxes ({len(torch.unique(train.groups))} objects), {len(test)} held-out "
           f"boxes ({len(torch.unique(test.groups))} objects), {train.features.shape[1]} features")
 
@@ -136,8 +161,8 @@ def main(argv=None) -> int:
     print(f"ours (Lightning, batched FISTA, working set): {res.seconds:.2f} s for all 20 attributes, {res.steps} steps, "
           f"{res.module.kkt_checks} full-gradient checks")
     if not args.skip_liblinear:
-        t_sk, sk, sk_nnz = liblinear(sub20, test20, range(20), c)
-        print(f"scikit-learn liblinear (penalty l1): {t_sk:.2f} s for 20 attributes -> ours / liblinear = "
+        t_sk, sk, sk_nnz = liblinear(sub20, test20, range(20), c, args.intercept_scaling)
+        print(f"scikit-learn liblinear (penalty l1, intercept_scaling {args.intercept_scaling:g}): {t_sk:.2f} s for 20 attributes -> ours / liblinear = "
               f"{res.seconds / t_sk:.2f}")
     else:
         sk = np.full(20, np.nan)
@@ -153,10 +178,11 @@ def main(argv=None) -> int:
 
     # ---- alpha by validation on the training seeds (never on the held-out ones) --------------------
     if args.sweep:
-        seeds = train.groups // 1000
-        fit_idx, val_idx = (seeds < 112).nonzero()[:, 0], (seeds >= 112).nonzero()[:, 0]
+        seeds = train.groups // 10 ** 6
+        cut = sorted(set(train_seeds))[-max(1, len(set(train_seeds)) // 4)]
+        fit_idx, val_idx = (seeds < cut).nonzero()[:, 0], (seeds >= cut).nonzero()[:, 0]
         best = None
-        print("\nalpha sweep (fit on seeds 100-111, validate on 112-115):")
+        print(f"\nalpha sweep (fit on training seeds < {cut}, validate on training seeds >= {cut}):")
         for a in args.sweep:
             r = fit_attributes(FeatureSetDataModule(train.subset(fit_idx), val_fraction=0.0, steps_per_epoch=100),
                                a, max_steps=5000)
@@ -191,8 +217,11 @@ def main(argv=None) -> int:
     print(f"non-zero weights: {nz:.3%}")
 
     if args.save:
-        meta = {"source": {"kind": "simulator", "train_seeds": [TRAIN_SEEDS.start, TRAIN_SEEDS.stop - 1],
-                           "held_out_seeds": list(HELD_OUT_SEEDS), "boxes": len(train)},
+        meta = {"source": {"kind": "simulator", "scenes": list(TRAIN_SCENES), "train_seeds": args.train_seeds,
+                           "frames_per_sequence": TRAIN_FRAMES, "codebook_seeds": args.codebook_seeds,
+                           "held_out_scenes": list(HELD_OUT_SCENES), "held_out_seeds": args.held_out_seeds,
+                           "boxes": len(train), "objects": int(len(torch.unique(train.groups))),
+                           "command": "python benchmarks/bench_attributes_training.py " + " ".join(argv or sys.argv[1:])},
                 "l1_strength": lam, "optimiser": "FISTA (proximal gradient) on a KKT-checked working set",
                 "steps": full.steps, "fit_seconds": round(full.seconds, 2)}
         metrics = {"held_out_auc": {a: (None if np.isnan(v) else round(float(v), 4)) for a, v in zip(names, auc)},

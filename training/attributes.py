@@ -20,6 +20,9 @@ from training.attribute_data import AttributeDataModule, AttributeFeatureSet
 from training.attribute_model import L1LogisticRegression
 from training.metrics import roc_auc
 
+DEFAULT_SEEDS: tuple[int, ...] = tuple(range(100, 108))
+"""Seeds of the simulated training sequences when none are given (held-out ones are 9000+)."""
+
 
 @dataclass
 class FitResult:
@@ -98,7 +101,7 @@ def support_table(names: Sequence[str], train: AttributeFeatureSet, auc: torch.T
 
 
 def train_attribute_model(cfg, out, sizes=(128, 256, 1000), l1_strength: float = 1e-3, data=None, scenes=None,
-                          seeds=(100,), frames: int = 30, apascal=None, images=None, max_steps: int = 2000,
+                          seeds=None, frames: int = 30, apascal=None, images=None, max_steps: int = 2000,
                           val_fraction: float = 0.2, device: str = "cpu", fast_dev_run: bool = False,
                           progress: bool = True):
     """What ``aom train attributes`` does; returns the saved model and a text report."""
@@ -106,8 +109,9 @@ def train_attribute_model(cfg, out, sizes=(128, 256, 1000), l1_strength: float =
 
     from aom_torch.features.extractor import FeatureSettings
     from training.attribute_data import APascalDataModule
+    from aom_torch.core.errors import InputError
     from training.sim_attributes import (TRAIN_SCENES, RenderSettings, SimAttributeDataModule, find_sequences,
-                                         labelled_images, train_codebooks)
+                                         read_sequence, render_sequence, train_codebooks)
 
     out = Path(out)
     names = tuple(cfg.general.attributes)
@@ -120,11 +124,36 @@ def train_attribute_model(cfg, out, sizes=(128, 256, 1000), l1_strength: float =
     else:
         root = Path(data) if data is not None else out / "data"
         existing = find_sequences(root) if data is not None else []
-        dm = SimAttributeDataModule(root, tuple(scenes or TRAIN_SCENES), tuple(seeds), None, tuple(sizes), settings,
+        folders = None
+        explicit = scenes is not None or seeds is not None
+        if existing and not explicit:
+            folders = existing                    # --data alone: every sequence in it, as it is
+        elif existing:
+            # only the requested (scene, seed) pairs (held-out sequences in the same folder stay out)
+            want = {(s, int(d)) for s in (scenes or TRAIN_SCENES) for d in (seeds or DEFAULT_SEEDS)}
+            found = {}
+            for f in existing:
+                meta = read_sequence(f)
+                if (meta.get("scene"), int(meta.get("seed", -1))) in want:
+                    found[(meta["scene"], int(meta["seed"]))] = f
+            for pair in sorted(want - set(found)):
+                try:
+                    found[pair] = render_sequence(root, pair[0], pair[1], RenderSettings(frames=frames))
+                except InputError:                # no camera path for this seed
+                    continue
+            folders = [found[k] for k in sorted(found)]
+            if not folders:
+                raise InputError(f"no sequence of scenes {sorted({s for s, _ in want})} and seeds "
+                                 f"{sorted({d for _, d in want})} in {root} or renderable")
+        seeds = tuple(seeds or DEFAULT_SEEDS)
+        dm = SimAttributeDataModule(root, tuple(scenes or TRAIN_SCENES), seeds, None, tuple(sizes), settings,
                                     names, RenderSettings(frames=frames), val_fraction=val_fraction,
-                                    progress=progress, folders=existing or None)
+                                    progress=progress, folders=folders)
         source = {"kind": "simulator", "root": str(root), "scenes": list(scenes or TRAIN_SCENES),
-                  "seeds": list(seeds), "frames": frames}
+                  "seeds": list(seeds) if folders is None or explicit else "all in --data",
+                  "frames": frames}
+        if folders is not None:
+            source["sequences"] = [f.name for f in folders]
     t0 = time.perf_counter()
     dm.setup("fit")
     t_data = time.perf_counter() - t0

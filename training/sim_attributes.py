@@ -15,7 +15,7 @@ folder and reused.
 Boxes are the objects' true boxes (from the instance mask) with a small seeded jitter, as a
 detector's would be; an object is kept in a frame when at least ``min_visible`` of it is
 visible and its box is at least ``min_side`` pixels on each side. Groups are object instances
-(``seed * 1000 + id``), so a split never puts views of one object on both sides.
+(:func:`object_group`), so a split never puts views of one object on both sides.
 """
 
 from __future__ import annotations
@@ -140,9 +140,21 @@ def labelled_images(folders: Sequence[PathLike], names: Sequence[str]) -> Iterat
             ids = fr["objects"]
             lab = np.array([[meta["objects"][str(i)]["attributes"].get(n, 0) for n in names] for i in ids], np.float32)
             known = np.array([[n in meta["objects"][str(i)]["attributes"] for n in names] for i in ids], bool)
-            groups = np.array([seed * 1000 + int(i) for i in ids], np.int64)
+            groups = np.array([object_group(meta.get("scene") or Path(folder).name, seed, int(i)) for i in ids], np.int64)
             path = Path(folder) / fr["file"]
             yield LabelledImage(lambda p=path: read_rgb(p), np.array(fr["boxes"], np.float64), lab, known, groups)
+
+
+def object_group(scene: str, seed: int, object_id: int) -> int:
+    """Group id of one object instance: ``seed * 10**6 + (crc32(scene) % 1000) * 1000 + id``
+    (objects of different scenes with the same seed are different instances).
+
+    >>> object_group("office", 100, 3) // 10**6
+    100
+    """
+    import zlib
+
+    return int(seed) * 10 ** 6 + (zlib.crc32(str(scene).encode()) % 1000) * 1000 + int(object_id) % 1000
 
 
 def find_sequences(root: PathLike) -> list[Path]:

@@ -25,13 +25,14 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("what", choices=["attributes", "osh"], help="which model to train")
     p.add_argument("--out", metavar="MODEL_DIR", help="output folder of the model (required for attributes)")
     p.add_argument("--data", metavar="DIR",
-                   help="simulated sequences: `aom sim` folders inside DIR are used as they are; missing "
-                        "scene/seed pairs are rendered into DIR (default: MODEL_DIR/data)")
+                   help="simulated sequences: `aom sim` folders inside DIR of the requested scene/seed pairs "
+                        "are used as they are, missing pairs are rendered into DIR (default: MODEL_DIR/data)")
     p.add_argument("--scene", action="append", metavar="NAME",
                    help="simulator scene(s) to train on (repeatable; default: office, lounge, kitchen, "
                         "bedroom, diningroom, random)")
-    p.add_argument("--seeds", default="100-107", metavar="LIST",
-                   help="seeds of the training sequences, e.g. 100-107 or 1,2,5 (default 100-107)")
+    p.add_argument("--seeds", default=None, metavar="LIST",
+                   help="seeds of the training sequences, e.g. 100-107 or 1,2,5 (default 100-107; with --data "
+                        "and neither --seeds nor --scene, every sequence in DIR)")
     p.add_argument("--frames", type=int, default=30, help="frames per rendered sequence (default 30)")
     p.add_argument("--apascal", action="append", metavar="FILE",
                    help="train on aPascal/aYahoo annotation file(s) instead of the simulator (repeatable)")
@@ -122,7 +123,7 @@ def _train_attributes(args: argparse.Namespace) -> int:
     if args.apascal and not args.images:
         raise InputError("--apascal needs --images DIR (where the annotation's image files are)")
     try:
-        seeds = parse_seeds(args.seeds)
+        seeds = None if args.seeds is None else parse_seeds(args.seeds)
     except argparse.ArgumentTypeError as exc:
         raise InputError(str(exc)) from None
     device = args.device or a.device

@@ -170,7 +170,7 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
     >>> v = ViewGeometry(np.eye(4), np.array([[100., 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
     >>> seen, inside = box_consistency(np.array([[0., 0, 1], [0.3, 0, 1], [0, 0, -1]]), [v])
     >>> seen.tolist(), inside.tolist()
-    [[1, 1, 0], [1, 0, 0]]
+    ([1, 1, 0], [1, 0, 0])
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     seen = np.zeros(len(pts), dtype=np.int32)

@@ -31,18 +31,19 @@ def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
         points: ``(N, 3)`` points (metres).
         voxel: grid edge; two points are connected when their voxels touch (26-neighbourhood).
             The edge grows when the extent would need more than two million cells.
-        min_points: points a voxel needs to count as occupied.
+        min_points: points a voxel needs to count as occupied (the points of a sparser voxel
+            are kept when it touches a kept voxel).
         keep_fraction: other components are kept when they have at least this fraction of
             the largest one's points (an object seen in two parts, e.g. past an occluder).
     Returns:
         ``(N,)`` bool; all True when the cloud has no component (too sparse to judge).
 
     >>> rng = np.random.default_rng(0)
-    >>> body = rng.uniform(0, 0.3, size=(500, 3))
+    >>> body = rng.uniform(0, 0.3, size=(3000, 3))
     >>> stray = np.array([[1.5, 0.0, 0.0], [1.5, 0.01, 0.0], [3.0, 3.0, 3.0]])
     >>> keep = main_component(np.concatenate([body, stray]))
     >>> int(keep.sum()), bool(keep[-3:].any())
-    (500, False)
+    (3000, False)
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     n = len(pts)
@@ -63,8 +64,11 @@ def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
     if num == 0:
         return np.ones(n, dtype=bool)
     lab = labels.reshape(-1)[flat]
-    sizes = np.bincount(lab, minlength=num + 1)
+    sizes = np.bincount(labels.reshape(-1)[flat], minlength=num + 1)
     sizes[0] = 0
     keep_labels = sizes >= max(1, keep_fraction * sizes.max())
     keep_labels[0] = False
-    return keep_labels[lab]
+    kept = keep_labels[labels]
+    # points of sparse voxels (fewer than min_points) are kept when they touch a kept voxel
+    near = ndimage.binary_dilation(kept, structure=np.ones((3, 3, 3), dtype=bool)).reshape(-1)[flat]
+    return keep_labels[lab] | ((lab == 0) & near)

@@ -112,3 +112,40 @@ def test_cuda_and_cpu_agree():
     cpu = m.predict(img, boxes)
     gpu = m.to("cuda").predict(img, boxes).cpu()
     assert torch.allclose(cpu, gpu, atol=1e-5)
+
+
+# ---- the shipped simulator model ------------------------------------------------------------
+def test_shipped_simulator_model_is_small_and_covers_the_configured_attributes():
+    from aom_torch.attributes.model import default_model_dir, load_attribute_model
+    from aom_torch.config import Config
+
+    folder = default_model_dir()
+    assert sorted(p.name for p in folder.iterdir()) == [TENSORS_FILE, META_FILE]
+    assert sum(p.stat().st_size for p in folder.iterdir()) < 5e6
+    m = load_attribute_model()
+    assert m.names == tuple(Config().general.attributes)
+    assert m.features.sizes == (128, 256, 1000) and m.features.feature_size == 9688
+    assert sum(m.trained) >= 28                                      # wool has no positive in the simulator
+    assert 0 < m.sparsity() < 0.1                                    # truly sparse L1 weights
+    record = m.meta["metrics"]
+    # measured on unseen seeds (docs/attributes/RESULTS.md); the goal is 0.90, not yet reached
+    assert record["held_out_mean_auc"] >= 0.78
+    src = m.meta["training"]["source"]
+    assert src["kind"] == "simulator" and src["held_out_seeds"] != src["train_seeds"]
+
+
+def test_scorer_from_the_default_config_uses_the_shipped_model_and_sees_red():
+    from aom_torch.config import Config
+
+    scorer = AttributeScorer.from_config(Config())
+    rng = np.random.default_rng(0)
+    img = np.full((240, 320, 3), 0.5) + rng.normal(0, 0.02, (240, 320, 3))
+    img[40:200, 20:140] = (0.8, 0.08, 0.06) + rng.normal(0, 0.02, (160, 120, 3))     # red patch
+    img[40:200, 180:300] = (0.06, 0.15, 0.8) + rng.normal(0, 0.02, (160, 120, 3))    # blue patch
+    img = (np.clip(img, 0, 1) * 255).astype(np.uint8)
+    dets = [Detection("chair", (20, 40, 140, 200)), Detection("chair", (180, 40, 300, 200))]
+    p = scorer(_frame(img), dets, [None, None])
+    names = list(scorer.names)
+    assert p.shape == (2, len(names)) and bool(((p >= 0) & (p <= 1)).all())
+    red = names.index("red")
+    assert p[0, red] > 0.5 > p[1, red]

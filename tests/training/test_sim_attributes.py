@@ -82,3 +82,27 @@ def test_cli_reports_bad_arguments_in_one_line(capsys, tmp_path):
     assert "--seeds" in capsys.readouterr().err
     assert main(["train", "attributes"]) == 2
     assert main(["train", "attributes", "--out", str(tmp_path / "m"), "--codebooks", "1,2"]) == 2
+
+
+def test_cli_with_data_and_seeds_uses_only_the_requested_sequences(rendered, tmp_path):
+    """Held-out sequences lying in the same --data folder must stay out of training."""
+    import shutil
+
+    import yaml
+
+    from aom_torch.cli.main import main
+
+    root, folder = rendered
+    data = tmp_path / "data"
+    shutil.copytree(folder, data / folder.name)
+    held = data / "kitchen_9000"
+    shutil.copytree(folder, held)
+    meta = json.loads((held / "annotations.json").read_text())
+    meta["seed"] = 9000
+    (held / "annotations.json").write_text(json.dumps(meta))
+    out = tmp_path / "model"
+    assert main(["train", "attributes", "--data", str(data), "--out", str(out), "--scene", "kitchen", "--seeds", "3",
+                 "--codebooks", "4,4,8", "--fast-dev-run", "--quiet", "--val-fraction", "0"]) == 0
+    record = yaml.safe_load((out / "attributes.yaml").read_text())["training"]
+    assert record["source"]["sequences"] == [folder.name]
+    assert record["boxes"] == sum(len(f["boxes"]) for f in read_sequence(folder)["frames"])
