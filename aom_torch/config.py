@@ -56,6 +56,8 @@ class GeneralConfig:
     """Raw depth value per metre in 16-bit depth images (TUM: 5000)."""
     max_dt: float = 0.02
     """Largest time difference, seconds, for associating rgb, depth, poses and detections."""
+    threads: int = 0
+    """Torch CPU threads of the tensor stages (0 = torch's default, one per core); 1 is faster when other processes share the cores."""
 
     def validate(self, prefix: str) -> None:
         unknown = [c for c in self.classes if c not in CLASSES]
@@ -65,6 +67,7 @@ class GeneralConfig:
             raise ConfigError(f"{prefix}.attributes: must be a non-empty list of distinct names")
         _positive(f"{prefix}.depth_scale", self.depth_scale)
         _positive(f"{prefix}.max_dt", self.max_dt)
+        _non_negative(f"{prefix}.threads", self.threads)
 
 
 @dataclass
@@ -103,6 +106,16 @@ class SegmentationConfig:
     """Boxes narrower or lower than this many pixels after clamping get an empty mask."""
     missing_osh: Literal["gaussian", "error"] = "gaussian"
     """A class without OSH: use the centred Gaussian prior of GCS (with a warning), or fail."""
+    refine_iterations: int = 1
+    """Appearance refinements after the first cut (per-box colour + depth histograms learnt from the cut, then cut again; 0 = chapter 2 as published; 1 tuned on validation seeds)."""
+    refine_weight: float = 600.0
+    """Weight of the refinement's -ln p(colour, depth | label) unary term (same units as alpha)."""
+    refine_levels: int = 8
+    """Levels per RGB channel of the refinement's colour code."""
+    refine_depth_bins: int = 4
+    """Bins over the box's depth range in the refinement's code (0 = colour only)."""
+    refine_ring: float = 1.0
+    """Band around the box, as a fraction of its longer side, whose pixels join the refinement's background samples (0 = none)."""
 
     def validate(self, prefix: str) -> None:
         for name in ("alpha", "kappa", "empty_bin_probability", "osh_scale_max", "xyz_distance_floor",
@@ -114,6 +127,14 @@ class SegmentationConfig:
             raise ConfigError(f"{prefix}.osh_bins: must lie in [2, 1000], got {self.osh_bins}")
         if not self.empty_bin_probability < 1:
             raise ConfigError(f"{prefix}.empty_bin_probability: must lie in (0, 1), got {self.empty_bin_probability}")
+        for name in ("refine_weight", "refine_ring"):
+            _non_negative(f"{prefix}.{name}", getattr(self, name))
+        if self.refine_iterations < 0:
+            raise ConfigError(f"{prefix}.refine_iterations: must be >= 0, got {self.refine_iterations}")
+        if not 1 <= self.refine_levels <= 64:
+            raise ConfigError(f"{prefix}.refine_levels: must lie in [1, 64], got {self.refine_levels}")
+        if not 0 <= self.refine_depth_bins <= 256:
+            raise ConfigError(f"{prefix}.refine_depth_bins: must lie in [0, 256], got {self.refine_depth_bins}")
         if self.min_box_size < 1:
             raise ConfigError(f"{prefix}.min_box_size: must be >= 1, got {self.min_box_size}")
 
@@ -136,7 +157,7 @@ class AttributesConfig:
     """Octaves of the HOG pyramid (scales 2^(-i/scales_per_octave)); 1 = scales 1 and 1/sqrt(2)."""
     pixel_stride: int = 2
     """Colour and texton features on every pixel (1) or on 2x2-mean pixels (2, faster)."""
-    l1_strength: float = 1e-3
+    l1_strength: float = 3e-4
     """L1 regularisation weight of the attribute logistic regressions (eq. 4.3)."""
     model: Optional[str] = None
     """Attribute model folder (safetensors + YAML); None = the simulator model shipped with aom_torch."""

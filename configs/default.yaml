@@ -14,6 +14,8 @@ general:
   depth_scale: 5000.0
   # Largest time difference, seconds, for associating rgb, depth, poses and detections.
   max_dt: 0.02
+  # Torch CPU threads of the tensor stages (0 = torch's default, one per core); 1 is faster when other processes share the cores.
+  threads: 0
 
 segmentation:
   # MRF variant of Table 2.1 (default HCS: histogram + colour + spatial + smoothness).
@@ -50,6 +52,16 @@ segmentation:
   min_box_size: 2
   # A class without OSH: use the centred Gaussian prior of GCS (with a warning), or fail.
   missing_osh: gaussian
+  # Appearance refinements after the first cut (per-box colour + depth histograms learnt from the cut, then cut again; 0 = chapter 2 as published; 1 tuned on validation seeds).
+  refine_iterations: 1
+  # Weight of the refinement's -ln p(colour, depth | label) unary term (same units as alpha).
+  refine_weight: 600.0
+  # Levels per RGB channel of the refinement's colour code.
+  refine_levels: 8
+  # Bins over the box's depth range in the refinement's code (0 = colour only).
+  refine_depth_bins: 4
+  # Band around the box, as a fraction of its longer side, whose pixels join the refinement's background samples (0 = none).
+  refine_ring: 1.0
 
 attributes:
   # k-means centres of the LAB colour codebook (Alg. 4.1).
@@ -69,7 +81,7 @@ attributes:
   # Colour and texton features on every pixel (1) or on 2x2-mean pixels (2, faster).
   pixel_stride: 2
   # L1 regularisation weight of the attribute logistic regressions (eq. 4.3).
-  l1_strength: 0.001
+  l1_strength: 0.0003
   # Attribute model folder (safetensors + YAML); None = the simulator model shipped with aom_torch.
   model: null
   # Torch device of the attribute stage (cpu, cuda, cuda:1, ...).

@@ -109,6 +109,10 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     mapper = mapper or Mapper(cfg)
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
+    if cfg.general.threads > 0:
+        import torch
+
+        torch.set_num_threads(cfg.general.threads)
     classes = set(cfg.general.classes)
     hook = None
     if stairs and "stairway" in classes:
