@@ -11,6 +11,12 @@ Scores, as §2.3.2: precision and recall of each box's mask against the truth in
 averaged over the boxes of a class; "overall" is the mean of the class values (as Table 2.2's
 note says), and F1 is computed from the overall precision and recall.
 
+Rows: GCS, HS, HC and HCSN as chapter 2 publishes them (``refine_iterations=0``); HCS with the
+default configuration, which adds the per-box appearance refinement of
+:mod:`aom_torch.segmentation.refine` (``refine_iterations=1``); the extra rows (``--extra``,
+overrides on the default configuration) give HCS without refinement (chapter 2), GCS with
+refinement and HCS with beta=16.
+
 Usage::
 
     python benchmarks/bench_segmentation.py                     # the documented run
@@ -130,7 +136,8 @@ def table_markdown(summary: dict, methods: Iterable[str]) -> str:
             continue
         s = summary[m]
         cells = [f"{100 * s[c][0]:.1f}/{100 * s[c][1]:.1f}" if c in s else "-" for c in classes]
-        label = m.upper() if m in VARIANTS else (m.split(":")[0].upper() + f" ({m.split(':')[1]})" if ":" in m else m)
+        label = ("HCS + refinement (default)" if m == "hcs" and SegmentationConfig().refine_iterations else
+                 m.upper() if m in VARIANTS else (m.split(":")[0].upper() + f" ({m.split(':')[1]})" if ":" in m else m))
         lines.append(f"| {label} | " + " | ".join(cells)
                      + f" | {100 * s['overall'][0]:.1f}/{100 * s['overall'][1]:.1f} | {100 * s['overall'][2]:.1f} |")
     return "\n".join(lines)
@@ -215,7 +222,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("--min-pixels", type=int, default=200)
     p.add_argument("--min-side", type=int, default=10)
     p.add_argument("--methods", default=",".join(VARIANTS + BASELINES))
-    p.add_argument("--extra", action="append", default=["hcs:beta=16"],
+    p.add_argument("--extra", action="append",
+                   default=["hcs:refine_iterations=0", "gcs:refine_iterations=1", "hcs:beta=16"],
                    help="extra MRF rows with config overrides, e.g. hcs:beta=16+kappa=100")
     p.add_argument("--out", default=str(ROOT / "docs" / "segmentation"))
     args = p.parse_args(argv)
@@ -237,7 +245,11 @@ def main(argv: Optional[list[str]] = None) -> int:
     for m in methods:
         base, _, over = m.partition(":")
         if base in VARIANTS:
-            kw = {k: float(v) for k, v in (item.split("=") for item in over.split("+") if item)}
+            defaults = SegmentationConfig()
+            kw = {k: type(getattr(defaults, k))(float(v))
+                  for k, v in (item.split("=") for item in over.split("+") if item)}
+            if base != "hcs" and not over:  # the Table 2.1 rows of the other variants: chapter 2 as published
+                kw["refine_iterations"] = 0
             segs[m] = MRFSegmenter(osh, SegmentationConfig(**kw), method=base)  # type: ignore[arg-type]
         elif m == "wholebox":
             segs[m] = WholeBoxSegmenter()

@@ -12,7 +12,10 @@ overloaded machine the CPU time is the better estimate of what a quiet core woul
 What is timed:
 
 - ``core`` (the figure of the issue, prior + pairwise + cut): crop, :class:`MRFPotentials`
-  (unary and pairwise tensors) and :func:`grid_cut`, for one box;
+  (unary and pairwise tensors) and ``MRFSegmenter.cut_box`` (graph cut plus, for the default
+  HCS, the appearance refinement), for one box; ``hcs0`` is HCS without refinement (chapter 2),
+  the peer the refined default is compared with (ratio printed); the other variants run as
+  chapter 2;
 - ``e2e``: ``MRFSegmenter.segment_frame`` end to end (adds the image-sized mask and the 3D
   points in camera and world frames);
 - GrabCut: ``GrabCutSegmenter.segment`` (5 iterations, on the box grown by 10 %);
@@ -40,13 +43,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from aom_torch.config import SegmentationConfig  # noqa: E402
 from aom_torch.core.types import CameraIntrinsics, Detection, Frame  # noqa: E402
 from aom_torch.segmentation.baselines import GrabCutSegmenter  # noqa: E402
-from aom_torch.segmentation.graphcut import grid_cut  # noqa: E402
 from aom_torch.segmentation.mrf import MRFSegmenter, crop_batch  # noqa: E402
 from aom_torch.segmentation.osh import load_osh  # noqa: E402
 
-METHODS = ("hcs", "hc", "hs", "gcs", "hcsn", "grabcut")
+METHODS = ("hcs", "hcs0", "hc", "hs", "gcs", "hcsn", "grabcut")
+#: hcs0: HCS as chapter 2 publishes it (``refine_iterations=0``), the peer of the default HCS.
+LABELS = {"grabcut": "GrabCut (5 it.)", "hcs0": "HCS, no refinement"}
 SIZES = (100, 200)
 ROOMS = ("lounge", "corridor", "office", "kitchen", "diningroom", "bedroom")
 
@@ -83,7 +88,8 @@ def core_call(seg: MRFSegmenter, frame: Frame, cls: str, box):
                                    torch.tensor([seg._class_index(cls)]),
                                    torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32),
                                    torch.tensor([float(frame.width), float(frame.height)]))
-    return grid_cut(u[0].numpy(), wr[0].numpy(), wd[0].numpy())
+    h, w = box[3] - box[1], box[2] - box[0]
+    return seg.cut_box(frame, box, rgb_np[0, :h, :w], depth_np[0, :h, :w], u[0].numpy(), wr[0].numpy(), wd[0].numpy())
 
 
 def timed(fn, repeats: int) -> tuple[list[float], list[float]]:
@@ -129,6 +135,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     p.add_argument("--repeats", type=int, default=9)
     p.add_argument("--runs", type=int, default=3)
     p.add_argument("--osh", default=None)
+    p.add_argument("--methods", default=",".join(METHODS),
+                   help="subset of " + ",".join(METHODS) + " (hcs and grabcut are needed)")
     p.add_argument("--out", default=str(ROOT / "docs" / "segmentation"))
     args = p.parse_args(argv)
 
@@ -146,7 +154,18 @@ def main(argv: Optional[list[str]] = None) -> int:
     frame_case = (f0, [Detection(c, (x, y, x + 300, y + 300)) for c, x, y in
                        [("chair", 0, 0), ("sofa", 340, 0), ("diningtable", 170, 90), ("tvmonitor", 340, 180),
                         ("bottle", 0, 180)]])
-    segs = {m: (GrabCutSegmenter(5) if m == "grabcut" else MRFSegmenter(osh, method=m)) for m in METHODS}
+    methods = [m for m in METHODS if m in args.methods.split(",")]
+
+    def make(m):
+        if m == "grabcut":
+            return GrabCutSegmenter(5)
+        if m == "hcs0":
+            return MRFSegmenter(osh, SegmentationConfig(refine_iterations=0), method="hcs")
+        if m != "hcs":  # the other variants as chapter 2 (Fig. 2.5)
+            return MRFSegmenter(osh, SegmentationConfig(refine_iterations=0), method=m)
+        return MRFSegmenter(osh, method=m)
+
+    segs = {m: make(m) for m in methods}
     load0 = os.getloadavg()
     runs = [one_run(cases, segs, args.repeats, frame_case) for _ in range(args.runs)]
     load1 = os.getloadavg()
@@ -159,9 +178,9 @@ def main(argv: Optional[list[str]] = None) -> int:
              "200x200 core ms (min-max) | GrabCut / core | 200x200 e2e ms |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     table: dict = {}
-    for m in METHODS:
+    for m in methods:
         for clock, cname in ((0, "wall"), (1, "cpu")):
-            row = [m.upper() if m != "grabcut" else "GrabCut (5 it.)", cname]
+            row = [LABELS.get(m, m.upper()), cname]
             for s in SIZES:
                 g, _ = stat(("grabcut", "e2e", s), clock)
                 e, ev = stat((m, "e2e", s), clock)
@@ -174,6 +193,13 @@ def main(argv: Optional[list[str]] = None) -> int:
                                              "grabcut_ms": g, "grabcut_over_core": g / c}
                 row += [f"{c:.2f} ({cv.min():.2f}-{cv.max():.2f})", f"{g / c:.1f}x", f"{e:.2f}"]
             lines.append("| " + " | ".join(row) + " |")
+    ratio_line = ""
+    if "hcs0" in segs:
+        rs = [f"{s}x{s}: {stat(('hcs', 'core', s), 1)[0] / stat(('hcs0', 'core', s), 1)[0]:.2f}x" for s in SIZES]
+        ratio_line = ("Default HCS (refine_iterations=%d) over HCS without refinement, core CPU time: %s."
+                      % (segs["hcs"].config.refine_iterations, ", ".join(rs)))
+        table["hcs_over_hcs0_core_cpu"] = {s: stat(("hcs", "core", s), 1)[0] / stat(("hcs0", "core", s), 1)[0]
+                                           for s in SIZES}
     fw, _ = stat(("hcs", "frame", 0), 0)
     fc, _ = stat(("hcs", "frame", 0), 1)
     table["hcs_frame_5x300"] = {"wall_ms": fw, "cpu_ms": fc}
@@ -190,9 +216,11 @@ def main(argv: Optional[list[str]] = None) -> int:
         f"{len(cases[100])} and {len(cases[200])} boxes of held-out frames x {args.repeats} repeats, "
         f"{args.runs} runs; median of runs). core = crop + prior + pairwise + cut; e2e = "
         "`segment_frame` with mask and 3D points. Reproduce: `python benchmarks/bench_segmentation_timing.py`.\n\n"
-        + md + "\n\n" + frame_line + "\n\n" + load_line + "\n")
+        + md + "\n\n" + (ratio_line + "\n\n" if ratio_line else "") + frame_line + "\n\n" + load_line + "\n")
     (out / "timing.json").write_text(json.dumps(table, indent=1))
     print(md)
+    if ratio_line:
+        print(ratio_line)
     print(frame_line)
     print(load_line)
     return 0

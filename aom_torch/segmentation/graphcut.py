@@ -44,7 +44,7 @@ def _check(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> tuple[
     return h, w
 
 
-def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> np.ndarray:
+def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray, keep_graph: bool = False):
     """Minimum-energy binary labelling of a lattice.
 
     Args:
@@ -52,8 +52,9 @@ def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> np.n
         w_right: ``(h, w)`` weight of the edge to the right neighbour (last column ignored).
         w_down: ``(h, w)`` weight of the edge to the lower neighbour (last row ignored).
             Weights must be >= 0 (a submodular energy).
+        keep_graph: also return the solved graph, for :func:`grid_recut`.
     Returns:
-        ``(h, w)`` bool, True = foreground.
+        ``(h, w)`` bool, True = foreground (and the graph state with ``keep_graph``).
 
     >>> u = np.zeros((2, 1, 3)); u[1, 0, 0] = 5.0; u[0, 0, 1:] = 0.5, 5.0   # fg left, bg right
     >>> grid_cut(u, np.full((1, 3), 1.0), np.zeros((1, 3))).astype(int).tolist()
@@ -81,6 +82,31 @@ def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> np.n
         g.add_grid_edges(ids, weights=wd, structure=_DOWN, symmetric=True)
     g.add_grid_tedges(ids, np.maximum(diff, 0.0), np.maximum(-diff, 0.0))
     g.maxflow()
+    fg = ~g.get_grid_segments(ids)
+    return (fg, (g, ids)) if keep_graph else fg
+
+
+def grid_recut(state, extra_unary: np.ndarray) -> np.ndarray:
+    """Add ``extra_unary`` (``(2, h, w)``, same layout as ``unary``) to a graph solved by
+    :func:`grid_cut` with ``keep_graph=True`` and solve again, reusing its search trees
+    (Kohli-Torr dynamic graph cut: only the changed t-links are re-augmented). The result is
+    the minimum of the summed energy, as a fresh :func:`grid_cut` of ``unary + extra_unary``.
+
+    >>> u = np.zeros((2, 1, 3)); u[1, 0, 0] = 5.0; u[0, 0, 1:] = 0.5, 5.0
+    >>> fg, st = grid_cut(u, np.full((1, 3), 1.0), np.zeros((1, 3)), keep_graph=True)
+    >>> e = np.zeros((2, 1, 3)); e[1, 0, 1] = 9.0      # the middle site now prefers foreground
+    >>> grid_recut(st, e).astype(int).tolist()
+    [[1, 1, 0]]
+    """
+    g, ids = state
+    if extra_unary.shape != (2,) + ids.shape:
+        raise InputError(f"extra_unary must have shape (2, {ids.shape[0]}, {ids.shape[1]}), got {extra_unary.shape}")
+    diff = extra_unary[1].astype(np.float64) - extra_unary[0]
+    if not np.isfinite(float(diff.sum())):
+        raise InputError("MRF terms must be finite")
+    g.add_grid_tedges(ids, np.maximum(diff, 0.0), np.maximum(-diff, 0.0))
+    g.mark_grid_nodes(ids)
+    g.maxflow(reuse_trees=True)
     return ~g.get_grid_segments(ids)
 
 

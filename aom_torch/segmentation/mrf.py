@@ -7,7 +7,11 @@ Stages, for all detections of a frame at once:
 3. unary and pairwise terms in one tensor call (:func:`~.potentials.mrf_potentials`, CPU or
    CUDA): OSH backprojection (eq. 2.3) or the Gaussian prior (GCS), ``D_XYZ`` (eq. 2.5),
    ``D_color`` (eq. 2.6), ``kappa`` (eq. 2.4) and, for HCSN, the normal term of Lai et al.;
-4. one graph cut per box on the CPU (:func:`~.graphcut.grid_cut`);
+4. one graph cut per box on the CPU (:func:`~.graphcut.grid_cut`), then, with
+   ``refine_iterations`` > 0 (the default, 1; beyond chapter 2), a GrabCut-like refinement:
+   per-box colour + depth histograms learnt from the cut (:mod:`.refine`) are added to the
+   unary term, the OSH term kept as the prior, and the graph is solved again with its search
+   trees reused (:func:`~.graphcut.grid_recut`);
 5. image-sized masks, and the object's points in the camera and world frames.
 
 Fallbacks (never a crash; each is reported in :attr:`Segmentation.status`; with
@@ -36,9 +40,10 @@ from aom_torch.config import SegmentationConfig
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 from aom_torch.core.geometry import backproject, transform_points
 from aom_torch.core.types import Detection, Frame, clamp_box
-from aom_torch.segmentation.graphcut import grid_cut
+from aom_torch.segmentation.graphcut import grid_cut, grid_recut
 from aom_torch.segmentation.osh import ObjectScaleHistograms, load_osh
 from aom_torch.segmentation.potentials import METHODS, Method, MRFPotentials
+from aom_torch.segmentation.refine import appearance_codes, appearance_unary, ring_pixels
 
 Status = Literal["ok", "no_osh", "no_depth", "too_small"]
 
@@ -203,7 +208,8 @@ class MRFSegmenter:
             for j, i in enumerate(todo):
                 x0, y0, x1, y1 = kept[j]  # type: ignore[misc]
                 h, w = y1 - y0, x1 - x0
-                fg = grid_cut(unary[j, :, :h, :w], wr[j, :h, :w], wd[j, :h, :w])
+                fg = self.cut_box(frame, kept[j], rgb_np[j, :h, :w], depth_np[j, :h, :w],  # type: ignore[arg-type]
+                                  unary[j, :, :h, :w], wr[j, :h, :w], wd[j, :h, :w])
                 mask = np.zeros((frame.height, frame.width), dtype=bool)
                 mask[y0:y1, x0:x1] = fg
                 status: Status = "ok"
@@ -215,6 +221,41 @@ class MRFSegmenter:
             t_cut = time.perf_counter() - t1
         self.last_timing = {"potentials": t_pot, "cut": t_cut}
         return [r for r in results if r is not None]
+
+    def cut_box(self, frame: Frame, box: tuple[int, int, int, int], rgb: np.ndarray, depth: np.ndarray,
+                unary: np.ndarray, wr: np.ndarray, wd: np.ndarray) -> np.ndarray:
+        """Graph cut of one box's terms, then ``refine_iterations`` appearance refinements.
+
+        Refinement (:mod:`.refine`, GrabCut-like, beyond chapter 2): per-box colour + depth
+        histograms learnt from the current cut (the background also from a ring outside the
+        box) add ``refine_weight * -ln p`` to the unary term, with the OSH term kept, and the
+        graph is solved again reusing its search trees (:func:`~.graphcut.grid_recut`).
+        """
+        c = self.config
+        if c.refine_iterations <= 0:
+            return grid_cut(unary, wr, wd)
+        fg, state = grid_cut(unary, wr, wd, keep_graph=True)
+        codes, rng, n = appearance_codes(rgb, depth, c.refine_levels, c.refine_depth_bins)
+        margin = int(round(c.refine_ring * max(box[2] - box[0], box[3] - box[1])))
+        ring, ring_w = None, 1.0
+        if margin > 0:
+            x0, y0, x1, y1 = box
+            area = (min(x1 + margin, frame.width) - max(x0 - margin, 0)) * \
+                (min(y1 + margin, frame.height) - max(y0 - margin, 0)) - depth.size
+            step = max(1, int(np.ceil(np.sqrt(area / max(depth.size, 1)))))  # about as many ring samples as box pixels
+            ring, _, _ = appearance_codes(ring_pixels(frame.rgb, box, margin, step),
+                                          ring_pixels(frame.depth, box, margin, step),
+                                          c.refine_levels, c.refine_depth_bins, rng)
+            ring_w = float(step * step)
+        applied = None
+        for _ in range(c.refine_iterations):
+            extra = appearance_unary(codes, n, fg, ring, c.refine_weight, ring_w)
+            if extra is None:
+                break
+            # the graph holds unary + the previous extra: add the change only
+            fg = grid_recut(state, extra if applied is None else extra - applied)
+            applied = extra
+        return fg
 
     def segment(self, frame: Frame, detections: Sequence[Detection]) -> list[np.ndarray]:
         """``Segmenter`` protocol: one ``(H, W)`` bool mask per detection."""

@@ -1,0 +1,109 @@
+"""Per-box appearance refinement of a first MRF cut (a GrabCut-like step seeded by the OSH cut).
+
+Not part of chapter 2: the OSH unary term of eq. 2.3 knows only where a class's pixels lie in a
+box at a given depth scale, so a chair's box gets a solid band that also takes in the wall seen
+between its legs. The refinement learns, for each box, a foreground and a background histogram
+of a joint colour + relative-depth code from the first cut's labels (the background also takes
+a ring of pixels just outside the box, which are background by construction of a tight box),
+adds ``weight * -ln p(code | label)`` to the unary term, with the OSH term kept as the prior,
+and cuts again. ``iterations`` repeats the step.
+
+Codes: ``levels`` levels per RGB channel (``levels**3`` colours) times ``depth_bins`` bins of
+depth over the box's own depth range, plus one bin for pixels without depth. Histograms are
+counted with one ``np.bincount`` per label and box: no loop over pixels.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+
+def appearance_codes(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins: int,
+                     depth_range: Optional[tuple[float, float]] = None) -> tuple[np.ndarray, tuple[float, float], int]:
+    """Joint colour + relative-depth code of each pixel.
+
+    Args:
+        rgb: ``(..., 3)`` uint8.
+        depth: ``(...)`` metres, 0 = no depth.
+        levels: levels per colour channel (1-256).
+        depth_bins: bins of depth over ``depth_range`` (0 = colour only); no depth has its own bin.
+        depth_range: ``(lo, hi)``; default the range of the valid depth of ``depth``.
+    Returns:
+        ``codes`` int64 of ``depth``'s shape, the depth range used, the number of codes.
+
+    >>> c, rng, n = appearance_codes(np.array([[[0, 0, 0], [255, 255, 255]]], np.uint8),
+    ...                              np.array([[1.0, 2.0]], np.float32), 2, 2)
+    >>> c.tolist(), rng, n
+    ([[0, 22]], (1.0, 2.0), 24)
+    """
+    lut = (np.arange(256, dtype=np.int32) * levels) >> 8  # 0..levels-1
+    q = lut[rgb]
+    colour = (q[..., 0] * levels + q[..., 1]) * levels + q[..., 2]
+    if depth_bins <= 0:
+        return colour, (0.0, 0.0), levels ** 3
+    valid = depth > 0
+    if depth_range is None:
+        if valid.any():
+            d = depth[valid]
+            depth_range = (float(d.min()), float(d.max()))
+        else:
+            depth_range = (0.0, 0.0)
+    lo, hi = depth_range
+    scale = np.float32(depth_bins / max(hi - lo, 1e-6))
+    db = np.clip((depth - np.float32(lo)) * scale, 0, depth_bins - 1).astype(np.int32)
+    db[~valid] = depth_bins
+    colour *= depth_bins + 1
+    colour += db
+    return colour, depth_range, levels ** 3 * (depth_bins + 1)
+
+
+def appearance_unary(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes: Optional[np.ndarray] = None,
+                     weight: float = 1.0, ring_weight: float = 1.0, pseudo_count: float = 1.0) -> Optional[np.ndarray]:
+    """``(2, h, w)`` cost ``weight * -ln p(code | fg)``, ``weight * -ln p(code | bg)``.
+
+    The foreground histogram counts the codes of ``fg``; the background one those of ``~fg``
+    plus ``ring_weight`` times ``ring_codes``. ``pseudo_count`` is added to every bin. Returns
+    None where a label has no sample (nothing to learn from).
+
+    >>> codes = np.array([[0, 0, 1, 1]]); fg = np.array([[True, True, False, False]])
+    >>> u = appearance_unary(codes, 2, fg, pseudo_count=1.0)
+    >>> bool(u[0, 0, 0] < u[1, 0, 0]) and bool(u[0, 0, 3] > u[1, 0, 3])
+    True
+    """
+    flat = codes.reshape(-1)
+    f = fg.reshape(-1)
+    cf = np.bincount(flat[f], minlength=n_codes).astype(np.float64)
+    cb = np.bincount(flat[~f], minlength=n_codes).astype(np.float64)
+    if ring_codes is not None and ring_codes.size and ring_weight > 0:
+        cb += ring_weight * np.bincount(ring_codes.reshape(-1), minlength=n_codes)
+    if cf.sum() <= 0 or cb.sum() <= 0:
+        return None
+    lf = np.log(cf + pseudo_count) - np.log(cf.sum() + pseudo_count * n_codes)
+    lb = np.log(cb + pseudo_count) - np.log(cb.sum() + pseudo_count * n_codes)
+    out = np.empty((2,) + codes.shape, dtype=np.float64)
+    out[0] = -lf[codes]
+    out[1] = -lb[codes]
+    out *= weight
+    return out
+
+
+def ring_pixels(image: np.ndarray, box: tuple[int, int, int, int], margin: int, step: int = 1) -> np.ndarray:
+    """Pixels of ``image`` (``(H, W, ...)``) in a band of ``margin`` px around ``box``, outside it.
+
+    Returns them flattened to ``(M, ...)``; four slices, clipped to the image, each taking every
+    ``step``-th row and column.
+
+    >>> ring_pixels(np.arange(25).reshape(5, 5), (1, 1, 4, 4), 1).tolist()
+    [0, 1, 2, 3, 4, 20, 21, 22, 23, 24, 5, 10, 15, 9, 14, 19]
+    """
+    x0, y0, x1, y1 = box
+    H, W = image.shape[:2]
+    if margin <= 0:
+        return image[:0, :0].reshape((0,) + image.shape[2:])
+    a0, a1 = max(x0 - margin, 0), min(x1 + margin, W)
+    k = max(int(step), 1)
+    parts = [image[max(y0 - margin, 0):y0:k, a0:a1:k], image[y1:min(y1 + margin, H):k, a0:a1:k],
+             image[y0:y1:k, a0:x0:k], image[y0:y1:k, x1:a1:k]]
+    return np.concatenate([p.reshape((-1,) + image.shape[2:]) for p in parts], axis=0)
