@@ -211,7 +211,7 @@ class MappingConfig:
     """Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone."""
     refit_voxel_first: bool = True
     """Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point)."""
-    view_consistency: float = 0.6
+    view_consistency: float = 0.9
     """A refit keeps a model point only if it projects inside the object's detection box in at least this fraction of the views that see it (0 = off)."""
     view_consistency_min_views: int = 4
     """Points seen by fewer views (and models with fewer views) are not judged."""
@@ -219,6 +219,8 @@ class MappingConfig:
     """Only the latest this many views vote."""
     view_consistency_margin: float = 0.05
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
+    floor_clearance: float = 0.015
+    """Model points closer than this to the floor plane (0 along general.up_axis) are dropped at refits (the floor between legs and under a table is inside every view's box; 0 = off)."""
     view_voxel: float = 0.005
     """Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point)."""
     view_component_voxel: float = 0.04
@@ -235,6 +237,7 @@ class MappingConfig:
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)
         _positive(f"{prefix}.view_consistency_max_views", self.view_consistency_max_views)
         _non_negative(f"{prefix}.view_consistency_margin", self.view_consistency_margin)
+        _non_negative(f"{prefix}.floor_clearance", self.floor_clearance)
         _non_negative(f"{prefix}.view_component_voxel", self.view_component_voxel)
         _positive(f"{prefix}.view_component_min_points", self.view_component_min_points)
         _positive(f"{prefix}.modeling_period", self.modeling_period)

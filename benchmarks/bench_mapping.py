@@ -77,8 +77,8 @@ def _views(seq_dir: Path, frames: int, methods):
                 ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box)))
             for m, ms in masks.items():
                 pc, _ = backproject(frame.depth, frame.intrinsics.K, ms[i])
-                if len(pc):
-                    views.setdefault(oid, {}).setdefault(m, []).append(transform_points(frame.T_world_cam, pc))
+                views.setdefault(oid, {}).setdefault(m, []).append(
+                    transform_points(frame.T_world_cam, pc) if len(pc) else np.zeros((0, 3)))
     return gt, views, times
 
 
@@ -98,7 +98,7 @@ def _pr(points: np.ndarray, surface, observed, tol: float) -> tuple[float, float
 
 
 def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int = 5, out_png=None,
-              s_table: float = 1.0):
+              s_table: float = 1.0, max_views: int = 30):
     import torch
     from scipy.spatial import cKDTree
 
@@ -114,8 +114,11 @@ def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int =
     rows = []
     curves = {"mode": [], "mean": []}
     for oid, per in sorted(views.items()):
-        if len(per.get("gt", [])) < min_views:
+        if sum(len(v) > 0 for v in per.get("gt", [])) < min_views:
             continue
+        if len(per["gt"]) > max_views:      # evenly spaced views, the same for every method
+            pick = np.linspace(0, len(per["gt"]) - 1, max_views).round().astype(int)
+            per = {m: [v[i] for i in pick] if len(v) == len(per["gt"]) else v for m, v in per.items()}
         cls = objs[oid]["class"]
         surf_pts, _ = read_ply(seq_dir / "gt" / "objects" / f"{oid}.ply")
         surface = cKDTree(surf_pts)
@@ -140,11 +143,12 @@ def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int =
         for name, method, outlier in (("HCS+Mode", "hcs", "mode"), ("HCS+Mean", "hcs", "mean"),
                                       ("HCS only", "hcs", None), ("DetOnly", "box", None)):
             rec[name] = _pr(model(method, outlier, s_table), surface, observed, tol)
-        # ours beyond the text: the mapper's multi-view box consistency on top of HCS+Mode
+        # ours beyond the text: the mapper's multi-view box consistency and floor clearance on top of HCS+Mode
         mcfg = MappingConfig()
         pm = model("hcs", "mode", s_table)
         seen, inside = box_consistency(pm, per["geometry"], mcfg.view_consistency_margin)
         ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
+        ok &= pm[:, 2] > mcfg.floor_clearance
         rec["HCS+Mode+Views"] = _pr(pm[ok], surface, observed, tol)
         for outlier in ("mode", "mean"):
             curves[outlier].append([_pr(model("hcs", outlier, s), surface, observed, tol) for s in s_values])
@@ -237,6 +241,7 @@ def main(argv=None) -> int:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--tol", type=float, default=0.02, help="surface tolerance, metres")
     ap.add_argument("--s", default="0.1,0.25,0.5,1,1.5,2,3", help="thresholds s of Fig. 2.6")
+    ap.add_argument("--max-views", type=int, default=30, help="views per object (evenly spaced) in Table 2.2")
     ap.add_argument("--map", action="store_true", help="also build the map of the sequence (part 2)")
     ap.add_argument("--seq", help="use this simulated sequence instead of rendering one")
     ap.add_argument("--json", help="write the figures to this file")
@@ -249,7 +254,8 @@ def main(argv=None) -> int:
             Path(tmp) / "seq", scene=args.scene, seed=args.seed, num_frames=args.frames, width=args.width,
             height=args.height, progress=False)
         s_values = [float(v) for v in args.s.split(",")]
-        summary, rows = table_2_2(seq_dir, args.frames, args.tol, s_values, out_png=args.png)
+        summary, rows = table_2_2(seq_dir, args.frames, args.tol, s_values, out_png=args.png,
+                                  max_views=args.max_views)
         if args.map:
             run_map(seq_dir)
         if args.json:

@@ -113,13 +113,15 @@ mapping:
   # Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point).
   refit_voxel_first: true
   # A refit keeps a model point only if it projects inside the object's detection box in at least this fraction of the views that see it (0 = off).
-  view_consistency: 0.6
+  view_consistency: 0.9
   # Points seen by fewer views (and models with fewer views) are not judged.
   view_consistency_min_views: 4
   # Only the latest this many views vote.
   view_consistency_max_views: 60
   # Boxes are grown by this fraction of their size (detector jitter) for the vote.
   view_consistency_margin: 0.05
+  # Model points closer than this to the floor plane (0 along general.up_axis) are dropped at refits (the floor between legs and under a table is inside every view's box; 0 = off).
+  floor_clearance: 0.015
   # Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point).
   view_voxel: 0.005
   # Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off).

@@ -56,6 +56,7 @@ class ReconstructionFitter:
     detection box in that fraction of the views that see it (multi-view box consistency, not
     in the text): background caught in one view's mask (the floor behind a chair, the wall
     seen between its slats) falls outside the boxes of views from other directions.
+    With ``mapping.floor_clearance`` > 0, points that close to the floor plane are dropped.
     The model's voxel centroids keep their populations ``m_i``; queued views count with their
     point weights (a view voxel-downsampled on arrival carries how many raw points each voxel
     stands for). The k-NN statistics, the mean or mode outlier removal and the voxel size
@@ -87,6 +88,12 @@ class ReconstructionFitter:
         if m.view_consistency > 0 and len(pts) and len(obj.views) >= m.view_consistency_min_views:
             seen, inside = box_consistency(pts, obj.views[-m.view_consistency_max_views:], m.view_consistency_margin)
             ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
+            if ok.any():
+                pts, w = pts[ok], w[ok]
+        if m.floor_clearance > 0 and len(pts) and not obj.parametric:
+            axis = "xyz".index(cfg.general.up_axis[-1])
+            sign = -1.0 if cfg.general.up_axis.startswith("-") else 1.0
+            ok = sign * pts[:, axis] > m.floor_clearance
             if ok.any():
                 pts, w = pts[ok], w[ok]
         if len(pts):
