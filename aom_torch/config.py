@@ -191,6 +191,8 @@ class ReconstructionConfig:
     """Also remove points denser than mean/mode minus outlier_std deviations (Fig. 2.4's ±s)."""
     outlier_bins: int = 0
     """Histogram bins of the mode method; 0 = Freedman-Diaconis rule."""
+    knn_backend: Literal["auto", "torch", "open3d"] = "auto"
+    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), auto = open3d on CPU, torch on CUDA."""
 
     def validate(self, prefix: str) -> None:
         _positive(f"{prefix}.voxel_size", self.voxel_size)

@@ -100,6 +100,8 @@ reconstruction:
   outlier_two_sided: false
   # Histogram bins of the mode method; 0 = Freedman-Diaconis rule.
   outlier_bins: 0
+  # k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), auto = open3d on CPU, torch on CUDA.
+  knn_backend: auto
 
 mapping:
   # k: observations accumulated between refits (§5.1.3); a model is 'modeled' after k.

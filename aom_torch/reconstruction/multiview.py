@@ -66,9 +66,12 @@ def remove_outliers_weighted(points: np.ndarray, weights: np.ndarray, cfg: Recon
         return np.zeros(0, dtype=np.int64)
     p = torch.from_numpy(np.ascontiguousarray(points)).to(device)
     w = torch.from_numpy(np.ascontiguousarray(weights, dtype=np.float64)).to(device)
+    backend = cfg.knn_backend
+    if backend == "auto":
+        backend = "open3d" if torch.device(device).type == "cpu" else "torch"
     keep = statistical_outlier_removal(p, cfg.outlier_k, cfg.outlier_std, w, method=cfg.outlier_method,
                                        two_sided=cfg.outlier_two_sided,
-                                       bins=cfg.outlier_bins if cfg.outlier_bins > 0 else None)
+                                       bins=cfg.outlier_bins if cfg.outlier_bins > 0 else None, backend=backend)
     return keep.cpu().numpy()
 
 

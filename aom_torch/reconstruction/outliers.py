@@ -235,7 +235,8 @@ def select_inliers(mean_dist: Tensor, std_ratio: float, weights: Optional[Tensor
 def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 1.0,
                                 weights: Optional[Tensor] = None, *, method: Method = "mean",
                                 convention: Convention = "open3d", two_sided: bool = False,
-                                bins: Optional[int] = None, cell_size: Optional[float] = None) -> Tensor:
+                                bins: Optional[int] = None, cell_size: Optional[float] = None,
+                                backend: str = "torch") -> Tensor:
     """Indices ``(M,)`` of the inliers of ``points`` ``(N, 3)``, ascending (like Open3D).
 
     With the defaults (``method="mean"``, ``convention="open3d"``) this keeps exactly what
@@ -249,6 +250,9 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         weights: ``(N,)`` per-point weights of the statistics (Alg. 5.3).
         method, convention, two_sided, bins: see :func:`select_inliers`.
         cell_size: first grid cell of the k-NN (speed only).
+        backend: ``"torch"`` (the tensor k-NN of :mod:`.knn`, CPU or CUDA) or ``"open3d"``
+            (Open3D's ``core.nns`` k-NN search for the distances, CPU; the statistics and the
+            selection stay the same). Both give the same mean distances up to rounding.
     """
     _check(std_ratio, method, convention)
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
@@ -260,11 +264,34 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         return torch.zeros(0, dtype=torch.int64, device=points.device)
     if weights is not None:
         _weights(points[:, 0], weights)
-    flat, _, _ = _flatten(points, None)
-    cell = None if cell_size is None else torch.tensor(float(cell_size), dtype=torch.float64)
-    m = _mean_flat(flat, k, convention == "open3d", cell)
+    if backend == "open3d" and points.device.type == "cpu":
+        m = _mean_open3d(points, k, convention == "open3d")
+    elif backend not in ("torch", "open3d"):
+        raise InputError(f"k-NN backend must be 'torch' or 'open3d', got {backend!r}")
+    else:
+        flat, _, _ = _flatten(points, None)
+        cell = None if cell_size is None else torch.tensor(float(cell_size), dtype=torch.float64)
+        m = _mean_flat(flat, k, convention == "open3d", cell)
     return select_inliers(m, std_ratio, weights, method=method, convention=convention,
                           two_sided=two_sided, bins=bins)
+
+
+def _mean_open3d(points: Tensor, k: int, include_self: bool) -> Tensor:
+    """Mean k-NN distance by Open3D's ``core.nns.NearestNeighborSearch`` (CPU, float64)."""
+    import numpy as np
+    import open3d as o3d
+
+    p = o3d.core.Tensor(np.ascontiguousarray(points.detach().cpu().numpy(), dtype=np.float64))
+    n = int(points.shape[0])
+    kk = min(n, k + (0 if include_self else 1))
+    nns = o3d.core.nns.NearestNeighborSearch(p)
+    nns.knn_index()
+    _, d2 = nns.knn_search(p, kk)
+    d = np.sqrt(np.maximum(d2.numpy(), 0.0))
+    if not include_self:
+        d = d[:, 1:]
+    m = d.mean(1) if d.shape[1] else np.zeros(n)
+    return torch.from_numpy(m).to(points.device)
 
 
 class StatisticalOutlierRemoval(nn.Module):

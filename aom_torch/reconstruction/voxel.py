@@ -33,7 +33,15 @@ def voxel_downsample_weighted(points: np.ndarray, voxel: float, weights: Optiona
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
     o = pts.min(axis=0) if origin is None else np.asarray(origin, dtype=np.float64)
     cells = np.floor((pts - o) / voxel).astype(np.int64)
-    _, inverse = np.unique(cells, axis=0, return_inverse=True)
+    lo = cells.min(axis=0)
+    span = cells.max(axis=0) - lo + 1
+    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62:
+        # one int64 key per cell, ordered as the rows (i, j, k) of np.unique(axis=0): same output, 1-D sort
+        c = cells - lo
+        key = (c[:, 0] * span[1] + c[:, 1]) * span[2] + c[:, 2]
+        _, inverse = np.unique(key, return_inverse=True)
+    else:
+        _, inverse = np.unique(cells, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     m = int(inverse.max()) + 1
     wsum = np.bincount(inverse, weights=w, minlength=m)

@@ -166,3 +166,14 @@ def test_cuda_keeps_the_same_points():
     rng = np.random.default_rng(8)
     pts = torch.from_numpy(_scene(rng, 20000))
     assert torch.equal(statistical_outlier_removal(pts.cuda(), 30, 1.0).cpu(), statistical_outlier_removal(pts, 30, 1.0))
+
+
+@pytest.mark.parametrize("method", ["mean", "mode"])
+def test_open3d_backend_selects_the_same_inliers_as_the_torch_knn(method):
+    rng = np.random.default_rng(3)
+    pts = np.concatenate([rng.normal(scale=0.05, size=(3000, 3)), rng.uniform(-1, 1, size=(100, 3))])
+    w = torch.from_numpy(rng.uniform(1, 5, size=len(pts)))
+    t = torch.from_numpy(pts)
+    a = statistical_outlier_removal(t, 20, 1.0, w, method=method, backend="torch")
+    b = statistical_outlier_removal(t, 20, 1.0, w, method=method, backend="open3d")
+    assert torch.equal(a, b) and 0 < len(a) < len(pts)
