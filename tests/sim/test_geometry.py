@@ -69,7 +69,8 @@ def test_projected_surface_points_of_visible_objects_fall_in_their_masks(small_s
             hit = f.instance[vv[seen], u[seen]] == v.id
             assert hit.mean() > 0.9, (v.category, hit.mean())
             x0, y0, x1, y1 = v.box
-            inb = (u[seen] >= x0) & (u[seen] < x1) & (vv[seen] >= y0) & (vv[seen] < y1)
+            # one pixel of slack: a surface sample on the silhouette rounds to either side of it
+            inb = (u[seen] >= x0 - 1) & (u[seen] < x1 + 1) & (vv[seen] >= y0 - 1) & (vv[seen] < y1 + 1)
             assert inb.mean() > 0.97
             checked += 1
     assert checked >= 3

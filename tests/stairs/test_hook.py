@@ -62,17 +62,20 @@ def test_the_hook_installs_once_and_skips_frames_without_pose(flight_frames):
         hook(Frame(f.rgb, f.depth, f.intrinsics, bad, 0.0, 1))
 
 
-def test_the_hook_on_default_scene_frames_runs_and_invents_nothing():
-    """The simulator's default scene (small images, a few frames looking at its split-level flight):
-    the hook runs on every frame; its 3-step flight is seen only from above (camera 1.15 m, top
-    nosing 0.47 m), where nosings are not depth discontinuities, so Alg. 3.1 finds no stairway
-    here, and nothing else in the lounge may pass for one."""
+def test_the_hook_models_the_default_scenes_stairway():
+    """The simulator's default scene (six-step flight, camera 0.55-0.8 m up, as on a small robot):
+    frames of its tour that look at the flight give a stairway model near the true parameters."""
     sim_seq = pytest.importorskip("aom_torch.sim.sequence")
-    sim = sim_seq.Simulator("default", seed=0, width=160, height=120)
-    mapper = Mapper(config_from_dict({}))
+    sim = sim_seq.Simulator("default", seed=0, width=320, height=240)
+    cfg = config_from_dict({"mapping": {"modeling_period": 4}})
+    mapper = Mapper(cfg)
     hook = StairwayHook(mapper)
-    for i in (64, 84, 120, 136):
+    for i in range(126, 152, 2):
         f = sim.frame(i)
         hook(Frame(f.rgb, f.depth, sim.K, f.T_world_cam, f.timestamp, i))
-    assert hook.observer.frames == 4 and hook.observer.detections == 0
-    assert not [o for o in mapper.amap.objects if o.modeled]
+    models = [o for o in mapper.amap.objects if o.modeled]
+    assert len(models) == 1 and models[0].class_name == "stairway"
+    p = models[0].model.parameters
+    # ground truth of this scene (groundtruth.json of `aom sim --seed 0`): 15.7 cm, 28.9 cm, 28.6 deg
+    assert abs(p["step_height"] - 0.157) < 0.01 and abs(p["step_depth"] - 0.289) < 0.015
+    assert abs(p["pitch_deg"] - 28.6) < 2.0
