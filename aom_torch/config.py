@@ -108,6 +108,8 @@ class SegmentationConfig:
     """A class without OSH: use the centred Gaussian prior of GCS (with a warning), or fail."""
     refine_iterations: int = 1
     """Appearance refinements after the first cut (per-box colour + depth histograms learnt from the cut, then cut again; 0 = chapter 2 as published; 1 tuned on validation seeds)."""
+    refine_min_pixels: int = 12000
+    """Boxes with fewer pixels skip the refinement (their cut is already good and the second cut would cost a third more; 0: every box is refined)."""
     refine_weight: float = 600.0
     """Weight of the refinement's -ln p(colour, depth | label) unary term (same units as alpha)."""
     refine_levels: int = 8
@@ -129,6 +131,7 @@ class SegmentationConfig:
             raise ConfigError(f"{prefix}.empty_bin_probability: must lie in (0, 1), got {self.empty_bin_probability}")
         for name in ("refine_weight", "refine_ring"):
             _non_negative(f"{prefix}.{name}", getattr(self, name))
+        _non_negative(f"{prefix}.refine_min_pixels", self.refine_min_pixels)
         if self.refine_iterations < 0:
             raise ConfigError(f"{prefix}.refine_iterations: must be >= 0, got {self.refine_iterations}")
         if not 1 <= self.refine_levels <= 64:

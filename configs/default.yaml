@@ -54,6 +54,8 @@ segmentation:
   missing_osh: gaussian
   # Appearance refinements after the first cut (per-box colour + depth histograms learnt from the cut, then cut again; 0 = chapter 2 as published; 1 tuned on validation seeds).
   refine_iterations: 1
+  # Boxes with fewer pixels skip the refinement (their cut is already good and the second cut would cost a third more; 0: every box is refined).
+  refine_min_pixels: 12000
   # Weight of the refinement's -ln p(colour, depth | label) unary term (same units as alpha).
   refine_weight: 600.0
   # Levels per RGB channel of the refinement's colour code.

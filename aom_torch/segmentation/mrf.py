@@ -232,7 +232,7 @@ class MRFSegmenter:
         graph is solved again reusing its search trees (:func:`~.graphcut.grid_recut`).
         """
         c = self.config
-        if c.refine_iterations <= 0:
+        if c.refine_iterations <= 0 or depth.size < c.refine_min_pixels:
             return grid_cut(unary, wr, wd)
         fg, state = grid_cut(unary, wr, wd, keep_graph=True)
         codes, rng, n = appearance_codes(rgb, depth, c.refine_levels, c.refine_depth_bins)

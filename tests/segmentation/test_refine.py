@@ -94,7 +94,7 @@ def test_refinement_removes_the_background_seen_between_the_legs():
     frame, truth, box = see_through_scene()
     empty = ObjectScaleHistograms((), np.zeros((0, 2, 4, 4, 4)))
     det = [Detection("chair", box)]
-    masks = {it: MRFSegmenter(empty, SegmentationConfig(refine_iterations=it), method="gcs").segment(frame, det)[0]
+    masks = {it: MRFSegmenter(empty, SegmentationConfig(refine_iterations=it, refine_min_pixels=0), method="gcs").segment(frame, det)[0]
              for it in (0, 1)}
     prec = {it: (m & truth).sum() / max(m.sum(), 1) for it, m in masks.items()}
     rec = {it: (m & truth).sum() / truth.sum() for it, m in masks.items()}
@@ -110,3 +110,16 @@ def test_refinement_settings_are_validated():
                 {"refine_depth_bins": 300}, {"refine_ring": -0.5}):
         with pytest.raises(ConfigError, match="segmentation.refine_"):
             MRFSegmenter(ObjectScaleHistograms((), np.zeros((0, 2, 4, 4, 4))), SegmentationConfig(**bad))
+
+
+def test_boxes_under_refine_min_pixels_get_the_plain_cut():
+    frame, truth, box = see_through_scene()
+    empty = ObjectScaleHistograms((), np.zeros((0, 2, 4, 4, 4)))
+    det = [Detection("chair", box)]
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    plain = MRFSegmenter(empty, SegmentationConfig(refine_iterations=0), method="gcs").segment(frame, det)[0]
+    skipped = MRFSegmenter(empty, SegmentationConfig(refine_iterations=1, refine_min_pixels=area + 1),
+                           method="gcs").segment(frame, det)[0]
+    refined = MRFSegmenter(empty, SegmentationConfig(refine_iterations=1, refine_min_pixels=area),
+                           method="gcs").segment(frame, det)[0]
+    assert np.array_equal(plain, skipped) and not np.array_equal(plain, refined)
