@@ -133,7 +133,10 @@ def test_channels_of_equal_magnitude_tie_as_in_skimage():
 def test_blocks_equal_skimage_on_a_real_8_bit_frame():
     from pathlib import Path
 
-    frames = sorted(Path(__file__).resolve().parents[3].glob("shared/data/real/redwood/color/*.jpg"))
+    root = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+    if not root.is_dir():
+        root = Path("/work/shared/data/real")
+    frames = sorted(root.glob("redwood/color/*.jpg"))
     if not frames:
         pytest.skip("no real frames in ../shared/data/real")
     from aom_torch.io.images import read_rgb
