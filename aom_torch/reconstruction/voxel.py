@@ -46,5 +46,10 @@ def voxel_downsample_weighted(points: np.ndarray, voxel: float, weights: Optiona
     m = int(inverse.max()) + 1
     wsum = np.bincount(inverse, weights=w, minlength=m)
     cen = np.stack([np.bincount(inverse, weights=w * pts[:, i], minlength=m) for i in range(3)], axis=1)
-    safe = np.where(wsum > 0, wsum, 1.0)
-    return cen / safe[:, None], wsum, inverse
+    zero = wsum <= 0
+    cen /= np.where(zero, 1.0, wsum)[:, None]
+    if zero.any():  # voxels of zero weight: the plain centroid of their points
+        cnt = np.bincount(inverse, minlength=m)
+        plain = np.stack([np.bincount(inverse, weights=pts[:, i], minlength=m) for i in range(3)], axis=1)
+        cen[zero] = plain[zero] / cnt[zero, None]
+    return cen, wsum, inverse

@@ -21,6 +21,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from aom_torch.core.errors import InputError
+from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
 __all__ = ["voxel_grid", "statistical_outliers", "ransac_plane", "PlaneFit", "euclidean_clusters"]
 
@@ -53,32 +54,10 @@ def voxel_grid(points: np.ndarray, voxel: float, weights: Optional[np.ndarray] =
     pts = _points(points)
     if not voxel > 0:
         raise InputError(f"voxel size must be > 0, got {voxel}")
-    w = np.ones(len(pts)) if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
-    if len(w) != len(pts):
-        raise InputError(f"{len(pts)} points but {len(w)} weights")
     if len(pts) == 0:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
     o = pts.min(0) - voxel / 2 if origin is None else np.asarray(origin, dtype=np.float64)
-    cells = np.floor((pts - o) / voxel).astype(np.int64)
-    cells -= cells.min(0)
-    dims = cells.max(0) + 1
-    if float(np.prod(dims.astype(np.float64))) < 2**62:
-        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-        _, inverse = np.unique(key, return_inverse=True)
-    else:  # pragma: no cover - a cloud kilometres wide at 1 cm
-        _, inverse = np.unique(cells, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    m = int(inverse.max()) + 1
-    wsum = np.bincount(inverse, weights=w, minlength=m)
-    wp = w[:, None] * pts
-    cen = np.stack([np.bincount(inverse, weights=wp[:, i], minlength=m) for i in range(3)], 1)
-    zero = wsum <= 0
-    cen /= np.where(zero, 1.0, wsum)[:, None]
-    if zero.any():  # voxels of zero weight: plain centroid
-        cnt = np.bincount(inverse, minlength=m)
-        plain = np.stack([np.bincount(inverse, weights=pts[:, i], minlength=m) for i in range(3)], 1) / cnt[:, None]
-        cen[zero] = plain[zero]
-    return cen, wsum, inverse
+    return voxel_downsample_weighted(pts, voxel, weights, origin=o)
 
 
 def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0,
