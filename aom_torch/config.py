@@ -212,6 +212,8 @@ class MappingConfig:
     """Stair observations join a model within this distance of its centroid, metres (§3.2.3)."""
     min_points: int = 50
     """Observations with fewer 3D points are dropped."""
+    tentative_timeout: float = 30.0
+    """A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never)."""
     fitter: Literal["reconstruction", "voxel"] = "reconstruction"
     """Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone."""
     refit_voxel_first: bool = True
@@ -237,6 +239,7 @@ class MappingConfig:
         if self.fitter not in ("reconstruction", "voxel"):
             raise ConfigError(f"{prefix}.fitter must be 'reconstruction' or 'voxel', got {self.fitter!r}")
         _non_negative(f"{prefix}.view_voxel", self.view_voxel)
+        _non_negative(f"{prefix}.tentative_timeout", self.tentative_timeout)
         if not 0.0 <= self.view_consistency <= 1.0:
             raise ConfigError(f"{prefix}.view_consistency: must be in [0, 1], got {self.view_consistency}")
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)

@@ -112,6 +112,8 @@ mapping:
   stair_join_distance: 2.0
   # Observations with fewer 3D points are dropped.
   min_points: 50
+  # A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never).
+  tentative_timeout: 30.0
   # Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone.
   fitter: reconstruction
   # Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point).

@@ -121,6 +121,8 @@ class Mapper:
     """Per-class assignment rule replacing the box test of Alg. 5.1 (stairways: centroid distance)."""
     merges: list[MergeRecord] = field(default_factory=list)
     on_refit: Optional[Callable[[ObjectModel], None]] = None
+    expired: int = 0
+    """Tentative models dropped because they were not observed again in time."""
 
     def __post_init__(self) -> None:
         if not self.amap.attribute_names:
@@ -153,11 +155,30 @@ class Mapper:
         if target is None:
             target = self.amap.new_object(obs.class_name)
         target.add_observation(obs)
+        self.expire_tentative(obs.timestamp)
         if obs.attributes is not None and target.model.oad is not None:
             target.model.oad.update(obs.attributes)
         if len(target.observations) >= self.cfg.mapping.modeling_period:
             self.refit(target, obs.timestamp)
         return target
+
+    def expire_tentative(self, now: float) -> int:
+        """Drop tentative models (never modeled) not observed for ``mapping.tentative_timeout`` s.
+
+        A false-positive detection starts a model that never reaches the k observations of a
+        first fit; without expiry it would hold its queued points for the whole run. Returns
+        how many were dropped (counted in :attr:`expired`).
+        """
+        timeout = self.cfg.mapping.tentative_timeout
+        if timeout <= 0 or now != now:
+            return 0
+        keep = [o for o in self.amap.objects
+                if o.modeled or not (o.last_observation == o.last_observation and now - o.last_observation > timeout)]
+        gone = len(self.amap.objects) - len(keep)
+        if gone:
+            self.amap.objects[:] = keep
+            self.expired += gone
+        return gone
 
     def refit(self, obj: ObjectModel, time: float = float("nan")) -> None:
         """Refit one model, purge its queue, then merge intersecting models (Alg. 5.2)."""

@@ -183,7 +183,8 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
                 continue
             obj = mapper.add(obs)
             timer.add("mapper", time.perf_counter() - t4)
-            pending.append((obs, obj))
+            if store is not None:
+                pending.append((obs, obj))
             stats.observations += 1
             stats.by_class[det.class_name] = stats.by_class.get(det.class_name, 0) + 1
         commit()

@@ -79,3 +79,25 @@ def test_box_consistency_drops_background_seen_in_one_view_only():
     assert obj.modeled
     assert obj.model.box.max[1] < 0.4, "background behind the chair stayed in the model"
     assert obj.model.box.size[2] > 0.8
+
+
+def test_tentative_models_not_seen_again_expire_and_modeled_ones_stay():
+    from aom_torch.config import Config
+    from aom_torch.mapping.mapper import Mapper
+    from aom_torch.mapping.objects import Observation
+
+    cfg = Config()
+    cfg.mapping.modeling_period = 3
+    cfg.mapping.tentative_timeout = 5.0
+    m = Mapper(cfg)
+    rng = np.random.default_rng(1)
+    chair = lambda t: Observation("chair", t, int(t), (0, 0, 10, 10), rng.uniform(0, 0.5, (400, 3)))
+    ghost = Observation("bottle", 0.0, 0, (0, 0, 5, 5), rng.uniform(3, 3.1, (400, 3)))
+    m.add(ghost)                                # a false positive, never seen again
+    for t in (0.0, 1.0, 2.0):
+        m.add(chair(t))                         # modeled at t = 2
+    assert [o.class_name for o in m.amap.objects] == ["bottle", "chair"]
+    m.add(chair(10.0))
+    assert [o.class_name for o in m.amap.objects] == ["chair"] and m.expired == 1
+    m.add(chair(100.0))                         # a modeled object never expires
+    assert len(m.amap.objects) == 1 and m.amap.objects[0].modeled
