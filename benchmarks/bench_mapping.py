@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def _views(seq_dir: Path, frames: int, methods):
+def _views(seq_dir: Path, methods):
     """Per object id and method, the world points of each view; plus the ground-truth mask views."""
     from aom_torch.cli.demo_cmd import GroundTruthSegmenter
     from aom_torch.config import load_config
@@ -97,7 +97,7 @@ def _pr(points: np.ndarray, surface, observed, tol: float) -> tuple[float, float
     return prec, rec
 
 
-def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int = 5, out_png=None,
+def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=None,
               s_table: float = 1.0, max_views: int = 30):
     import torch
     from scipy.spatial import cKDTree
@@ -109,7 +109,7 @@ def table_2_2(seq_dir: Path, frames: int, tol: float, s_values, min_views: int =
     from aom_torch.reconstruction.outliers import select_inliers
     from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
-    gt, views, times = _views(seq_dir, frames, ["hcs", "box"])
+    gt, views, times = _views(seq_dir, ["hcs", "box"])
     objs = {o["id"]: o for o in gt["objects"]}
     rows = []
     curves = {"mode": [], "mean": []}
@@ -254,7 +254,7 @@ def main(argv=None) -> int:
             Path(tmp) / "seq", scene=args.scene, seed=args.seed, num_frames=args.frames, width=args.width,
             height=args.height, progress=False)
         s_values = [float(v) for v in args.s.split(",")]
-        summary, rows = table_2_2(seq_dir, args.frames, args.tol, s_values, out_png=args.png,
+        summary, rows = table_2_2(seq_dir, args.tol, s_values, out_png=args.png,
                                   max_views=args.max_views)
         if args.map:
             run_map(seq_dir)

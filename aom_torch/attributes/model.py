@@ -32,7 +32,7 @@ import yaml
 from torch import nn
 
 from aom_torch.core.errors import ModelFileError, PathLike
-from aom_torch.features._checks import BoxesLike, ImageLike, as_boxes, as_image, check_shape
+from aom_torch.features._checks import BoxesLike, ImageLike, check_shape
 from aom_torch.features.extractor import AttributeFeatures, FeatureSettings
 from aom_torch.features.histograms import NUM_REGIONS
 
@@ -106,12 +106,10 @@ class AttributeModel(nn.Module):
         ``profile``, if given, receives seconds per stage (features, then ``scores``).
         """
         dev = self.weight.device
-        rgb = as_image(image, device=dev)
-        b = as_boxes(boxes, rgb.shape[-1], rgb.shape[-2], device=dev)
-        if b.shape[0] == 0:
+        x = self.features.extract(image, boxes, profile)      # the same input checks and clamping
+        if x.shape[0] == 0:
             return torch.zeros(0, self.num_attributes, device=dev)
         with torch.no_grad():
-            x = self.features(rgb, b, profile)
             if profile is None:
                 return attribute_probabilities(x, self.weight, self.bias)
             import time

@@ -40,6 +40,15 @@ def prepare_out_dir(path: str, fresh: bool = False) -> Path:
     return out
 
 
+def clear_previous_map(out: Path) -> None:
+    """Remove the map files of an earlier demo run in ``out`` (only those: nothing else is touched)."""
+    for name in ("map.db", "map.db-wal", "map.db-shm", "map.json"):
+        (out / name).unlink(missing_ok=True)
+    for name in ("map.points", "objects"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
+
+
 def parse_box(text: str) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",")]

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from aom_torch.cli.common import add_config_arg, prepare_out_dir
+from aom_torch.cli.common import add_config_arg, clear_previous_map, prepare_out_dir
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -88,17 +88,6 @@ def run(args: argparse.Namespace) -> int:
     print(timer.summary(stats.frames))
     print(f"sequence: {seq_dir}\nmap:      {map_path}\n          {out / 'map.db'}")
     return 0
-
-
-def clear_previous_map(out: Path) -> None:
-    """Remove the map files of an earlier demo run in ``out`` (only those: nothing else is touched)."""
-    import shutil
-
-    for name in ("map.db", "map.db-wal", "map.db-shm", "map.json"):
-        (out / name).unlink(missing_ok=True)
-    for name in ("map.points", "objects"):
-        if (out / name).is_dir():
-            shutil.rmtree(out / name)
 
 
 class GroundTruthSegmenter:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from aom_torch.cli.common import add_config_arg, add_intrinsics_arg, prepare_out_dir
+from aom_torch.cli.common import add_config_arg, add_intrinsics_arg, clear_previous_map, prepare_out_dir
 from aom_torch.core.errors import InputError
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -60,8 +60,6 @@ def run(args: argparse.Namespace) -> int:
     scorer = None if args.no_attributes else load_scorer(cfg)
     out = prepare_out_dir(args.out)
     if args.fresh:
-        from aom_torch.cli.demo_cmd import clear_previous_map
-
         clear_previous_map(out)
     mapper = Mapper(cfg)
     timer = StageTimer()

@@ -110,13 +110,7 @@ def knn_candidates(queries: Tensor, candidates: Tensor, lengths: Tensor, k: int)
         dists ``(Q, k)`` Euclidean, ascending, ``inf`` for missing; local candidate index
         ``(Q, k)`` into ``C`` (meaningless where ``dists`` is ``inf``).
     """
-    d2 = ((candidates - queries.unsqueeze(1)) ** 2).sum(-1)
-    pad = torch.arange(candidates.shape[1], device=candidates.device).unsqueeze(0) >= lengths.unsqueeze(1)
-    d2 = d2.masked_fill(pad, float("inf"))
-    if d2.shape[1] < k:
-        d2 = torch.cat([d2, d2.new_full((d2.shape[0], k - d2.shape[1]), float("inf"))], dim=1)
-    vals, j = torch.topk(d2, k, dim=1, largest=False, sorted=True)
-    return vals.sqrt(), j
+    return _masked_topk(((candidates - queries.unsqueeze(1)) ** 2).sum(-1), lengths, k)
 
 
 class CandidateKNN(nn.Module):
