@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 from aom_torch import __version__
 from aom_torch.core.errors import AomError
 
-COMMANDS = ("demo", "sim", "map", "stairs", "segment", "query", "train", "export")
+COMMANDS = ("demo", "sim", "map", "stairs", "segment", "query", "diff", "report", "train", "export")
 
 
 def build_parser() -> argparse.ArgumentParser:
