@@ -234,8 +234,24 @@ class MappingConfig:
     """Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off)."""
     view_component_min_points: int = 2
     """Points a voxel of that grid needs to count as occupied."""
+    max_camera_speed: float = 5.0
+    """A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check)."""
+    max_camera_turn_deg: float = 540.0
+    """Same for rotation, degrees per second (0 = no check)."""
+    pose_jump_reset: int = 5
+    """After this many consecutive jumps the new pose is accepted (the pose source relocalised)."""
+    min_valid_depth: float = 0.01
+    """A frame with a smaller fraction of valid depth pixels (all-zero depth, sensor fault) gets no detections mapped."""
+    min_rgb_std: float = 2.0
+    """A frame whose RGB has a smaller standard deviation (black, saturated or frozen-uniform image) gets no detections mapped."""
 
     def validate(self, prefix: str) -> None:
+        _non_negative(f"{prefix}.max_camera_speed", self.max_camera_speed)
+        _non_negative(f"{prefix}.max_camera_turn_deg", self.max_camera_turn_deg)
+        _positive(f"{prefix}.pose_jump_reset", self.pose_jump_reset)
+        if not 0.0 <= self.min_valid_depth <= 1.0:
+            raise ConfigError(f"{prefix}.min_valid_depth: must be in [0, 1], got {self.min_valid_depth}")
+        _non_negative(f"{prefix}.min_rgb_std", self.min_rgb_std)
         if self.fitter not in ("reconstruction", "voxel"):
             raise ConfigError(f"{prefix}.fitter must be 'reconstruction' or 'voxel', got {self.fitter!r}")
         _non_negative(f"{prefix}.view_voxel", self.view_voxel)

@@ -134,6 +134,16 @@ mapping:
   view_component_voxel: 0.04
   # Points a voxel of that grid needs to count as occupied.
   view_component_min_points: 2
+  # A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check).
+  max_camera_speed: 5.0
+  # Same for rotation, degrees per second (0 = no check).
+  max_camera_turn_deg: 540.0
+  # After this many consecutive jumps the new pose is accepted (the pose source relocalised).
+  pose_jump_reset: 5
+  # A frame with a smaller fraction of valid depth pixels (all-zero depth, sensor fault) gets no detections mapped.
+  min_valid_depth: 0.01
+  # A frame whose RGB has a smaller standard deviation (black, saturated or frozen-uniform image) gets no detections mapped.
+  min_rgb_std: 2.0
 
 stairs:
   # Nearest usable depth, metres; nearer pixels count as invalid (Kinect: about 0.4 m).

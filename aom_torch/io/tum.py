@@ -34,6 +34,7 @@ Notes:
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Iterator, NamedTuple, Optional, Sequence
 
@@ -96,22 +97,34 @@ def _check_increasing(t: float, prev: Optional[float], path: PathLike, line: int
         raise InputError(f"timestamps must increase; {t!r} follows {prev!r}", path, line)
 
 
-def read_file_list(path: PathLike) -> list[ListEntry]:
+def read_file_list(path: PathLike, skip_disordered: bool = False) -> list[ListEntry]:
     """Entries of a TUM ``rgb.txt`` / ``depth.txt`` (``timestamp filename`` per line).
+
+    Args:
+        skip_disordered: drop (with one warning naming the file and the count) the lines whose
+            timestamp does not increase — a duplicated or reversed stamp — instead of raising.
 
     Raises:
         InputError: missing file, wrong column count, a timestamp that is not a finite number,
-            or timestamps that do not strictly increase (file and line in the message).
+            or (without ``skip_disordered``) timestamps that do not strictly increase (file and
+            line in the message).
     """
     out: list[ListEntry] = []
     prev: Optional[float] = None
+    dropped: list[int] = []
     for number, fields in _data_lines(path, "image list"):
         if len(fields) != 2:
             raise InputError(f"expected 2 columns 'timestamp filename', got {len(fields)}", path, number)
         t = parse_float(fields[0], "timestamp", path, number)
+        if skip_disordered and prev is not None and not t > prev:
+            dropped.append(number)
+            continue
         _check_increasing(t, prev, path, number)
         prev = t
         out.append(ListEntry(t, fields[1], number))
+    if dropped:
+        warnings.warn(f"{path}: {len(dropped)} line(s) with a timestamp that does not increase were skipped "
+                      f"(first: line {dropped[0]})", stacklevel=2)
     return out
 
 
@@ -216,6 +229,8 @@ class TumSequence:
             tolerance for poses outside the ground-truth span.
         require_poses: every frame must get a pose from ``groundtruth.txt``.
         max_pose_gap: longest ground-truth gap (s) that is interpolated across.
+        skip_disordered: skip image-list lines whose timestamp does not increase (duplicated or
+            reversed stamps) with a warning, instead of raising (``aom map`` does, unless ``--strict``).
 
     Example:
         >>> seq = TumSequence("SEQ")            # doctest: +SKIP
@@ -224,7 +239,8 @@ class TumSequence:
     """
 
     def __init__(self, path: PathLike, depth_scale: float = 5000.0, intrinsics_file: Optional[PathLike] = None,
-                 max_dt: float = 0.02, require_poses: bool = False, max_pose_gap: float = 0.5) -> None:
+                 max_dt: float = 0.02, require_poses: bool = False, max_pose_gap: float = 0.5,
+                 skip_disordered: bool = False) -> None:
         self.path = Path(path)
         if not self.path.is_dir():
             raise InputError("sequence folder is missing (expected a TUM folder with rgb.txt, depth.txt)", self.path)
@@ -238,8 +254,8 @@ class TumSequence:
         self.depth_list = self.path / "depth.txt"
         self.groundtruth_file = self.path / "groundtruth.txt"
 
-        rgb = read_file_list(self.rgb_list)
-        depth = read_file_list(self.depth_list)
+        rgb = read_file_list(self.rgb_list, skip_disordered)
+        depth = read_file_list(self.depth_list, skip_disordered)
         if not rgb:
             raise InputError("empty sequence: no 'timestamp filename' lines", self.rgb_list)
         if not depth:

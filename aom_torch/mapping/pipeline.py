@@ -9,7 +9,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Optional, Sequence
+from typing import Callable, Iterable, Iterator, Optional, Sequence
 
 import numpy as np
 
@@ -37,7 +37,78 @@ class RunStats:
     observations: int = 0
     dropped_small: int = 0
     stair_observations: int = 0
+    bad_frames: int = 0
+    """Frames that could not be read (truncated or corrupt image) and were skipped."""
+    pose_jumps: int = 0
+    """Frames skipped because their pose jumped (mapping.max_camera_speed / max_camera_turn_deg)."""
+    out_of_order: int = 0
+    """Frames skipped because their timestamp did not increase."""
+    no_depth: int = 0
+    """Frames whose detections were skipped: too little valid depth (mapping.min_valid_depth)."""
+    bad_rgb: int = 0
+    """Frames whose detections were skipped: black, saturated or uniform RGB (mapping.min_rgb_std)."""
     by_class: dict[str, int] = field(default_factory=dict)
+
+    def faults(self) -> str:
+        """One line of the sensor faults met, or '' when there was none."""
+        names = {"bad_frames": "unreadable", "pose_jumps": "pose jumps", "out_of_order": "timestamps not increasing",
+                 "no_depth": "no valid depth", "bad_rgb": "black/saturated RGB",
+                 "frames_without_pose": "without pose"}
+        parts = [f"{getattr(self, k)} {v}" for k, v in names.items() if getattr(self, k)]
+        return f"skipped frames: {', '.join(parts)}" if parts else ""
+
+
+def iter_readable(frames: Iterable[Frame], stats: RunStats, strict: bool = False) -> Iterator[Frame]:
+    """The frames of a sequence, skipping (and counting in ``stats.bad_frames``) those whose images
+    cannot be read — a truncated PNG in the middle of a recording — with a warning each; with
+    ``strict`` the first such error is raised. Sources without random access are iterated as they are."""
+    from aom_torch.core.errors import InputError
+
+    if not (hasattr(frames, "__len__") and hasattr(frames, "__getitem__")):
+        yield from frames
+        return
+    for i in range(len(frames)):  # type: ignore[arg-type]
+        try:
+            frame = frames[i]  # type: ignore[index]
+        except InputError as exc:
+            if strict:
+                raise
+            stats.bad_frames += 1
+            log.warning("skipping frame %d: %s", i, exc)
+            continue
+        yield frame
+
+
+class PoseGate:
+    """Rejects frames whose camera pose jumped (a tracking failure of the pose source).
+
+    The motion from the last accepted pose is compared with ``max_speed`` (m/s) and
+    ``max_turn_deg`` (degrees/s) over the time between the two frames (at least 1/30 s); after
+    ``reset`` consecutive rejections the new pose is accepted as a relocalisation.
+    """
+
+    def __init__(self, max_speed: float, max_turn_deg: float, reset: int) -> None:
+        self.max_speed, self.max_turn = float(max_speed), float(np.deg2rad(max_turn_deg))
+        self.reset = int(reset)
+        self._last: Optional[tuple[float, np.ndarray]] = None
+        self._rejected = 0
+
+    def accept(self, t: float, pose: np.ndarray) -> bool:
+        if self._last is None or (self.max_speed <= 0 and self.max_turn <= 0):
+            self._last = (t, pose)
+            return True
+        t0, p0 = self._last
+        dt = max(abs(t - t0), 1.0 / 30.0)
+        move = float(np.linalg.norm(pose[:3, 3] - p0[:3, 3]))
+        cos = (np.trace(p0[:3, :3].T @ pose[:3, :3]) - 1.0) / 2.0
+        turn = float(np.arccos(np.clip(cos, -1.0, 1.0)))
+        jumped = (self.max_speed > 0 and move > self.max_speed * dt) or (self.max_turn > 0 and turn > self.max_turn * dt)
+        if jumped and self._rejected + 1 < self.reset:
+            self._rejected += 1
+            return False
+        self._rejected = 0
+        self._last = (t, pose)
+        return True
 
 
 def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points: int,
@@ -87,7 +158,7 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
               segmenter: Segmenter, cfg: Config, mapper: Optional[Mapper] = None,
               scorer: Optional[AttributeScorer] = None, progress: bool = True,
               total: Optional[int] = None, stairs: bool = False, store=None,
-              timer: Optional[StageTimer] = None) -> tuple[Mapper, RunStats]:
+              timer: Optional[StageTimer] = None, strict: bool = False) -> tuple[Mapper, RunStats]:
     """Run every frame through segmentation, attributes and the mapper; returns the mapper and counters.
 
     Args:
@@ -103,6 +174,15 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
         store: a :class:`~aom_torch.mapping.store.MapStore`: every refit is committed to it in
             one transaction (objects, merges, the observation history since the last commit).
         timer: collects the wall time of each stage.
+        strict: an unreadable frame raises instead of being skipped and counted.
+
+    Sensor faults (each skipped frame is counted in the returned stats and summed up in a warning):
+    an unreadable frame (truncated PNG) is skipped; a frame whose timestamp does not increase is
+    skipped; a pose that jumps (``mapping.max_camera_speed`` / ``max_camera_turn_deg``) is skipped
+    until ``pose_jump_reset`` frames agree; a frame with almost no valid depth
+    (``mapping.min_valid_depth``) or a black / saturated RGB image (``mapping.min_rgb_std``) still
+    feeds stairway detection (depth) but maps no detections. NaN, inf and negative depth are
+    invalid pixels (:class:`~aom_torch.core.types.Frame`).
     """
     from tqdm import tqdm
 
@@ -148,10 +228,21 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
         merges_seen = len(mapper.merges)
         timer.add("store", time.perf_counter() - t)
 
-    for frame in tqdm(frames, total=total, desc="mapping", unit="frame", disable=not progress, leave=False):
+    m = cfg.mapping
+    gate = PoseGate(m.max_camera_speed, m.max_camera_turn_deg, m.pose_jump_reset)
+    last_t = -np.inf
+    for frame in tqdm(iter_readable(frames, stats, strict), total=total, desc="mapping", unit="frame",
+                      disable=not progress, leave=False):
         stats.frames += 1
         if frame.T_world_cam is None:
             stats.frames_without_pose += 1
+            continue
+        if not frame.timestamp > last_t:
+            stats.out_of_order += 1
+            continue
+        last_t = frame.timestamp
+        if not gate.accept(frame.timestamp, frame.T_world_cam):
+            stats.pose_jumps += 1
             continue
         if hook is not None:
             t = time.perf_counter()
@@ -162,6 +253,12 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
                 commit()
         dets = [d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         if not dets:
+            continue
+        if m.min_valid_depth > 0 and np.count_nonzero(frame.depth) < m.min_valid_depth * frame.depth.size:
+            stats.no_depth += 1
+            continue
+        if m.min_rgb_std > 0 and float(frame.rgb[::4, ::4].std()) < m.min_rgb_std:
+            stats.bad_rgb += 1
             continue
         stats.detections += len(dets)
         t = time.perf_counter()
@@ -194,8 +291,8 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     commit()
     if store is not None:
         store.set_map_info(frame=mapper.amap.frame, attribute_names=mapper.amap.attribute_names)
-    if stats.frames_without_pose:
-        log.warning("%d of %d frames had no pose and were skipped", stats.frames_without_pose, stats.frames)
+    if stats.faults():
+        log.warning("%s (of %d frames)", stats.faults(), stats.frames + stats.bad_frames)
     return mapper, stats
 
 

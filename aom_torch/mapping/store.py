@@ -465,6 +465,11 @@ class MapStore:
             return self._load(include_tentative, load_points)
         except sqlite3.DatabaseError as exc:
             raise InputError(f"map database is corrupt ({exc})", self.path) from None
+        except (TypeError, ValueError, OverflowError) as exc:  # a row holding text where numbers belong, etc.
+            if isinstance(exc, InputError):
+                raise
+            raise InputError(f"map database holds a malformed value ({type(exc).__name__}: {exc})",
+                             self.path) from None
 
     def _load(self, include_tentative: bool, load_points: bool) -> AttributedObjectMap:
         try:

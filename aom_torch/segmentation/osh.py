@@ -40,6 +40,8 @@ Notes:
 from __future__ import annotations
 
 import math
+import tokenize
+import zlib
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -353,7 +355,8 @@ def load_osh(path: Optional[PathLike] = None) -> ObjectScaleHistograms:
                         nodepth[ci, li] = _sparse(z, f"{key}/nd_delta", f"{key}/nd_count", bins * bins, p)
     except ModelFileError:
         raise
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, EOFError, KeyError, TypeError, SyntaxError, tokenize.TokenError, zlib.error,
+            zipfile.BadZipFile, NotImplementedError) as exc:  # what a damaged .npz raises through zipfile/numpy
         raise ModelFileError(f"OSH model file is unreadable ({type(exc).__name__}: {exc})", p) from None
     training = meta.get("training") if isinstance(meta.get("training"), dict) else {}
     return ObjectScaleHistograms(tuple(classes), counts.reshape(len(classes), 2, bins, bins, bins),
@@ -369,8 +372,10 @@ def _sparse(z: Any, dkey: str, ckey: str, n: int, p: Path) -> np.ndarray:
     if delta.ndim != 1 or delta.shape != cnt.shape or delta.dtype.kind not in "ui" or cnt.dtype.kind not in "uif":
         raise ModelFileError(f"arrays {dkey} and {ckey} must be 1-D of equal length", p)
     idx = np.cumsum(delta.astype(np.int64))
-    if idx.size and (idx[-1] >= n or (idx.size > 1 and np.any(delta[1:] == 0))):
+    if idx.size and (idx[-1] >= n or idx.min() < 0 or (idx.size > 1 and np.any(delta[1:] <= 0))):
         raise ModelFileError(f"array {dkey} holds bin indices outside [0, {n}) or repeated", p)
+    if cnt.size and not (np.all(np.isfinite(cnt)) and cnt.min() >= 0):
+        raise ModelFileError(f"array {ckey} must hold finite non-negative counts", p)
     out = np.zeros(n, dtype=np.float32)
     out[idx] = cnt
     return out
