@@ -8,11 +8,14 @@ on stderr and exit status 2; nothing else is caught.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from typing import Optional, Sequence
 
 from aom_torch import __version__
 from aom_torch.core.errors import AomError
+
+_WRITE_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT}
 
 COMMANDS = ("demo", "sim", "map", "stairs", "segment", "query", "diff", "report", "train", "export")
 
@@ -40,6 +43,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return int(args.func(args) or 0)
     except AomError as exc:
         print(f"aom {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # an output we cannot write: full disk, read-only folder, no permission
+        if exc.errno not in _WRITE_ERRNOS:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"aom {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"aom {args.command}: interrupted", file=sys.stderr)

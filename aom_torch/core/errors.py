@@ -36,3 +36,12 @@ class ConfigError(InputError):
 
 class ModelFileError(InputError):
     """A model file (safetensors/npz + YAML) that is missing, corrupt or of another kind."""
+
+
+class OutputError(AomError, OSError):
+    """An output that cannot be written (full disk, read-only folder, no permission); names the path.
+    What was stored before stays as it was."""
+
+    def __init__(self, message: str, target: Optional[PathLike] = None):
+        super().__init__(f"{os.fspath(target)}: {message}" if target is not None else message)
+        self.target = None if target is None else os.fspath(target)

@@ -45,10 +45,14 @@ def write_ply(path: PathLike, points: np.ndarray, weights: Optional[np.ndarray] 
     if weights is not None:
         rec["weight"] = np.asarray(weights, dtype=np.float32).reshape(-1)
     tmp = p.with_name(p.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(("\n".join(header) + "\n").encode("ascii"))
-        fh.write(rec.tobytes())
-    os.replace(tmp, p)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(("\n".join(header) + "\n").encode("ascii"))
+            fh.write(rec.tobytes())
+        os.replace(tmp, p)
+    except BaseException:  # full disk, read-only folder: no half-written file is left behind
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def read_ply(path: PathLike) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.core.classes import PARAMETRIC_CLASSES, canonical_class
-from aom_torch.core.errors import InputError, PathLike
+from aom_torch.core.errors import InputError, OutputError, PathLike
 from aom_torch.io.ply import read_ply, write_ply
 
 SCHEMA_VERSION = 1
@@ -329,8 +329,13 @@ class AttributedObjectMap:
                 write_ply(out / "objects" / f"{o.id}.ply", pts, weights=w)
         path = out / "map.json"
         tmp = path.with_name("map.json.tmp")
-        tmp.write_text(json.dumps(data, indent=1), encoding="utf-8")
-        os.replace(tmp, path)
+        try:
+            tmp.write_text(json.dumps(data, indent=1), encoding="utf-8")
+            os.replace(tmp, path)
+        except OSError as exc:  # the previous map.json stays as it was
+            tmp.unlink(missing_ok=True)
+            raise OutputError(f"cannot write the map ({exc.strerror or exc}); the previous map.json is kept",
+                              path) from None
         return path
 
     @classmethod

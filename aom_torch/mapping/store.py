@@ -57,7 +57,7 @@ import numpy as np
 
 from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.core.classes import CLASSES
-from aom_torch.core.errors import InputError, PathLike
+from aom_torch.core.errors import InputError, OutputError, PathLike
 from aom_torch.io.ply import read_ply, write_ply
 from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectData, ObjectModel, Observation, safe_child_path
 
@@ -153,6 +153,12 @@ class MapStore:
                 self._db = sqlite3.connect(str(self.path), isolation_level=None)
             self._db.execute("PRAGMA foreign_keys = ON")
             self._open_schema()
+        except sqlite3.OperationalError as exc:
+            self._close_quietly()
+            if not readonly and ("readonly" in str(exc) or "unable to open" in str(exc) or "full" in str(exc)
+                                 or not os.access(self.root, os.W_OK)):
+                raise self._write_error(exc) from None
+            raise InputError(f"not a usable map database ({exc})", self.path) from None
         except sqlite3.DatabaseError as exc:
             self._close_quietly()
             raise InputError(f"not a usable map database ({exc})", self.path) from None
@@ -248,14 +254,26 @@ class MapStore:
         self._in_tx = True
         committed = False
         try:
-            self._db.execute("BEGIN IMMEDIATE")
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            self._db.execute("COMMIT")
-            committed = True
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield self._db
+                except BaseException:
+                    self._rollback()
+                    raise
+                try:
+                    self._db.execute("COMMIT")
+                except sqlite3.Error:
+                    self._rollback()
+                    raise
+                committed = True
+            except sqlite3.OperationalError as exc:
+                raise self._write_error(exc) from None
+            except OSError as exc:  # a PLY that cannot be written: full disk, read-only folder
+                if isinstance(exc, OutputError):
+                    raise
+                raise OutputError(f"cannot write the map's point files ({exc.strerror or exc}); "
+                                  "the map keeps its last commit", exc.filename or self.points_dir) from None
         finally:
             self._in_tx = False
             # after a commit the superseded files go; after a rollback this transaction's own
@@ -266,6 +284,23 @@ class MapStore:
                 except OSError:
                     pass
             self._pending_delete, self._pending_new = [], []
+
+    def _rollback(self) -> None:
+        try:
+            self._db.execute("ROLLBACK")
+        except sqlite3.Error:  # SQLite rolled back already (e.g. SQLITE_FULL)
+            pass
+
+    def _write_error(self, exc: sqlite3.Error) -> OutputError:
+        """One line for a write SQLite refused: full disk, read-only file or folder."""
+        msg = str(exc)
+        if "full" in msg:
+            why = "the disk is full"
+        elif "readonly" in msg or "read-only" in msg or not os.access(self.root, os.W_OK):
+            why = "the database or its folder is read-only"
+        else:
+            why = msg
+        return OutputError(f"cannot write the map database ({why}); the map keeps its last commit", self.path)
 
     @contextmanager
     def transaction(self) -> Iterator["MapStore"]:
