@@ -79,6 +79,47 @@ def iter_readable(frames: Iterable[Frame], stats: RunStats, strict: bool = False
         yield frame
 
 
+def rss_mb() -> float:
+    """Resident set size of this process in MB (Linux ``/proc``; peak RSS elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            import os
+
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except OSError:  # pragma: no cover - not Linux
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class FrameLog:
+    """CSV rows ``index,timestamp,latency_ms,rss_mb,objects,model_points``, one per frame; a frame's
+    latency runs from the start of its iteration (after reading it) to the next frame's start (which
+    includes reading the next one)."""
+
+    def __init__(self, path, mapper: Mapper) -> None:
+        from pathlib import Path
+
+        self.path = Path(path)
+        self.mapper = mapper
+        self._fh = open(self.path, "w", encoding="utf-8", buffering=1)
+        self._fh.write("index,timestamp,latency_ms,rss_mb,objects,model_points\n")
+        self._prev: Optional[tuple[int, float, float]] = None
+
+    def tick(self, frame: Optional[Frame]) -> None:
+        now = time.perf_counter()
+        if self._prev is not None:
+            i, ts, t0 = self._prev
+            objs = self.mapper.amap.objects
+            pts = sum(len(o.model.points) for o in objs)
+            self._fh.write(f"{i},{ts:.6f},{1000 * (now - t0):.3f},{rss_mb():.1f},{len(objs)},{pts}\n")
+        self._prev = None if frame is None else (frame.index, frame.timestamp, now)
+
+    def close(self) -> None:
+        self.tick(None)
+        self._fh.close()
+
+
 class PoseGate:
     """Rejects frames whose camera pose jumped (a tracking failure of the pose source).
 
@@ -158,7 +199,8 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
               segmenter: Segmenter, cfg: Config, mapper: Optional[Mapper] = None,
               scorer: Optional[AttributeScorer] = None, progress: bool = True,
               total: Optional[int] = None, stairs: bool = False, store=None,
-              timer: Optional[StageTimer] = None, strict: bool = False) -> tuple[Mapper, RunStats]:
+              timer: Optional[StageTimer] = None, strict: bool = False,
+              frame_log=None) -> tuple[Mapper, RunStats]:
     """Run every frame through segmentation, attributes and the mapper; returns the mapper and counters.
 
     Args:
@@ -175,6 +217,8 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
             one transaction (objects, merges, the observation history since the last commit).
         timer: collects the wall time of each stage.
         strict: an unreadable frame raises instead of being skipped and counted.
+        frame_log: a path: one CSV row per frame (index, timestamp, latency in ms including reading
+            the frame, resident memory in MB, objects, model points) for soak tests and profiling.
 
     Sensor faults (each skipped frame is counted in the returned stats and summed up in a warning):
     an unreadable frame (truncated PNG) is skipped; a frame whose timestamp does not increase is
@@ -231,8 +275,11 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     m = cfg.mapping
     gate = PoseGate(m.max_camera_speed, m.max_camera_turn_deg, m.pose_jump_reset)
     last_t = -np.inf
+    flog = FrameLog(frame_log, mapper) if frame_log is not None else None
     for frame in tqdm(iter_readable(frames, stats, strict), total=total, desc="mapping", unit="frame",
                       disable=not progress, leave=False):
+        if flog is not None:
+            flog.tick(frame)
         stats.frames += 1
         if frame.T_world_cam is None:
             stats.frames_without_pose += 1
@@ -285,6 +332,8 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
             stats.observations += 1
             stats.by_class[det.class_name] = stats.by_class.get(det.class_name, 0) + 1
         commit()
+    if flog is not None:
+        flog.close()
     t = time.perf_counter()
     mapper.finish()
     timer.add("mapper", time.perf_counter() - t)
