@@ -21,15 +21,13 @@ import pytest
 
 from aom_torch.cli.main import main
 from aom_torch.mapping.store import MapStore
-from aom_torch.sim import generate_sequence
 
 ARGS = ["--quiet", "--segmentation", "box", "--no-attributes", "--no-stairs"]
 
 
 @pytest.fixture(scope="module")
-def seq(tmp_path_factory):
-    return generate_sequence(tmp_path_factory.mktemp("ofault") / "s", scene="default", seed=3, num_frames=12,
-                             width=160, height=120, progress=False)
+def seq(fault_seq):
+    return fault_seq
 
 
 @pytest.fixture(scope="module")

@@ -24,15 +24,13 @@ from aom_torch.io.detections import DetectionIndex
 from aom_torch.io.tum import TumSequence
 from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.pipeline import build_map, make_segmenter
-from aom_torch.sim import generate_sequence
 
-N = 16
+N = 16  # frames of the fault_seq fixture (conftest.py)
 
 
 @pytest.fixture(scope="module")
-def seq_dir(tmp_path_factory):
-    return generate_sequence(tmp_path_factory.mktemp("faults") / "s", scene="default", seed=3, num_frames=N,
-                             width=160, height=120, progress=False)
+def seq_dir(fault_seq):
+    return fault_seq
 
 
 @pytest.fixture(scope="module")
