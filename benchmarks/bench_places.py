@@ -1,0 +1,368 @@
+"""Place categorization (appendix A, Table A.2): single images vs the attributed object map.
+
+Two synthetic buildings (aom_torch.sim.building): a training building and a held-out test
+building with other rooms (other seeds) of the same seven types. Every room is a short robot
+tour rendered at 320x240 and run through the real pipeline (synthetic detector -> shipped
+attribute model -> box segmentation -> lifting -> mapper, stairways from depth;
+aom_torch.apps.places.observe_room). Each room gives
+
+* single-image bags: one per frame, that frame's detections and their attribute probabilities;
+* a map bag: the objects of the room's map, each once, with its OAD.
+
+For each of the seven dictionaries of Table A.2 a multinomial naive Bayes (Laplace smoothing) is
+trained on the training building and tested on the held-out building(s): image-wise (train on
+images, test on images, as the appendix), map-wise with the images' classifier (test on maps), map-
+wise with a classifier trained on the training maps, and by a per-room majority vote of the
+single-image labels. Printed: the Table A.2 analogue beside the published figures, random and
+class-biased baselines (expected values), a sensitivity to the map's object selection and to a
+Bernoulli model, a paired bootstrap over test rooms (map vs single image) and leave-one-room-out
+cross-validation inside the training building; written: OUT/places_results.json and
+OUT/places_confusion.png (OUT = docs/apps unless --out; not written with --quick).
+
+Rooms are cached (one npz each) in --cache (default ~/.cache/aom_places), so a rerun only
+evaluates. Usage:
+
+    .venv/bin/python benchmarks/bench_places.py                 # full run (~15-20 min on 1 loaded core)
+    .venv/bin/python benchmarks/bench_places.py --quick         # 1 room per type, 8 frames (smoke)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from aom_torch.apps.places import (  # noqa: E402
+    DICTIONARIES, TRIAL_NAMES, NaiveBayes, PlaceClassifier, RoomObservations, class_biased_baseline, make_dictionary,
+    random_baseline, score_predictions,
+)
+from aom_torch.sim.building import PLACE_TYPES, make_building  # noqa: E402
+
+CACHE_VERSION = 1
+TRAIN_COUNTS = {"office": 5, "lounge": 4, "kitchen": 4, "corridor": 3, "bedroom": 4, "stairwell": 3, "diningroom": 4}
+"""Training rooms per type: unequal, as the appendix's places (class-biased labelling is then not 1/P)."""
+TEST_PER_TYPE = 3
+
+
+def _cache_path(cache: Path, room, args) -> Path:
+    return cache / f"{room.key}_{args.frames}f_{args.width}x{args.height}_{args.segmentation}_v{CACHE_VERSION}.npz"
+
+
+def _observe(job) -> str:
+    room, path, args = job
+    import torch
+
+    torch.set_num_threads(1)
+    from aom_torch.apps.places import observe_room
+    from aom_torch.config import load_config
+    from aom_torch.sim.building import room_simulator
+
+    cfg = load_config(None)
+    cfg.general.threads = 1
+    sim = room_simulator(room, args.width, args.height)
+    observe_room(sim, cfg, segmentation=args.segmentation, stairs=True).save(path)
+    return str(path)
+
+
+def collect(rooms, args) -> list[RoomObservations]:
+    from tqdm import tqdm
+
+    cache = Path(args.cache).expanduser()
+    cache.mkdir(parents=True, exist_ok=True)
+    jobs = [(r, _cache_path(cache, r, args), args) for r in rooms]
+    todo = [j for j in jobs if not j[1].is_file()]
+    if todo:
+        bar = tqdm(total=len(todo), desc="rooms", unit="room")
+        if args.workers > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(args.workers) as pool:
+                for _ in pool.imap_unordered(_observe, todo):
+                    bar.update()
+        else:
+            for j in todo:
+                _observe(j)
+                bar.update()
+        bar.close()
+    return [RoomObservations.load(p) for _, p, _ in jobs]
+
+
+def _images(obs: list[RoomObservations]):
+    bags, labels, room = [], [], []
+    for k, o in enumerate(obs):
+        bags += o.images
+        labels += [o.place] * len(o.images)
+        room += [k] * len(o.images)
+    return bags, labels, np.array(room)
+
+
+def evaluate(train: list[RoomObservations], test: list[RoomObservations], places, min_obs: int, modeled_only: bool,
+             model: str = "multinomial"):
+    """Every dictionary, image-wise and map-wise; returns rows and the predictions."""
+    P = len(places)
+    idx = {p: i for i, p in enumerate(places)}
+    tr_img, tr_img_y, _ = _images(train)
+    te_img, te_img_y, te_room = _images(test)
+    tr_map = [o.map_bag(min_obs, modeled_only) for o in train]
+    te_map = [o.map_bag(min_obs, modeled_only) for o in test]
+    tr_map_y = [o.place for o in train]
+    te_map_y = [o.place for o in test]
+    out = {"image": {}, "map": {}, "image_vote": {}, "map_img_nb": {}}
+    preds = {"image": {}, "map": {}, "image_vote": {}, "map_img_nb": {}}
+    for kind in DICTIONARIES:
+        d = make_dictionary(kind)
+        ci = PlaceClassifier(d, NaiveBayes(model)).fit(tr_img, tr_img_y, places)
+        pi = ci.predict_index(te_img)
+        yi = np.array([idx[v] for v in te_img_y])
+        out["image"][kind] = score_predictions(yi, pi, P)
+        preds["image"][kind] = (yi, pi)
+        # a room from its single images: the place most of its frames vote for (ties: lower index)
+        pv = np.array([np.bincount(pi[te_room == k], minlength=P).argmax() for k in range(len(test))])
+        ym = np.array([idx[v] for v in te_map_y])
+        out["image_vote"][kind] = score_predictions(ym, pv, P)
+        preds["image_vote"][kind] = (ym, pv)
+        cm = PlaceClassifier(d, NaiveBayes(model)).fit(tr_map, tr_map_y, places)
+        pm = cm.predict_index(te_map)
+        out["map"][kind] = score_predictions(ym, pm, P)
+        preds["map"][kind] = (ym, pm)
+        # the map's bag, classified by the naive Bayes of the training *images* (more training data)
+        pmi = ci.predict_index(te_map)
+        out["map_img_nb"][kind] = score_predictions(ym, pmi, P)
+        preds["map_img_nb"][kind] = (ym, pmi)
+    return out, preds
+
+
+def bootstrap_difference(preds, places, n_test_rooms: int, room_of_image: np.ndarray, kind: str, draws: int = 1000,
+                         seed: int = 0, map_mode: str = "map_img_nb") -> tuple[float, float, float]:
+    """Paired bootstrap over test rooms: share of draws where the map's average precision beats the
+    single images' (each draw resamples rooms; a room brings its map and all its images), and the 5 / 95 %
+    quantiles of the difference."""
+    P = len(places)
+    yi, pi = preds["image"][kind]
+    ym, pm = preds[map_mode][kind]
+    rng = np.random.default_rng(seed)
+    rows = [np.flatnonzero(room_of_image == k) for k in range(n_test_rooms)]
+    diffs = []
+    for _ in range(draws):
+        pick = rng.integers(0, n_test_rooms, n_test_rooms)
+        img = np.concatenate([rows[k] for k in pick])
+        d = score_predictions(ym[pick], pm[pick], P).avg_precision - score_predictions(yi[img], pi[img], P).avg_precision
+        diffs.append(d)
+    diffs = np.array(diffs)
+    return float(np.mean(diffs > 0)), float(np.quantile(diffs, 0.05)), float(np.quantile(diffs, 0.95))
+
+
+def leave_one_room_out(rooms: list[RoomObservations], places, min_obs: int, modeled_only: bool) -> dict:
+    """Cross-validation inside one building: every room is tested by classifiers trained on the others."""
+    P = len(places)
+    idx = {p: i for i, p in enumerate(places)}
+    out = {}
+    for kind in DICTIONARIES:
+        d = make_dictionary(kind)
+        yi, pi, ym, pm, pmi, pv = [], [], [], [], [], []
+        for k, o in enumerate(rooms):
+            rest = rooms[:k] + rooms[k + 1:]
+            tr_img, tr_y, _ = _images(rest)
+            ci = PlaceClassifier(d).fit(tr_img, tr_y, places)
+            pi += list(ci.predict_index(o.images))
+            yi += [idx[o.place]] * len(o.images)
+            cm = PlaceClassifier(d).fit([r.map_bag(min_obs, modeled_only) for r in rest], [r.place for r in rest], places)
+            pm += list(cm.predict_index([o.map_bag(min_obs, modeled_only)]))
+            pmi += list(ci.predict_index([o.map_bag(min_obs, modeled_only)]))
+            pv.append(np.bincount(ci.predict_index(o.images), minlength=P).argmax())
+            ym.append(idx[o.place])
+        out[kind] = {"image": score_predictions(yi, pi, P), "map": score_predictions(ym, pm, P),
+                     "map_img_nb": score_predictions(ym, pmi, P), "image_vote": score_predictions(ym, pv, P)}
+    return out
+
+
+def baselines(train_labels, test_labels, places):
+    tr = np.array([train_labels.count(p) for p in places], float)
+    te = np.array([test_labels.count(p) for p in places], float)
+    return {"random": random_baseline(te), "class_biased": class_biased_baseline(tr, te, "majority"),
+            "class_proportional": class_biased_baseline(tr, te, "proportional")}
+
+
+def _fmt(v) -> str:
+    return f"{v:.4f}" if v is not None else "  -   "
+
+
+def table(out, base_img, base_map, published) -> str:
+    lines = ["| trial | published (single images, ImageCLEF) | single image | map, NB of the images "
+             "| map, NB of the maps | image vote per room |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for kind in DICTIONARIES:
+        pub = published.get(TRIAL_NAMES[kind])
+        cells = [" / ".join(_fmt(v) for v in pub) if pub else ""]
+        for m in ("image", "map_img_nb", "map", "image_vote"):
+            cells.append(" / ".join(_fmt(v) for v in out[m][kind].row()))
+        lines.append(f"| {TRIAL_NAMES[kind]} | " + " | ".join(cells) + " |")
+    pub_r = f"{_fmt(published.get('random_precision'))} / - / -"
+    pub_c = f"- / - / {_fmt(published.get('class_biased_accuracy'))}"
+    for name, pub in (("random", pub_r), ("class_biased", pub_c), ("class_proportional", "")):
+        bi, bm = base_img[name].row(), base_map[name].row()
+        lines.append(f"| {name} (expected) | {pub} | " + " / ".join(_fmt(v) for v in bi) + " | "
+                     + " | ".join([" / ".join(_fmt(v) for v in bm)] * 3) + " |")
+    return "\n".join(lines)
+
+
+def plot(preds, places, path: Path, kinds=("objects", "pairs")) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    modes = [("image", "single images"), ("map_img_nb", "maps, NB of the images"), ("map", "maps, NB of the maps")]
+    fig, axes = plt.subplots(len(kinds), len(modes), figsize=(14.5, 4.6 * len(kinds)))
+    axes = np.atleast_2d(axes)
+    P = len(places)
+    for r, kind in enumerate(kinds):
+        for c, (mode, title) in enumerate(modes):
+            y, p = preds[mode][kind]
+            cm = score_predictions(y, p, P).confusion.astype(float)
+            cmn = cm / np.maximum(cm.sum(axis=1, keepdims=True), 1)
+            ax = axes[r, c]
+            ax.imshow(cmn, vmin=0, vmax=1, cmap="Blues")
+            for i in range(P):
+                for j in range(P):
+                    if cm[i, j]:
+                        ax.text(j, i, f"{int(cm[i, j])}", ha="center", va="center", fontsize=7,
+                                color="white" if cmn[i, j] > 0.5 else "black")
+            ax.set_xticks(range(P), places, rotation=45, ha="right", fontsize=8)
+            ax.set_yticks(range(P), places, fontsize=8)
+            s = score_predictions(y, p, P)
+            ax.set_title(f"{TRIAL_NAMES[kind]}\n{title}: avg P {s.avg_precision:.2f}, acc {s.accuracy:.2f}",
+                         fontsize=9)
+            ax.set_xlabel("predicted", fontsize=8)
+            ax.set_ylabel("true", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cache", default=os.path.join("~", ".cache", "aom_places"), help="room cache folder")
+    ap.add_argument("--train-seed", type=int, default=1, help="seed of the training building")
+    ap.add_argument("--test-seed", type=int, nargs="+", default=[2],
+                    help="seed(s) of the held-out test building(s); several seeds pool their rooms")
+    ap.add_argument("--frames", type=int, default=30, help="frames per room (2 fps tour)")
+    ap.add_argument("--width", type=int, default=320)
+    ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--segmentation", default="box", help="segmenter of the map (box: valid depth in the box)")
+    ap.add_argument("--min-observations", type=int, default=2,
+                    help="map objects with fewer observations are left out (single false detections)")
+    ap.add_argument("--modeled-only", action="store_true",
+                    help="use only the modeled map objects (>= k observations, map.json's default export) instead "
+                         "of every object with --min-observations")
+    ap.add_argument("--demo-map", metavar="MAP_JSON",
+                    help="also categorize this map (e.g. the map.json of `aom demo`, a lounge)")
+    ap.add_argument("--workers", type=int, default=1, help="processes simulating rooms")
+    ap.add_argument("--quick", action="store_true", help="1 room per type, 8 frames (smoke test)")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "apps"), help="folder for places_results.json and the plot")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.frames = 8
+    places = list(PLACE_TYPES)
+    train_counts = {t: 1 for t in places} if args.quick else TRAIN_COUNTS
+    train_rooms = make_building("train", args.train_seed, counts=train_counts, num_frames=args.frames)
+    test_rooms = [r for seed in args.test_seed for r in
+                  make_building("test", seed, rooms_per_type=1 if args.quick else TEST_PER_TYPE, num_frames=args.frames)]
+    t0 = time.time()
+    train = collect(train_rooms, args)
+    test = collect(test_rooms, args)
+    print(f"rooms: {len(train)} train, {len(test)} test ({time.time() - t0:.0f} s to simulate/load)")
+    modeled_only = args.modeled_only
+    out, preds = evaluate(train, test, places, args.min_observations, modeled_only)
+    tr_img_y = [o.place for o in train for _ in o.images]
+    te_img_y = [o.place for o in test for _ in o.images]
+    base_img = baselines(tr_img_y, te_img_y, places)
+    base_map = baselines([o.place for o in train], [o.place for o in test], places)
+    ref = json.loads((ROOT.parent / "shared" / "reference" / "seed-tables.json").read_text()) \
+        if (ROOT.parent / "shared" / "reference" / "seed-tables.json").is_file() else {}
+    published = ref.get("table_a_2_place_categorization", {})
+    n_img = sum(len(o.images) for o in test)
+    empty = sum(len(b) == 0 for o in test for b in o.images)
+    map_sizes = [len(o.map_bag(args.min_observations, modeled_only)) for o in test]
+    print(f"test: {n_img} images ({empty} without detections), {len(test)} maps "
+          f"(objects per map: mean {np.mean(map_sizes):.1f}, min {min(map_sizes)})")
+    print(table(out, base_img, base_map, published))
+    res = {"settings": {k: v for k, v in vars(args).items() if k != "cache"},
+           "places": places, "train_rooms": len(train), "test_rooms": len(test), "test_images": n_img,
+           "test_images_without_detections": int(empty), "map_objects_mean": float(np.mean(map_sizes)),
+           "modeled_only": modeled_only, "published": published}
+    for m in out:
+        res[m] = {kind: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
+                  for kind, s in out[m].items()}
+    res["baselines_image"] = {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
+                              for k, s in base_img.items()}
+    res["baselines_map"] = {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
+                            for k, s in base_map.items()}
+    # sensitivity (not used to choose the defaults above): which map objects, Bernoulli model
+    variants = {"map_modeled_only (>= k observations)": (args.min_observations, True, "multinomial"),
+                "map_all_objects (>= 1 observation)": (1, False, "multinomial"),
+                "bernoulli": (args.min_observations, modeled_only, "bernoulli")}
+    res["variants"] = {}
+    print("\nsensitivity: avg precision, objects-only / all pairs (single image | map, NB of images | map, NB of maps "
+          "| image vote)")
+    for name, (mo, mod, model) in variants.items():
+        o2, _ = evaluate(train, test, places, mo, mod, model)
+        res["variants"][name] = {m: {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
+                                     for k, s in o2[m].items()} for m in o2}
+        print(f"  {name:40s} " + " | ".join(f"{o2[m]['objects'].avg_precision:.3f} / {o2[m]['pairs'].avg_precision:.3f}"
+                                             for m in ("image", "map_img_nb", "map", "image_vote")))
+    print("\npaired bootstrap over the test rooms (1000 draws): P(map (NB of the images) avg precision > single image), "
+          "90% interval of the difference")
+    _, _, room_of_image = _images(test)
+    res["bootstrap_map_minus_image"] = {}
+    for kind in DICTIONARIES:
+        share, lo, hi = bootstrap_difference(preds, places, len(test), room_of_image, kind)
+        res["bootstrap_map_minus_image"][kind] = {"p_map_better": share, "q05": lo, "q95": hi}
+        print(f"  {TRIAL_NAMES[kind]:36s} {share:.2f}  [{lo:+.3f}, {hi:+.3f}]")
+    print("\nleave-one-room-out inside the training building: avg precision single image | map | "
+          "map with the images' NB | image vote")
+    cv = leave_one_room_out(train, places, args.min_observations, modeled_only)
+    res["loro_train_building"] = {}
+    for kind in DICTIONARIES:
+        res["loro_train_building"][kind] = {m: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"),
+                                                        cv[kind][m].row())) for m in cv[kind]}
+        print(f"  {TRIAL_NAMES[kind]:36s} " + " | ".join(f"{cv[kind][m].avg_precision:.3f}" for m in
+                                                          ("image", "map", "map_img_nb", "image_vote")))
+    if args.demo_map:
+        from aom_torch.apps.places import bag_from_map
+
+        bag = bag_from_map(args.demo_map, train[0].attributes)
+        tr_img, tr_y, _ = _images(train)
+        res["demo_map"] = {"path": str(args.demo_map), "objects": list(bag.classes)}
+        print(f"\n{args.demo_map}: {len(bag)} modeled objects {sorted(set(bag.classes))}")
+        for kind in DICTIONARIES:
+            d = make_dictionary(kind)
+            a = PlaceClassifier(d).fit(tr_img, tr_y, places).predict([bag])[0]
+            b = PlaceClassifier(d).fit([o.map_bag(args.min_observations, modeled_only) for o in train],
+                                       [o.place for o in train], places).predict([bag])[0]
+            res["demo_map"][kind] = {"map_img_nb": a, "map": b}
+            print(f"  {TRIAL_NAMES[kind]:36s} NB of the images: {a:10s} NB of the maps: {b}")
+    outdir = Path(args.out)
+    if not args.quick:
+        outdir.mkdir(parents=True, exist_ok=True)
+        (outdir / "places_results.json").write_text(json.dumps(res, indent=1))
+        plot(preds, places, outdir / "places_confusion.png")
+        print(f"wrote {outdir / 'places_results.json'} and {outdir / 'places_confusion.png'}")
+    best_map = out["map_img_nb"]["pairs"].avg_precision
+    print(f"map (all pairs, NB of the images) avg precision {best_map:.3f} vs single image "
+          f"{out['image']['pairs'].avg_precision:.3f} and map objects-only {out['map_img_nb']['objects'].avg_precision:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
