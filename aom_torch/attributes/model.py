@@ -170,6 +170,17 @@ class AttributeModel(nn.Module):
     @classmethod
     def load(cls, folder: PathLike, device: str | torch.device = "cpu") -> "AttributeModel":
         """Read a model folder; every inconsistency is a :class:`ModelFileError` naming the file."""
+        try:
+            return cls._load(folder, device)
+        except ModelFileError:
+            raise
+        except (TypeError, ValueError, KeyError, AttributeError, OverflowError, RuntimeError) as exc:
+            # a value of the wrong type somewhere in the YAML or a tensor of the wrong dtype/shape
+            raise ModelFileError(f"malformed attribute model ({type(exc).__name__}: {exc})".replace("\n", " "),
+                                 Path(folder) / META_FILE) from None
+
+    @classmethod
+    def _load(cls, folder: PathLike, device: str | torch.device = "cpu") -> "AttributeModel":
         from safetensors import SafetensorError
         from safetensors.torch import load_file
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import tempfile
 import warnings
 from pathlib import Path
@@ -17,7 +18,8 @@ from aom_torch.io.intrinsics import load_open3d_intrinsics, load_ros_camera_info
 from aom_torch.io.redwood import RedwoodSequence, read_log
 from aom_torch.io.tum import TumSequence, read_file_list, read_groundtruth
 
-SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=int(os.environ.get("AOM_FUZZ_EXAMPLES", "100")), deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
 
 TOKENS = st.sampled_from(["0", "1", "-1", "1.5", "-3e2", "1e999", "nan", "inf", "-inf", "NaN", "#", "rgb/a.png",
                           "1305031102.175", "1305031102.175", "x", "1_0", "0x10", "+", ".", "1.5.2", "\x00", "é"])
