@@ -11,7 +11,8 @@ demo: setup
 	$(VENV)/bin/aom demo --out $(OUT)
 
 # pytest exits 5 when it collected no test: that must not count as success.
-test: setup
+test:
+	@AOM_SETUP_TEST=1 bash scripts/setup.sh
 	@$(VENV)/bin/python -m pytest -q; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
 

@@ -14,6 +14,15 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libusb-1.0-0 libgomp1 >/dev/null
 fi
 
+# Test entry point only (make test sets AOM_SETUP_TEST=1): headless Chromium, which the test of
+# `aom report` uses to take a screenshot of the page.
+if [ "${AOM_SETUP_TEST:-0}" = "1" ] && ! command -v chromium >/dev/null 2>&1; then
+  echo "[setup] installing chromium (headless screenshot of aom report in the tests) with apt"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
+fi
+
 if [ ! -x "$VENV/bin/python" ]; then
   echo "[setup] creating virtual environment $VENV"
   "$PY" -m venv "$VENV"
