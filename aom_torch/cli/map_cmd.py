@@ -54,6 +54,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--no-stairs", action="store_true", help="skip stairway detection and modelling")
     p.add_argument("--all", action="store_true", help="also export tentative (not yet modeled) objects")
     p.add_argument("--fresh", action="store_true", help="start a new map instead of extending OUT/map.db")
+    p.add_argument("--strict", action="store_true",
+                   help="stop at the first unreadable frame (truncated image) or non-increasing timestamp "
+                        "instead of skipping it with a warning and counting it")
+    p.add_argument("--frame-log", metavar="FILE",
+                   help="write one CSV row per frame: index, timestamp, latency (ms), resident memory (MB), "
+                        "objects, model points (soak tests, profiling)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -99,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
                       "from the same start (else use --fresh)", file=sys.stderr)
         mapper, stats = build_map(frames, detections_for, segmenter, cfg,
                                   mapper=mapper, scorer=scorer, progress=not args.quiet, total=len(seq),
-                                  stairs=not args.no_stairs, store=store, timer=timer)
+                                  stairs=not args.no_stairs, store=store, timer=timer, strict=args.strict,
+                                  frame_log=args.frame_log)
     mapper.amap.save_json(out, include_tentative=args.all)
     save_config(cfg, out / "config.yaml")
     write_run_json(out, args.seq, det_source, poses, frames if poses == "odometry" else None)
@@ -107,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{stats.frames} frames, {stats.observations} observations -> "
           f"{sum(o.modeled for o in mapper.amap.objects)} objects; {timer.summary(stats.frames)}; "
           f"map: {out / 'map.db'}, {out / 'map.json'}", file=sys.stderr)
+    if stats.faults():
+        print(stats.faults(), file=sys.stderr)
     return 0
 
 

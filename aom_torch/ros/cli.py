@@ -46,5 +46,5 @@ def open_sequence_arg(args: argparse.Namespace, cfg: Any, intrinsics: Optional[s
     from aom_torch.io.tum import TumSequence
 
     return TumSequence(args.seq, depth_scale=cfg.general.depth_scale, intrinsics_file=intrinsics,
-                       max_dt=cfg.general.max_dt)
+                       max_dt=cfg.general.max_dt, skip_disordered=not getattr(args, "strict", False))
 

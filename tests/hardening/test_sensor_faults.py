@@ -183,3 +183,21 @@ def test_a_truncated_png_mid_sequence_is_skipped_and_counted_or_fatal_when_stric
     with pytest.raises(InputError, match=victim.name):
         build_map(seq, lambda f: index.for_timestamp(f.timestamp), make_segmenter("box", cfg), cfg,
                   progress=False, strict=True)
+
+
+def test_aom_map_skips_a_truncated_png_and_says_so_and_strict_stops(seq_dir, tmp_path, capsys):
+    from aom_torch.cli.main import main
+    d = tmp_path / "s"
+    shutil.copytree(seq_dir, d)
+    victim = d / TumSequence(d).frame_info(5).depth.filename
+    victim.write_bytes(victim.read_bytes()[:100])
+    args = ["map", str(d), "--quiet", "--segmentation", "box", "--no-attributes", "--no-stairs"]
+    log = tmp_path / "frames.csv"
+    assert main(args + ["--out", str(tmp_path / "o1"), "--frame-log", str(log)]) == 0
+    err = capsys.readouterr().err
+    assert "skipped frames: 1 unreadable" in err
+    rows = log.read_text().splitlines()
+    assert rows[0].startswith("index,timestamp,latency_ms,rss_mb") and len(rows) == 1 + N - 1
+    assert main(args + ["--out", str(tmp_path / "o2"), "--strict"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("aom map: error:") and victim.name in err[-1]
