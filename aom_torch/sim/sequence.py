@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass, field
-from typing import Iterator, Optional, Union
+from typing import Iterator, Optional, Sequence, Union
 
 import numpy as np
 
@@ -93,8 +93,11 @@ def _salt(name: str) -> int:
     return zlib.crc32(name.encode("utf-8"))
 
 
-def build_world(spec: Union[str, SceneSpec], seed: int = 0) -> World:
-    """Furnish and flatten the scene of ``spec`` for ``seed`` (retrying placements deterministically)."""
+def build_world(spec: Union[str, SceneSpec], seed: int = 0, edits: Optional[Sequence] = None) -> World:
+    """Furnish and flatten the scene of ``spec`` for ``seed`` (retrying placements deterministically).
+
+    ``edits``: optional scene edits (:mod:`aom_torch.sim.edits`) applied to the furnished room.
+    """
     spec = get_scene(spec)
     ss = np.random.SeedSequence([int(seed), 0x5EED, _salt(spec.name)])
     last = None
@@ -110,6 +113,10 @@ def build_world(spec: Union[str, SceneSpec], seed: int = 0) -> World:
         except PlacementError as exc:
             last = exc
             continue
+        if edits:
+            from aom_torch.sim.edits import apply_edits
+
+            apply_edits(room, lib, edits)
         return build_world_arrays(room, lib, rng)
     raise InputError(f"scene {spec.name!r} (seed {seed}): could not furnish the room after {_ATTEMPTS} attempts ({last})")
 
@@ -125,6 +132,8 @@ class Simulator:
         width, height: image size; the Kinect intrinsics (fx = fy = 525 at 640x480) are scaled.
         num_frames: override the scene's frame count.
         intrinsics: use these instead of the scaled Kinect default.
+        edits: scene edits (:mod:`aom_torch.sim.edits`: move, remove, add objects) applied after
+            the room is furnished; None: the scene as it is.
 
     >>> sim = Simulator("default", seed=0, width=64, height=48, num_frames=2)  # doctest: +SKIP
     >>> f = sim.frame(0); f.rgb.shape, f.depth.dtype                            # doctest: +SKIP
@@ -133,7 +142,7 @@ class Simulator:
 
     def __init__(self, scene: Union[str, SceneSpec] = "default", seed: int = 0, width: int = 640, height: int = 480,
                  num_frames: Optional[int] = None, intrinsics: Optional[CameraIntrinsics] = None,
-                 noise_seed: Optional[int] = None) -> None:
+                 noise_seed: Optional[int] = None, edits: Optional[Sequence] = None) -> None:
         spec = get_scene(scene)
         if num_frames is not None:
             if int(num_frames) < 1:
@@ -147,7 +156,8 @@ class Simulator:
         self.seed = int(seed)
         self.noise_seed = None if noise_seed is None else int(noise_seed)
         self.K = intrinsics
-        self.world = build_world(spec, self.seed)
+        self.edits = tuple(edits) if edits else None
+        self.world = build_world(spec, self.seed, self.edits)
         self.renderer = Renderer(self.world, intrinsics, spec.render)
         self.trajectory = self._plan()
         rs = np.random.default_rng(np.random.SeedSequence([self.seed, 0x0C0102]))

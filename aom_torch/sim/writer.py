@@ -125,6 +125,7 @@ def groundtruth_document(sim: Simulator, frames: list[dict], objects: list[dict]
         "description": spec.description,
         "seed": sim.seed,
         **({"noise_seed": sim.noise_seed} if getattr(sim, "noise_seed", None) is not None else {}),
+        **({"edits": _r(room.edits)} if getattr(room, "edits", None) else {}),
         "room_type": room.room_type,
         "room": {"size": _r(list(room.size)), "ceiling": room.has_ceiling, "floor": shell.get("floor"),
                  "walls": shell.get("walls")},
@@ -195,9 +196,9 @@ _WORKER: dict = {}
 
 
 def _init_worker(spec: SceneSpec, seed: int, intrinsics, tmp: str, drifted: bool, clean_depth: bool,
-                 noise_seed=None) -> None:
+                 noise_seed=None, edits=None) -> None:
     """Worker process: rebuild the (deterministic, hence identical) simulator once."""
-    sim = Simulator(spec, seed, intrinsics=intrinsics, noise_seed=noise_seed)
+    sim = Simulator(spec, seed, intrinsics=intrinsics, noise_seed=noise_seed, edits=edits)
     sim.renderer.cast_threads = 1
     _WORKER.update(sim=sim, tmp=Path(tmp), drifted=drifted, clean=clean_depth)
 
@@ -267,7 +268,7 @@ def _render_parallel(sim, tmp, drifted, clean_depth, workers, chunks, done, loca
     try:
         with ProcessPoolExecutor(n_proc, mp_context=mp.get_context("spawn"), initializer=_init_worker,
                                  initargs=(sim.spec, sim.seed, sim.K, str(tmp), drifted, clean_depth,
-                                           sim.noise_seed)) as ex:
+                                           sim.noise_seed, getattr(sim, "edits", None))) as ex:
             # the workers first rebuild the world (seconds); until they report ready the parent
             # renders alone, so that it never waits for a chunk a worker has not started
             pings = [ex.submit(_ready) for _ in range(n_proc)]
@@ -384,7 +385,7 @@ def _commit(tmp: Path, out: Path, overwrite: bool) -> None:
 def generate_sequence(out_dir: PathLike, scene: Union[str, SceneSpec] = "default", seed: int = 0,
                       num_frames: Optional[int] = None, width: int = 640, height: int = 480, progress: bool = True,
                       overwrite: bool = False, workers: int = 2, drift: bool = False,
-                      clean_depth: bool = False, noise_seed: Optional[int] = None) -> Path:
+                      clean_depth: bool = False, noise_seed: Optional[int] = None, edits: Optional[list] = None) -> Path:
     """Simulate a named scene and write it as a TUM RGB-D folder with ground truth.
 
     Args:
@@ -399,6 +400,7 @@ def generate_sequence(out_dir: PathLike, scene: Union[str, SceneSpec] = "default
         drift: also write drifted odometry poses (``odometry.txt``, ``pose_drifted``).
         clean_depth: also write the noise-free depth (``gt/depth_clean/<t>.png``).
         noise_seed: redraw sensor noise and detections for the same room and path (None: from seed).
+        edits: scene edits (:mod:`aom_torch.sim.edits`) applied after the room is furnished.
     Returns:
         The sequence folder.
     """
@@ -410,5 +412,5 @@ def generate_sequence(out_dir: PathLike, scene: Union[str, SceneSpec] = "default
 
         spec = spec.replace(trajectory=dataclasses.replace(
             spec.trajectory, drift=dataclasses.replace(spec.trajectory.drift, enabled=True)))
-    sim = Simulator(spec, seed, width, height, num_frames, noise_seed=noise_seed)
+    sim = Simulator(spec, seed, width, height, num_frames, noise_seed=noise_seed, edits=edits)
     return write_sequence(sim, out_dir, progress, overwrite, workers, clean_depth)
