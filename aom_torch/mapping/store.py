@@ -102,7 +102,8 @@ CREATE TABLE observations (
     x0 INTEGER, y0 INTEGER, x1 INTEGER, y1 INTEGER,
     box_cx REAL, box_cy REAL, box_cz REAL, box_sx REAL, box_sy REAL, box_sz REAL,
     score REAL,
-    num_points INTEGER NOT NULL
+    num_points INTEGER NOT NULL,
+    attributes BLOB
 );
 CREATE INDEX observations_by_object ON observations(object_id, time);
 CREATE TABLE merges (
@@ -193,6 +194,7 @@ class MapStore:
                 db.execute(f"PRAGMA user_version = {STORE_VERSION}")
                 db.executemany("INSERT INTO meta (key, value) VALUES (?, ?)",
                                [("frame", "world"), ("attribute_names", "[]"), ("next_id", "0"), ("refits", "0")])
+            self._has_obs_attributes = True
             return
         if app != APPLICATION_ID:
             raise InputError("not a map database (an SQLite database of another application)", self.path)
@@ -202,9 +204,14 @@ class MapStore:
         if version < 1 or not {"meta", "objects", "oad_values", "observations", "merges"} <= tables:
             raise InputError(f"map database is incomplete (schema version {version}, tables {sorted(tables)})",
                              self.path)
+        cols = {r[1] for r in db.execute("PRAGMA table_info(observations)")}
+        self._has_obs_attributes = "attributes" in cols
         if not self.readonly:
             db.execute("PRAGMA journal_mode = WAL")
             db.execute("PRAGMA synchronous = NORMAL")
+            if not self._has_obs_attributes:  # a map of an earlier aom_torch: add the column (NULL there)
+                db.execute("ALTER TABLE observations ADD COLUMN attributes BLOB")
+                self._has_obs_attributes = True
 
     def _close_quietly(self) -> None:
         db = getattr(self, "_db", None)
@@ -446,8 +453,12 @@ class MapStore:
         b3: tuple[Optional[float], ...] = (None,) * 6
         if obs.box is not None:
             b3 = (*map(float, obs.box.center), *map(float, obs.box.size))
+        attrs = None
+        if obs.attributes is not None:
+            a = np.asarray(obs.attributes, dtype="<f4").reshape(-1)
+            attrs = a.tobytes() if np.all(np.isfinite(a)) else None
         return (int(object_id), float(obs.timestamp), int(obs.frame_index), *b2, *b3,
-                _num(float(obs.score)), int(len(obs.points)))
+                _num(float(obs.score)), int(len(obs.points)), attrs)
 
     def record_observation(self, object_id: int, obs: Observation) -> None:
         """Append one observation to the history of ``object_id``.
@@ -468,21 +479,26 @@ class MapStore:
                     self._bump_next_id(int(object_id))
                 self._db.execute(
                     "INSERT INTO observations (object_id, time, frame_index, x0, y0, x1, y1, box_cx, box_cy, "
-                    "box_cz, box_sx, box_sy, box_sz, score, num_points) "
-                    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", self._observation_row(object_id, obs))
+                    "box_cz, box_sx, box_sy, box_sz, score, num_points, attributes) "
+                    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", self._observation_row(object_id, obs))
 
     # ------------------------------------------------------------------ reading
     def observation_history(self, object_id: int) -> list[dict[str, Any]]:
-        """The stored observations of one object, oldest first (time, frame, boxes, score, points)."""
+        """The stored observations of one object, oldest first (time, frame, boxes, score, points,
+        and ``attributes``: the ``(K,)`` float32 probabilities of that view, or None when the run
+        had no attribute stage or the map predates the column)."""
+        extra = ", attributes" if self._has_obs_attributes else ", NULL"
         cur = self._db.execute(
             "SELECT time, frame_index, x0, y0, x1, y1, box_cx, box_cy, box_cz, box_sx, box_sy, box_sz, score, "
-            "num_points FROM observations WHERE object_id = ? ORDER BY time, id", (int(object_id),))
+            "num_points" + extra + " FROM observations WHERE object_id = ? ORDER BY time, id", (int(object_id),))
         out = []
         for r in cur:
             rec: dict[str, Any] = {"time": r[0], "frame_index": r[1], "box2d": tuple(r[2:6]),
-                                   "score": r[12], "num_points": r[13]}
+                                   "score": r[12], "num_points": r[13], "attributes": None}
             if r[6] is not None:
                 rec["box"] = Box3D(r[6:9], r[9:12])
+            if isinstance(r[14], (bytes, bytearray)) and len(r[14]) % 4 == 0:
+                rec["attributes"] = np.frombuffer(r[14], dtype="<f4").copy()
             out.append(rec)
         return out
 

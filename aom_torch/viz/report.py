@@ -338,7 +338,7 @@ def _object_section(o: "ObjectModel", names: Sequence[str], crop: Optional[tuple
             blocks.append("<div style='flex:1 1 620px'>" + _img(_png_uri(plots.figure_png(plots.plot_convergence(
                 names, conv, f"Convergence of {o.class_name} #{o.id}", refit_every=refit_every), dpi=100)),
                 "convergence")
-                + f"<p class=note>Running mean of the attribute probabilities recomputed on the {len(conv)} stored "
+                + f"<p class=note>Running mean of the per-view attribute probabilities of the {len(conv)} stored "
                 f"observations; its end differs from the stored OAD ({o.model.oad.count} observations) by at most "
                 f"{oad_diff:.2g}.</p></div>")
     b = o.current_box()
@@ -354,23 +354,40 @@ def _object_section(o: "ObjectModel", names: Sequence[str], crop: Optional[tuple
 def _reconstruct_convergence(cfg, seq, objs: Sequence["ObjectModel"], histories: dict[int, list[dict[str, Any]]],
                              names: Sequence[str], progress: bool, warnings: list[str]
                              ) -> tuple[dict[int, np.ndarray], dict[int, float]]:
-    """Per object the running OAD of its rescored observations and its largest difference to the stored OAD."""
+    """Per object the running OAD of its observations and its largest difference to the stored OAD.
+
+    The per-view probabilities stored with each observation (``map.db`` of this version) are used
+    as they are; objects of older maps, whose rows have none, are rescored from the sequence."""
     from aom_torch.mapping.pipeline import load_scorer
     from aom_torch.viz.plots import running_oad
 
+    conv, check = {}, {}
+    rest = []
+    for o in objs:
+        rows = [r.get("attributes") for r in histories[o.id]]
+        if rows and all(a is not None and len(a) == len(names) for a in rows) and o.model.oad is not None:
+            conv[o.id] = running_oad(np.stack(rows).astype(np.float64))
+            check[o.id] = float(np.abs(conv[o.id][-1] - o.model.oad.values).max())
+        else:
+            rest.append(o)
+    if not rest:
+        return conv, check
+    objs = rest
+    if seq is None:
+        warnings.append("observations without stored attributes and no sequence: some convergence plots left out")
+        return conv, check
     scorer = load_scorer(cfg)
     if scorer is None:
         warnings.append("no attribute model: no convergence plots")
-        return {}, {}
+        return conv, check
     if tuple(scorer.names) != tuple(names):
         warnings.append("the attribute model's names differ from the map's: no convergence plots")
-        return {}, {}
+        return conv, check
     if cfg.general.threads > 0:
         import torch
 
         torch.set_num_threads(cfg.general.threads)
     probs = rescore_history(seq, {o.id: histories[o.id] for o in objs}, scorer, progress)
-    conv, check = {}, {}
     for o in objs:
         p = probs[o.id]
         p = p[np.all(np.isfinite(p), axis=1)]
@@ -469,11 +486,11 @@ def write_report(map_dir: PathLike, out: Optional[PathLike] = None, seq: Optiona
                           and 0 <= int(r["frame_index"]) < len(stamps)
                           and abs(float(stamps[int(r["frame_index"])]) - float(r["time"])) <= 0.02]
 
-    # ---- convergence (per-observation attributes recomputed)
+    # ---- convergence (the stored per-observation attributes, or recomputed for older maps)
     conv: dict[int, np.ndarray] = {}
     oad_check: dict[int, float] = {}
     non_param = [o for o in objs if not o.parametric and o.model.oad is not None]
-    if convergence and seq_obj is not None and non_param:
+    if convergence and non_param:
         conv, oad_check = _reconstruct_convergence(cfg, seq_obj, non_param, histories, names, progress, warnings)
 
     # ---- page
