@@ -42,7 +42,8 @@ def prepare_out_dir(path: str, fresh: bool = False) -> Path:
 
 def clear_previous_map(out: Path) -> None:
     """Remove the map files of an earlier demo run in ``out`` (only those: nothing else is touched)."""
-    for name in ("map.db", "map.db-wal", "map.db-shm", "map.json"):
+    for name in ("map.db", "map.db-wal", "map.db-shm", "map.json", "run.json", "report.html",
+                 "report_occupancy.pgm", "report_occupancy.yaml"):
         (out / name).unlink(missing_ok=True)
     for name in ("map.points", "objects"):
         if (out / name).is_dir():

@@ -19,8 +19,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description="Render the built-in synthetic scene (a lounge with bottles, chairs, a sofa, "
         "a dining table, a TV monitor and a stairway, seen on a robot-like tour), then map it with "
         "every stage: chapter-2 MRF segmentation (HCS), chapter-4 attributes, chapter-3 stairways, "
-        "Alg. 5.1-5.3 mapping into OUT/map.db and OUT/map.json, and compare the map with the "
-        "scene's ground truth.")
+        "Alg. 5.1-5.3 mapping into OUT/map.db and OUT/map.json, compare the map with the "
+        "scene's ground truth, search it ('shiny clear bottle') and write OUT/report.html "
+        "(top-down occupancy map, OAD plots, convergence, stairway views).")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (an earlier demo's map in it is replaced)")
     p.add_argument("--scene", default="default", help="simulator scene (default: default)")
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
@@ -31,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="segmenter (default hcs, the chapter-2 MRF; gt: the simulator's instance masks)")
     p.add_argument("--no-attributes", action="store_true", help="skip the attribute stage")
     p.add_argument("--no-stairs", action="store_true", help="skip stairway detection and modelling")
+    p.add_argument("--no-report", action="store_true", help="skip the HTML report (OUT/report.html)")
     add_config_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -86,6 +88,21 @@ def run(args: argparse.Namespace) -> int:
           f"({stats.frames / max(t_map, 1e-9):.1f} frames/s), {stats.observations} observations, "
           f"{stats.stair_observations} stairway observations, {len(mapper.merges)} merges")
     print(timer.summary(stats.frames))
+    (out / "run.json").write_text(json.dumps({"sequence": str(seq_dir.resolve()), "detections":
+                                              str((seq_dir / "detections.jsonl").resolve()),
+                                              "poses": "groundtruth", "config": "config.yaml"}, indent=1) + "\n")
+    if scorer is not None:
+        from aom_torch.apps.query import format_table, search
+
+        print()
+        print(format_table(*search(mapper.amap, "shiny clear bottle", top=3)))
+    report = None
+    if not args.no_report:
+        from aom_torch.viz.report import write_report
+
+        t0 = time.perf_counter()
+        report = write_report(out, seq=seq_dir, progress=not args.quiet)
+        print(f"\nreport:   {report.html} ({time.perf_counter() - t0:.1f} s)")
     print(f"sequence: {seq_dir}\nmap:      {map_path}\n          {out / 'map.db'}")
     return 0
 
