@@ -166,8 +166,12 @@ class AttributesConfig:
     """Attribute model folder (safetensors + YAML); None = the simulator model shipped with aom_torch."""
     device: str = "cpu"
     """Torch device of the attribute stage (cpu, cuda, cuda:1, ...)."""
+    hue_attributes: Literal["hsv", "learned"] = "hsv"
+    """The six hue attributes (red ... magenta): appendix A's HSV histogram thresholds on the segmentation mask (hsv), or the learned box classifiers (learned); black/gray/light/bright stay learned (shading)."""
 
     def validate(self, prefix: str) -> None:
+        if self.hue_attributes not in ("hsv", "learned"):
+            raise ConfigError(f"{prefix}.hue_attributes must be 'hsv' or 'learned', got {self.hue_attributes!r}")
         for name in ("colour_centres", "texton_centres", "hog_centres", "hog_cell", "hog_step",
                      "hog_scales_per_octave", "hog_octaves"):
             _positive(f"{prefix}.{name}", getattr(self, name))

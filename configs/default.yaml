@@ -88,6 +88,8 @@ attributes:
   model: null
   # Torch device of the attribute stage (cpu, cuda, cuda:1, ...).
   device: cpu
+  # The six hue attributes (red ... magenta): appendix A's HSV histogram thresholds on the segmentation mask (hsv), or the learned box classifiers (learned); black/gray/light/bright stay learned (shading).
+  hue_attributes: hsv
 
 reconstruction:
   # Voxel grid size during model fitting, metres (0.5 cm, §5.2).

@@ -2,8 +2,12 @@
 
 ``AttributeScorer(frame, detections, masks) -> (D, K)`` probabilities in the order of the
 configuration's attribute list (``general.attributes``), ready for the OAD (eq. 4.8).
-Features come from the full boxes, as in the dissertation (§4.2.1; the masks are not used, see
-§A of chapter 6's discussion: HOG needs the background at object boundaries).
+Features come from the full boxes, as in the dissertation (§4.2.1): HOG needs the background at
+object boundaries. The six hue attributes are, by default, appendix A's HSV histogram thresholds
+on each detection's segmentation mask instead (:mod:`aom_torch.attributes.colour`): on held-out
+simulated scenes their ROC-AUC is 0.96-1.00 against 0.53-0.99 for the box classifiers, whose
+boxes mix the object's colour with the background's; black / gray / light / bright stay learned
+(rendered brightness depends on shading, which the classifiers learned and thresholds do not).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ class AttributeScorer:
     """
 
     def __init__(self, model: AttributeModel | PathLike | None = None, names: Optional[Sequence[str]] = None,
-                 device: str | torch.device = "cpu") -> None:
+                 device: str | torch.device = "cpu", hue_attributes: str = "hsv") -> None:
         self.model = model.to(device) if isinstance(model, AttributeModel) else load_attribute_model(model, device)
         self.model.eval()
         self.names = tuple(names) if names is not None else self.model.names
@@ -38,11 +42,17 @@ class AttributeScorer:
             raise ModelFileError(f"the attribute model has no classifier for {missing}; it knows "
                                  f"{list(self.model.names)}")
         self._order = torch.tensor([self.model.names.index(n) for n in self.names], dtype=torch.long)
+        from aom_torch.attributes.colour import COLOUR_NAMES
+
+        self.hue_attributes = hue_attributes
+        # (output column, column of hsv_colour_probabilities) of the hue attributes in the output
+        self._hue_cols = [(i, COLOUR_NAMES.index(n)) for i, n in enumerate(self.names) if n in COLOUR_NAMES[:6]]
 
     @classmethod
     def from_config(cls, cfg) -> "AttributeScorer":
         """From a :class:`~aom_torch.config.Config` (``attributes.model``, ``attributes.device``)."""
-        return cls(cfg.attributes.model, cfg.general.attributes, cfg.attributes.device)
+        return cls(cfg.attributes.model, cfg.general.attributes, cfg.attributes.device,
+                   cfg.attributes.hue_attributes)
 
     def __call__(self, frame: Frame, detections: Sequence[Detection],
                  masks: Optional[Sequence[np.ndarray]] = None) -> Optional[np.ndarray]:
@@ -50,4 +60,11 @@ class AttributeScorer:
             return None
         boxes = [d.box for d in detections]
         p = self.model.predict(frame.rgb, boxes)
-        return p[:, self._order.to(p.device)].double().cpu().numpy()
+        out = p[:, self._order.to(p.device)].double().cpu().numpy()
+        if self.hue_attributes == "hsv" and masks is not None and self._hue_cols:
+            from aom_torch.attributes.colour import hsv_colour_probabilities
+
+            hsv = hsv_colour_probabilities(frame.rgb, masks, boxes)
+            cols, src = zip(*self._hue_cols)
+            out[:, list(cols)] = hsv[:, list(src)]
+        return out

@@ -1,0 +1,83 @@
+"""The colour attributes of appendix A by HSV histogram thresholding, on an object's own pixels.
+
+Appendix A labels the 10 colour attributes without training: the ROI is converted to HSV, hue is
+binned into red / yellow / green / cyan / blue / magenta (60-degree sectors centred on 0, 60, ...)
+and value into black [0, 0.25), gray [0.25, 0.5), light [0.5, 0.75), bright [0.75, 1]; an
+attribute is on when its bin holds more than 25 % (hue) or 30 % (value) of the pixels. Here the
+pixels are the segmentation mask's, not the whole box (the background of a box is what a
+box-level colour classifier confuses with the object), pixels of low saturation or value vote for
+no hue (their hue is undefined), and the thresholds are softened into probabilities with a
+logistic of width :data:`SOFTNESS` so that the running mean of the OAD stays informative.
+
+The rule and the constants are the simulator's ground-truth labelling
+(:func:`aom_torch.sim.attributes.colour_attributes`, on albedo samples), so the two agree on
+unshaded pixels; a test checks it.
+
+>>> import numpy as np
+>>> rgb = np.zeros((4, 4, 3), np.uint8); rgb[..., 0] = 230; rgb[..., 1] = 30; rgb[..., 2] = 30
+>>> p = hsv_colour_probabilities(rgb, [np.ones((4, 4), bool)])
+>>> [COLOUR_NAMES[i] for i in np.flatnonzero(p[0] > 0.5)]
+['red', 'bright']
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+COLOUR_NAMES: tuple[str, ...] = ("red", "yellow", "green", "cyan", "blue", "magenta", "black", "gray", "light",
+                                 "bright")
+HUE_MIN_FRACTION = 0.25
+VALUE_MIN_FRACTION = 0.30
+HUE_MIN_SATURATION = 0.25
+HUE_MIN_VALUE = 0.15
+SOFTNESS = 0.04
+"""Width of the logistic around each threshold, as a fraction of the pixels."""
+
+
+def colour_fractions(pixels: np.ndarray) -> np.ndarray:
+    """``(10,)`` fractions of ``(N, 3)`` sRGB pixels in [0, 1] falling in each hue / value bin."""
+    c = np.clip(np.asarray(pixels, dtype=np.float32).reshape(-1, 3), 0.0, 1.0)
+    out = np.zeros(10, dtype=np.float64)
+    if len(c) == 0:
+        return out
+    mx, mn = c.max(axis=1), c.min(axis=1)
+    s = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-12), 0.0)
+    r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    d = np.maximum(mx - mn, 1e-12)
+    h = np.where(mx == r, ((g - b) / d) % 6.0, np.where(mx == g, (b - r) / d + 2.0, (r - g) / d + 4.0)) * 60.0
+    chromatic = (s >= HUE_MIN_SATURATION) & (mx >= HUE_MIN_VALUE)
+    sector = (np.floor(((h % 360.0 + 30.0) % 360.0) / 60.0).astype(np.int64)) % 6
+    out[:6] = np.bincount(sector[chromatic], minlength=6)[:6] / len(c)
+    vbin = np.clip(np.floor(mx / 0.25).astype(np.int64), 0, 3)
+    out[6:] = np.bincount(vbin, minlength=4)[:4] / len(c)
+    return out
+
+
+def fractions_to_probabilities(frac: np.ndarray, softness: float = SOFTNESS) -> np.ndarray:
+    """Soft thresholds: ``sigmoid((fraction - threshold) / softness)`` per bin, ``(..., 10)``."""
+    thr = np.array([HUE_MIN_FRACTION] * 6 + [VALUE_MIN_FRACTION] * 4)
+    return 1.0 / (1.0 + np.exp(-(np.asarray(frac, dtype=np.float64) - thr) / max(softness, 1e-6)))
+
+
+def hsv_colour_probabilities(rgb: np.ndarray, masks: Sequence[np.ndarray],
+                             boxes: Optional[Sequence[Sequence[float]]] = None,
+                             softness: float = SOFTNESS) -> np.ndarray:
+    """``(D, 10)`` colour-attribute probabilities of each detection, in :data:`COLOUR_NAMES` order.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8 image.
+        masks: ``D`` boolean ``(H, W)`` masks (a detection's segmentation).
+        boxes: the detections' boxes; an empty mask falls back to its box's pixels.
+    """
+    out = np.zeros((len(masks), 10))
+    img = np.asarray(rgb)
+    for i, m in enumerate(masks):
+        px = img[np.asarray(m, dtype=bool)] if m is not None else img[:0]
+        if len(px) == 0 and boxes is not None:
+            x0, y0, x1, y1 = (int(np.floor(boxes[i][0])), int(np.floor(boxes[i][1])), int(np.ceil(boxes[i][2])),
+                              int(np.ceil(boxes[i][3])))
+            px = img[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)].reshape(-1, 3)
+        out[i] = fractions_to_probabilities(colour_fractions(px / 255.0), softness)
+    return out
