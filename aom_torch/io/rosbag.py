@@ -182,8 +182,15 @@ class BagSequence:
         reader = self._open()
         try:
             self._scan(reader, rgb_topic, depth_topic, info_topic, pose_topic, world_frame, camera_frame)
+        except InputError:
+            raise
+        except Exception as exc:  # a damaged chunk or index met while reading the messages
+            raise self._corrupt(exc) from None
         finally:
-            self.close()
+            try:
+                self.close()
+            except Exception:
+                self._reader = None
 
         pairs = associate([r.stamp for r in self._rgb], [d.stamp for d in self._depth], self.max_dt)
         if not pairs:
@@ -208,11 +215,16 @@ class BagSequence:
 
     # ------------------------------------------------------------------ opening and scanning
 
+    def _corrupt(self, exc: BaseException) -> InputError:
+        """One line for whatever rosbags raised on a damaged file (sizes, chunks, indexes)."""
+        msg = str(exc).splitlines()[0][:200] if str(exc) else ""
+        return InputError(f"cannot read the bag ({type(exc).__name__}{': ' + msg if msg else ''})", self.path)
+
     def _error(self, topic: Optional[str], message: str) -> InputError:
         return InputError(f"{topic}: {message}" if topic else message, self.path)
 
     def _open(self):
-        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
 
         if self._reader is None:
@@ -221,9 +233,8 @@ class BagSequence:
                 r = AnyReader([self.path],
                               default_typestore=get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE))
                 r.open()
-            except (AnyReaderError, OSError, ValueError, KeyError) as exc:
-                msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                raise InputError(f"cannot read the bag ({msg})", self.path) from None
+            except Exception as exc:  # AnyReaderError, OSError, struct errors, MemoryError on a corrupt size
+                raise self._corrupt(exc) from None
             self._reader = r
         return self._reader
 
@@ -639,11 +650,17 @@ class BagSequence:
 
     def _message(self, topic: str, ref: ImageRef) -> tuple[Any, str]:
         reader = self._open()
-        conns = reader.topics[topic].connections  # connections belong to the open reader
-        for conn, _, raw in reader.messages(connections=conns, start=ref.bag_ns, stop=ref.bag_ns + 1):
-            msg = self._deserialize(reader, raw, conn, topic)
-            if _ns(msg.header.stamp) == ref.stamp_ns:
-                return msg, conn.msgtype
+        try:
+            conns = reader.topics[topic].connections  # connections belong to the open reader
+            for conn, _, raw in reader.messages(connections=conns, start=ref.bag_ns, stop=ref.bag_ns + 1):
+                msg = self._deserialize(reader, raw, conn, topic)
+                if _ns(msg.header.stamp) == ref.stamp_ns:
+                    return msg, conn.msgtype
+        except InputError:
+            raise
+        except Exception as exc:  # the file changed or is damaged where this image lies
+            raise self._error(topic, f"cannot read the image at {ref.stamp!r} "
+                                     f"({type(exc).__name__}: {str(exc)[:120]})") from None
         raise self._error(topic, f"image at {ref.stamp!r} is no longer in the bag")
 
     def _load(self, info: BagFrameInfo) -> Frame:
