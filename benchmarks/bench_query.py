@@ -162,10 +162,9 @@ def build_pair(work: Path, scene: str, seed: int, frames: int) -> tuple[Path, Pa
     return out / "map.db", seq / "groundtruth.json"
 
 
-def default_pairs(work: Path, scenes: str, frames: int) -> list[tuple[Path, Path]]:
-    """The demo map ``/tmp/demo_ref`` (if present) and maps of ``scenes`` ("name:seed,...") built in ``work``."""
+def default_pairs(work: Path, scenes: str, frames: int, demo: Path = Path("/tmp/demo_ref")) -> list[tuple[Path, Path]]:
+    """The demo map ``demo`` (if present) and maps of ``scenes`` ("name:seed,...") built in ``work``."""
     pairs = []
-    demo = Path("/tmp/demo_ref")
     if (demo / "map.db").is_file():
         gts = sorted(demo.glob("**/groundtruth.json"))
         if gts:
@@ -190,9 +189,10 @@ def main(argv=None) -> int:
     ap.add_argument("--gate", type=float, default=1.0, help="association gate, metres")
     ap.add_argument("--class-eps", type=float, default=None, help="score_objects class_eps (default: the library's)")
     ap.add_argument("--rows", action="store_true", help="print every query")
+    ap.add_argument("--demo", default="/tmp/demo_ref", help="an `aom demo` output folder to include (if present)")
     args = ap.parse_args(argv)
     pairs = [(Path(a), Path(b)) for a, b in (args.pair or [])] or default_pairs(Path(args.work), args.scenes,
-                                                                                   args.frames)
+                                                                                   args.frames, Path(args.demo))
     if not pairs:
         print("no maps: pass --pair MAP GROUNDTRUTH", file=sys.stderr)
         return 2
