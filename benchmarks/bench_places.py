@@ -1,7 +1,9 @@
 """Place categorization (appendix A, Table A.2): single images vs the attributed object map.
 
-Two synthetic buildings (aom_torch.sim.building): a training building and a held-out test
-building with other rooms (other seeds) of the same seven types. Every room is a short robot
+Synthetic buildings (aom_torch.sim.building): a training building (seed 1) and held-out test
+buildings (seeds 2 and 3, pooled and each alone) with other rooms (other seeds) of the same seven
+types, every room built under its type's room style (aom_torch.sim.styles: per-type material and
+colour distributions; --unstyled for the earlier dataset). Every room is a short robot
 tour rendered at 320x240 and run through the real pipeline (synthetic detector -> shipped
 attribute model -> box segmentation -> lifting -> mapper, stairways from depth;
 aom_torch.apps.places.observe_room). Each room gives
@@ -15,14 +17,16 @@ images, test on images, as the appendix), map-wise with the images' classifier (
 wise with a classifier trained on the training maps, and by a per-room majority vote of the
 single-image labels. Printed: the Table A.2 analogue beside the published figures, random and
 class-biased baselines (expected values), a sensitivity to the map's object selection and to a
-Bernoulli model, a paired bootstrap over test rooms (map vs single image) and leave-one-room-out
-cross-validation inside the training building; written: OUT/places_results.json and
+Bernoulli model, paired bootstraps over test rooms (map vs single image; the map's attribute
+dictionary vs its objects-only one). The map method (NB of the training images or of the training
+maps) and its attribute dictionary are chosen by leave-one-room-out cross-validation inside the
+*training* building before the test buildings are scored; written: OUT/places_results.json and
 OUT/places_confusion.png (OUT = docs/apps unless --out; not written with --quick).
 
 Rooms are cached (one npz each) in --cache (default ~/.cache/aom_places), so a rerun only
 evaluates. Usage:
 
-    .venv/bin/python benchmarks/bench_places.py                 # full run (~15-20 min on 1 loaded core)
+    .venv/bin/python benchmarks/bench_places.py --workers 2     # full run (69 rooms x 40 frames, ~30 min here)
     .venv/bin/python benchmarks/bench_places.py --quick         # 1 room per type, 8 frames (smoke)
 """
 
@@ -46,10 +50,13 @@ from aom_torch.apps.places import (  # noqa: E402
 )
 from aom_torch.sim.building import PLACE_TYPES, make_building  # noqa: E402
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
+"""2: rooms are built under their type's room style (aom_torch.sim.styles); the key says so."""
 TRAIN_COUNTS = {"office": 5, "lounge": 4, "kitchen": 4, "corridor": 3, "bedroom": 4, "stairwell": 3, "diningroom": 4}
 """Training rooms per type: unequal, as the appendix's places (class-biased labelling is then not 1/P)."""
 TEST_PER_TYPE = 3
+MODE_NAMES = {"image": "single image", "map_img_nb": "map, NB of the images", "map": "map, NB of the maps",
+              "image_vote": "image vote per room"}
 
 
 def _cache_path(cache: Path, room, args) -> Path:
@@ -160,6 +167,36 @@ def bootstrap_difference(preds, places, n_test_rooms: int, room_of_image: np.nda
     return float(np.mean(diffs > 0)), float(np.quantile(diffs, 0.05)), float(np.quantile(diffs, 0.95))
 
 
+def bootstrap_dictionaries(preds, places, mode: str, kind_a: str, kind_b: str, draws: int = 1000,
+                           seed: int = 0) -> tuple[float, float, float]:
+    """Paired bootstrap over test rooms of one map method: share of draws where dictionary ``kind_a`` has the
+    higher average precision than ``kind_b`` (same resampled rooms), and the 5 / 95 % quantiles of the difference."""
+    P = len(places)
+    ya, pa = preds[mode][kind_a]
+    yb, pb = preds[mode][kind_b]
+    rng = np.random.default_rng(seed)
+    n = len(ya)
+    diffs = []
+    for _ in range(draws):
+        pick = rng.integers(0, n, n)
+        diffs.append(score_predictions(ya[pick], pa[pick], P).avg_precision
+                     - score_predictions(yb[pick], pb[pick], P).avg_precision)
+    diffs = np.array(diffs)
+    return float(np.mean(diffs > 0)), float(np.quantile(diffs, 0.05)), float(np.quantile(diffs, 0.95))
+
+
+def choose_protocol(cv: dict) -> tuple[str, str]:
+    """The map method and its attribute dictionary, chosen on the *training* building's leave-one-room-out:
+    the map protocol ("map_img_nb": NB of the training images; "map": NB of the training maps) of higher mean
+    average precision over the seven dictionaries, then its attribute dictionary (any but objects-only) of
+    highest average precision."""
+    mean = {m: float(np.mean([cv[k][m].avg_precision for k in DICTIONARIES])) for m in ("map_img_nb", "map")}
+    mode = max(mean, key=lambda m: (mean[m], m == "map_img_nb"))
+    attr = [k for k in DICTIONARIES if k != "objects"]
+    best = max(attr, key=lambda k: cv[k][mode].avg_precision)
+    return mode, best
+
+
 def leave_one_room_out(rooms: list[RoomObservations], places, min_obs: int, modeled_only: bool) -> dict:
     """Cross-validation inside one building: every room is tested by classifiers trained on the others."""
     P = len(places)
@@ -254,9 +291,12 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", default=os.path.join("~", ".cache", "aom_places"), help="room cache folder")
     ap.add_argument("--train-seed", type=int, default=1, help="seed of the training building")
-    ap.add_argument("--test-seed", type=int, nargs="+", default=[2],
+    ap.add_argument("--test-seed", type=int, nargs="+", default=[2, 3],
                     help="seed(s) of the held-out test building(s); several seeds pool their rooms")
-    ap.add_argument("--frames", type=int, default=30, help="frames per room (2 fps tour)")
+    ap.add_argument("--frames", type=int, default=40, help="frames per room (2 fps tour)")
+    ap.add_argument("--unstyled", action="store_true",
+                    help="rooms without room styles (materials independent of the room type, the v1 dataset)")
+    ap.add_argument("--collect-only", action="store_true", help="simulate and cache the rooms, evaluate nothing")
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--segmentation", default="box", help="segmenter of the map (box: valid depth in the box)")
@@ -275,14 +315,32 @@ def main(argv=None) -> int:
         args.frames = 8
     places = list(PLACE_TYPES)
     train_counts = {t: 1 for t in places} if args.quick else TRAIN_COUNTS
-    train_rooms = make_building("train", args.train_seed, counts=train_counts, num_frames=args.frames)
-    test_rooms = [r for seed in args.test_seed for r in
-                  make_building("test", seed, rooms_per_type=1 if args.quick else TEST_PER_TYPE, num_frames=args.frames)]
+    styled = not args.unstyled
+    train_rooms = make_building("train", args.train_seed, counts=train_counts, num_frames=args.frames, styled=styled)
+    test_rooms = {seed: make_building("test", seed, rooms_per_type=1 if args.quick else TEST_PER_TYPE,
+                                      num_frames=args.frames, styled=styled) for seed in args.test_seed}
     t0 = time.time()
     train = collect(train_rooms, args)
-    test = collect(test_rooms, args)
+    test_by_seed = {seed: collect(rooms, args) for seed, rooms in test_rooms.items()}
+    test = [o for seed in args.test_seed for o in test_by_seed[seed]]
+    if args.collect_only:
+        print(f"rooms: {len(train)} train, {len(test)} test cached in {args.cache} ({time.time() - t0:.0f} s)")
+        return 0
     print(f"rooms: {len(train)} train, {len(test)} test ({time.time() - t0:.0f} s to simulate/load)")
     modeled_only = args.modeled_only
+    # the map protocol and attribute dictionary are chosen on the training building only (leave-one-room-out)
+    print("leave-one-room-out inside the training building: avg precision single image | map, NB of the maps | "
+          "map, NB of the images | image vote")
+    cv = leave_one_room_out(train, places, args.min_observations, modeled_only)
+    res_cv = {}
+    for kind in DICTIONARIES:
+        res_cv[kind] = {m: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), cv[kind][m].row()))
+                        for m in cv[kind]}
+        print(f"  {TRIAL_NAMES[kind]:36s} " + " | ".join(f"{cv[kind][m].avg_precision:.3f}" for m in
+                                                          ("image", "map", "map_img_nb", "image_vote")))
+    mode, best_attr = choose_protocol(cv)
+    print(f"chosen on the training building: map method {mode!r} ({MODE_NAMES[mode]}), "
+          f"attribute dictionary {best_attr!r} ({TRIAL_NAMES[best_attr]})\n")
     out, preds = evaluate(train, test, places, args.min_observations, modeled_only)
     tr_img_y = [o.place for o in train for _ in o.images]
     te_img_y = [o.place for o in test for _ in o.images]
@@ -300,7 +358,8 @@ def main(argv=None) -> int:
     res = {"settings": {k: v for k, v in vars(args).items() if k != "cache"},
            "places": places, "train_rooms": len(train), "test_rooms": len(test), "test_images": n_img,
            "test_images_without_detections": int(empty), "map_objects_mean": float(np.mean(map_sizes)),
-           "modeled_only": modeled_only, "published": published}
+           "modeled_only": modeled_only, "published": published, "loro_train_building": res_cv,
+           "chosen_map_method": mode, "chosen_attribute_dictionary": best_attr}
     for m in out:
         res[m] = {kind: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
                   for kind, s in out[m].items()}
@@ -308,6 +367,17 @@ def main(argv=None) -> int:
                               for k, s in base_img.items()}
     res["baselines_map"] = {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
                             for k, s in base_map.items()}
+    if len(args.test_seed) > 1:  # every held-out building alone
+        res["per_building"] = {}
+        for seed in args.test_seed:
+            o1, _ = evaluate(train, test_by_seed[seed], places, args.min_observations, modeled_only)
+            res["per_building"][str(seed)] = {m: {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"),
+                                                               sc.row())) for k, sc in o1[m].items()} for m in o1}
+            print(f"\ntest building seed {seed} alone ({len(test_by_seed[seed])} rooms): avg precision single image "
+                  f"| {MODE_NAMES[mode]} (chosen)")
+            for kind in DICTIONARIES:
+                print(f"  {TRIAL_NAMES[kind]:36s} {o1['image'][kind].avg_precision:.3f} | "
+                      f"{o1[mode][kind].avg_precision:.3f}")
     # sensitivity (not used to choose the defaults above): which map objects, Bernoulli model
     variants = {"map_modeled_only (>= k observations)": (args.min_observations, True, "multinomial"),
                 "map_all_objects (>= 1 observation)": (1, False, "multinomial"),
@@ -321,23 +391,37 @@ def main(argv=None) -> int:
                                      for k, s in o2[m].items()} for m in o2}
         print(f"  {name:40s} " + " | ".join(f"{o2[m]['objects'].avg_precision:.3f} / {o2[m]['pairs'].avg_precision:.3f}"
                                              for m in ("image", "map_img_nb", "map", "image_vote")))
-    print("\npaired bootstrap over the test rooms (1000 draws): P(map (NB of the images) avg precision > single image), "
+    print(f"\npaired bootstrap over the test rooms (1000 draws): P({MODE_NAMES[mode]} avg precision > single image), "
           "90% interval of the difference")
     _, _, room_of_image = _images(test)
     res["bootstrap_map_minus_image"] = {}
     for kind in DICTIONARIES:
-        share, lo, hi = bootstrap_difference(preds, places, len(test), room_of_image, kind)
+        share, lo, hi = bootstrap_difference(preds, places, len(test), room_of_image, kind, map_mode=mode)
         res["bootstrap_map_minus_image"][kind] = {"p_map_better": share, "q05": lo, "q95": hi}
         print(f"  {TRIAL_NAMES[kind]:36s} {share:.2f}  [{lo:+.3f}, {hi:+.3f}]")
-    print("\nleave-one-room-out inside the training building: avg precision single image | map | "
-          "map with the images' NB | image vote")
-    cv = leave_one_room_out(train, places, args.min_observations, modeled_only)
-    res["loro_train_building"] = {}
+    share, lo, hi = bootstrap_dictionaries(preds, places, mode, best_attr, "objects")
+    res["bootstrap_map_attr_minus_objects"] = {"dictionary": best_attr, "p_attr_better": share, "q05": lo, "q95": hi}
+    print(f"paired bootstrap, {MODE_NAMES[mode]}: {TRIAL_NAMES[best_attr]} minus objects only: P(better) {share:.2f} "
+          f"[{lo:+.3f}, {hi:+.3f}]")
+    res["bootstrap_map_dictionary_minus_objects"] = {}
+    print(f"every attribute dictionary minus objects only, {MODE_NAMES[mode]} (for transparency; only the one "
+          f"chosen above counts for the goal):")
     for kind in DICTIONARIES:
-        res["loro_train_building"][kind] = {m: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"),
-                                                        cv[kind][m].row())) for m in cv[kind]}
-        print(f"  {TRIAL_NAMES[kind]:36s} " + " | ".join(f"{cv[kind][m].avg_precision:.3f}" for m in
-                                                          ("image", "map", "map_img_nb", "image_vote")))
+        if kind == "objects":
+            continue
+        share, lo, hi = bootstrap_dictionaries(preds, places, mode, kind, "objects")
+        res["bootstrap_map_dictionary_minus_objects"][kind] = {"p_attr_better": share, "q05": lo, "q95": hi}
+        print(f"  {TRIAL_NAMES[kind]:36s} {share:.2f}  [{lo:+.3f}, {hi:+.3f}]")
+    m_attr = out[mode][best_attr].avg_precision
+    m_obj = out[mode]["objects"].avg_precision
+    i_attr = out["image"][best_attr].avg_precision
+    i_best = max(out["image"][k].avg_precision for k in DICTIONARIES)
+    holds = bool(m_attr > i_attr and m_attr > m_obj)
+    res["goal"] = {"map_attr_ap": m_attr, "image_attr_ap": i_attr, "map_objects_ap": m_obj,
+                   "image_best_ap": i_best, "holds": holds}
+    print(f"\nGOAL ({MODE_NAMES[mode]}, {TRIAL_NAMES[best_attr]}): avg precision {m_attr:.3f} vs single image "
+          f"{i_attr:.3f} (best single-image dictionary {i_best:.3f}) and map objects-only {m_obj:.3f}: "
+          f"{'HOLDS' if holds else 'DOES NOT HOLD'}")
     if args.demo_map:
         from aom_torch.apps.places import bag_from_map
 
@@ -356,11 +440,9 @@ def main(argv=None) -> int:
     if not args.quick:
         outdir.mkdir(parents=True, exist_ok=True)
         (outdir / "places_results.json").write_text(json.dumps(res, indent=1))
-        plot(preds, places, outdir / "places_confusion.png")
+        plot(preds, places, outdir / "places_confusion.png",
+             kinds=tuple(dict.fromkeys(("objects", best_attr, "pairs"))))
         print(f"wrote {outdir / 'places_results.json'} and {outdir / 'places_confusion.png'}")
-    best_map = out["map_img_nb"]["pairs"].avg_precision
-    print(f"map (all pairs, NB of the images) avg precision {best_map:.3f} vs single image "
-          f"{out['image']['pairs'].avg_precision:.3f} and map objects-only {out['map_img_nb']['objects'].avg_precision:.3f}")
     return 0
 
 

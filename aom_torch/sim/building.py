@@ -12,11 +12,16 @@ Each room gets the camera path of the registered scene of its type (a tour; a li
 corridor) at a low frame rate, so that a few dozen frames cover the room as a robot's keyframes
 would.
 
+By default every room is built under its type's room style (:mod:`aom_torch.sim.styles`): the
+materials and colours of its objects follow per-type distributions (chrome and white plastic in
+kitchens, wood in dining rooms...), as the place dataset of issue 7 asks. ``styled=False`` gives
+the unstyled rooms (materials independent of the type, as before).
+
 >>> b = make_building("train", seed=0, rooms_per_type=2, room_types=("office", "kitchen"))
 >>> [r.room_type for r in b], len({r.seed for r in b})
 (['office', 'office', 'kitchen', 'kitchen'], 4)
->>> b[0].spec.required, b[0].spec.num_frames
-({}, 30)
+>>> b[0].spec.required, b[0].spec.num_frames, b[0].style
+({}, 30, 'office')
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ class BuildingRoom:
         room_type: a key of :data:`~aom_torch.sim.rooms.ROOM_TYPES` (the place label).
         seed: simulator seed of the room (furniture, materials, camera path, noise).
         spec: the scene the simulator renders.
+        style: the room style (:data:`aom_torch.sim.styles.STYLES` key) its materials follow, or None.
     """
 
     building: str
@@ -54,11 +60,13 @@ class BuildingRoom:
     room_type: str
     seed: int
     spec: SceneSpec
+    style: Optional[str] = None
 
     @property
     def key(self) -> str:
-        """A file-name-safe identifier (``train_03_office_123456``)."""
-        return f"{self.building}_{self.index:02d}_{self.room_type}_{self.seed}"
+        """A file-name-safe identifier (``train_03_office_123456``; ``..._s-office`` when styled)."""
+        base = f"{self.building}_{self.index:02d}_{self.room_type}_{self.seed}"
+        return base if self.style is None else f"{base}_s-{self.style}"
 
 
 def room_scene(room_type: str, num_frames: int = 30, fps: float = 2.0) -> SceneSpec:
@@ -84,7 +92,7 @@ def room_scene(room_type: str, num_frames: int = 30, fps: float = 2.0) -> SceneS
 
 def make_building(name: str = "train", seed: int = 0, rooms_per_type: int = 4,
                   room_types: Sequence[str] = PLACE_TYPES, num_frames: int = 30, fps: float = 2.0,
-                  counts: Optional[dict] = None) -> list[BuildingRoom]:
+                  counts: Optional[dict] = None, styled: bool = True) -> list[BuildingRoom]:
     """The rooms of a building, grouped by type in the order of ``room_types``.
 
     Args:
@@ -94,6 +102,7 @@ def make_building(name: str = "train", seed: int = 0, rooms_per_type: int = 4,
         room_types: the types present.
         num_frames, fps: the tour of each room (see :func:`room_scene`).
         counts: per-type room counts overriding ``rooms_per_type`` (unequal classes, as in appendix A).
+        styled: build each room under its type's room style (:mod:`aom_torch.sim.styles`).
     Returns:
         The rooms; their seeds are distinct 31-bit numbers.
     """
@@ -119,7 +128,7 @@ def make_building(name: str = "train", seed: int = 0, rooms_per_type: int = 4,
             while s in seeds:
                 s = int(rng.integers(0, 2**31 - 1))
             seeds.append(s)
-            rooms.append(BuildingRoom(name, len(rooms), t, s, spec))
+            rooms.append(BuildingRoom(name, len(rooms), t, s, spec, t if styled else None))
     return rooms
 
 
@@ -128,16 +137,19 @@ def room_simulator(room: BuildingRoom, width: int = 320, height: int = 240, atte
 
     A room whose furniture leaves no collision-free camera path (a crowded corridor) is redrawn
     from the seeds ``seed + 1, seed + 2, ...`` (deterministically), at most ``attempts`` times.
+    The world is built under the room's style (:func:`aom_torch.sim.styles.active_style`).
 
     Raises:
         InputError: no attempt gave a room with a camera path.
     """
     from aom_torch.sim.sequence import Simulator
+    from aom_torch.sim.styles import active_style
 
     last: Optional[InputError] = None
     for k in range(max(1, int(attempts))):
         try:
-            return Simulator(room.spec, (room.seed + k) % (2**31 - 1), width, height)
+            with active_style(room.style):
+                return Simulator(room.spec, (room.seed + k) % (2**31 - 1), width, height)
         except InputError as exc:
             last = exc
     raise InputError(f"room {room.key}: no simulable room in {attempts} seeds ({last})")

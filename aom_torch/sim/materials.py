@@ -18,6 +18,7 @@ behind them (see :mod:`aom_torch.sim.render`).
 from __future__ import annotations
 
 import colorsys
+import contextvars
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
@@ -27,7 +28,12 @@ from aom_torch.core.errors import InputError
 from aom_torch.sim import textures as tx
 from aom_torch.sim.attributes import MaterialKind
 
-__all__ = ["Material", "MaterialLibrary", "make_material", "PRESETS", "PALETTES"]
+__all__ = ["Material", "MaterialLibrary", "make_material", "PRESETS", "PALETTES", "ACTIVE_STYLE"]
+
+ACTIVE_STYLE: contextvars.ContextVar = contextvars.ContextVar("aom_sim_room_style", default=None)
+"""The room style :func:`make_material` follows (a :class:`aom_torch.sim.styles.RoomStyle`), or None.
+
+Set it with :func:`aom_torch.sim.styles.active_style`; with None (the default) nothing changes."""
 
 
 @dataclass(eq=False)
@@ -417,6 +423,9 @@ def make_material(rng: np.random.Generator, preset: str, colour: Optional[str] =
     """
     if preset not in PRESETS:
         raise InputError(f"unknown material preset {preset!r}; known: {', '.join(sorted(PRESETS))}")
+    style = ACTIVE_STYLE.get()
+    if style is not None:  # a room style may redraw the preset within its family and the colour from its palette
+        preset, colour = style.remap(rng, preset, colour)
     extra = {k: overrides.pop(k) for k in ("size",) if k in overrides}
     m = PRESETS[preset](rng, colour, **extra)
     for k, v in overrides.items():
