@@ -71,16 +71,21 @@ def main(argv=None) -> int:
         time.sleep(0.02)
     full = time.time() - t
     first = first or 0.0
+    per_run = refits(out / "map.db")  # commits of one pass over the sequence
     shutil.rmtree(out)
     rng = random.Random(args.seed)
     rows, failures, killed = [], 0, 0
     for trial in range(args.trials):
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        delay = rng.uniform(0.8 * first, full)  # mostly while mapping (some kills during start-up)
-        end = time.time() + delay
-        committed = 0
-        while time.time() < end and proc.poll() is None:
-            time.sleep(0.02)
+        # kill after a random number of this run's commits (0: during start-up), then a random
+        # fraction of a second more, so that kills land inside transactions as well as between them
+        start = refits(out / "map.db")
+        target = start + rng.randint(0, max(per_run - 1, 0))
+        t0 = time.time()
+        while proc.poll() is None and refits(out / "map.db") < target:
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.0, 0.5))
+        delay = time.time() - t0
         committed = refits(out / "map.db")
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
@@ -108,7 +113,7 @@ def main(argv=None) -> int:
               f"{rows[-1]['refits_after']}  objects {rows[-1]['objects']}  {'ok' if ok else 'FAILED ' + why}",
               flush=True)
     res = {"trials": args.trials, "killed": killed, "failed_to_open_or_check": failures,
-           "full_run_s": round(full, 2), "first_commit_s": round(first, 2), "sequence_frames": args.frames}
+           "full_run_s": round(full, 2), "first_commit_s": round(first, 2), "commits_per_run": per_run, "sequence_frames": args.frames}
     print(json.dumps(res))
     docs = Path(args.docs)
     docs.mkdir(parents=True, exist_ok=True)
