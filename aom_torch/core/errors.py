@@ -11,6 +11,12 @@ from typing import Optional, Union
 PathLike = Union[str, "os.PathLike[str]"]
 
 
+def one_line(text: str) -> str:
+    """``text`` with line breaks written as ``\\n`` (names from a hostile file may hold them):
+    every error of ours prints as one line."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 class AomError(Exception):
     """Base of all errors raised on purpose by aom_torch."""
 
@@ -25,7 +31,7 @@ class InputError(AomError, ValueError):
             if line is not None:
                 where += f":{line}"
             where += ": "
-        super().__init__(f"{where}{message}")
+        super().__init__(one_line(f"{where}{message}"))
         self.source = None if source is None else os.fspath(source)
         self.line = line
 
@@ -43,5 +49,5 @@ class OutputError(AomError, OSError):
     What was stored before stays as it was."""
 
     def __init__(self, message: str, target: Optional[PathLike] = None):
-        super().__init__(f"{os.fspath(target)}: {message}" if target is not None else message)
+        super().__init__(one_line(f"{os.fspath(target)}: {message}" if target is not None else message))
         self.target = None if target is None else os.fspath(target)

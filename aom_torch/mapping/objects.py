@@ -359,48 +359,60 @@ class AttributedObjectMap:
             if not isinstance(rec, dict):
                 raise InputError(f"{where} must be an object", p)
             try:
-                oid = int(rec["id"])
-                cls_name = canonical_class(str(rec["class"]))
-            except (KeyError, TypeError, ValueError) as exc:
-                raise InputError(f"{where}: needs an integer 'id' and a known 'class' ({exc})", p) from None
-            if any(o.id == oid for o in amap.objects):
-                raise InputError(f"{where}: duplicate id {oid}", p)
-            data_obj = ObjectData(cls_name)
-            if "box" in rec:
-                data_obj.box = Box3D.from_json(rec["box"], p)
-            nobs = rec.get("observations", 0)
-            if not isinstance(nobs, int) or nobs < 0:
-                raise InputError(f"{where}: observations must be a non-negative integer", p)
-            if "attributes" in rec:
-                attrs = rec["attributes"]
-                if not isinstance(attrs, dict) or not all(
-                        isinstance(v, (int, float)) and 0 <= v <= 1 for v in attrs.values()):
-                    raise InputError(f"{where}: attributes must map names to numbers in [0, 1]", p)
-                names = names or tuple(attrs)
-                data_obj.oad = ObjectAttributeDescriptor.from_dict(
-                    attrs, int(rec.get("attribute_observations", nobs)), names)
-            if "parameters" in rec:
-                if not isinstance(rec["parameters"], dict):
-                    raise InputError(f"{where}: parameters must be an object", p)
-                data_obj.parameters = dict(rec["parameters"])
-                data_obj.uncertainty = dict(rec.get("uncertainty", {}))
-            if "traversable" in rec:
-                data_obj.traversable = bool(rec["traversable"])
-                data_obj.traversable_reason = str(rec.get("traversable_reason", ""))
-            if load_points and "points" in rec:
-                ply = safe_child_path(root, rec["points"], p)
-                pts, props = read_ply(ply)
-                data_obj.points = pts
-                data_obj.weights = props.get("weight", np.ones(len(pts)))
-            obj = ObjectModel(oid, data_obj, modeled=bool(rec.get("modeled", True)),
-                              number_of_observations=nobs)
-            if "initial_observation" in rec:
-                obj.initial_observation = float(rec["initial_observation"])
-                obj.last_observation = obj.initial_observation + float(rec.get("length_of_observation", 0.0))
-            amap.objects.append(obj)
+                names = cls._object_from_json(amap, rec, where, p, root, names, load_points)
+            except InputError:
+                raise
+            except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:
+                raise InputError(f"{where}: malformed field ({type(exc).__name__}: {exc})", p) from None
         amap.next_id = max((o.id for o in amap.objects), default=-1) + 1
         amap.attribute_names = names or ()
         return amap
+
+    @staticmethod
+    def _object_from_json(amap: "AttributedObjectMap", rec: dict, where: str, p: Path, root: Path,
+                          names: Optional[tuple[str, ...]], load_points: bool) -> Optional[tuple[str, ...]]:
+        """Append the object of one ``map.json`` record to ``amap``; returns the attribute names seen."""
+        try:
+            oid = int(rec["id"])
+            cls_name = canonical_class(str(rec["class"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{where}: needs an integer 'id' and a known 'class' ({exc})", p) from None
+        if any(o.id == oid for o in amap.objects):
+            raise InputError(f"{where}: duplicate id {oid}", p)
+        data_obj = ObjectData(cls_name)
+        if "box" in rec:
+            data_obj.box = Box3D.from_json(rec["box"], p)
+        nobs = rec.get("observations", 0)
+        if not isinstance(nobs, int) or nobs < 0:
+            raise InputError(f"{where}: observations must be a non-negative integer", p)
+        if "attributes" in rec:
+            attrs = rec["attributes"]
+            if not isinstance(attrs, dict) or not all(
+                    isinstance(v, (int, float)) and 0 <= v <= 1 for v in attrs.values()):
+                raise InputError(f"{where}: attributes must map names to numbers in [0, 1]", p)
+            names = names or tuple(attrs)
+            data_obj.oad = ObjectAttributeDescriptor.from_dict(
+                attrs, int(rec.get("attribute_observations", nobs)), names)
+        if "parameters" in rec:
+            if not isinstance(rec["parameters"], dict):
+                raise InputError(f"{where}: parameters must be an object", p)
+            data_obj.parameters = dict(rec["parameters"])
+            data_obj.uncertainty = dict(rec.get("uncertainty", {}))
+        if "traversable" in rec:
+            data_obj.traversable = bool(rec["traversable"])
+            data_obj.traversable_reason = str(rec.get("traversable_reason", ""))
+        if load_points and "points" in rec:
+            ply = safe_child_path(root, rec["points"], p)
+            pts, props = read_ply(ply)
+            data_obj.points = pts
+            data_obj.weights = props.get("weight", np.ones(len(pts)))
+        obj = ObjectModel(oid, data_obj, modeled=bool(rec.get("modeled", True)),
+                          number_of_observations=nobs)
+        if "initial_observation" in rec:
+            obj.initial_observation = float(rec["initial_observation"])
+            obj.last_observation = obj.initial_observation + float(rec.get("length_of_observation", 0.0))
+        amap.objects.append(obj)
+        return names
 
 
 def safe_child_path(root: Path, rel: Any, src: Optional[PathLike] = None) -> Path:

@@ -152,6 +152,8 @@ class MapStore:
                 self._db = sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True, isolation_level=None)
             else:
                 self._db = sqlite3.connect(str(self.path), isolation_level=None)
+            # text that is not UTF-8 (a damaged file) reads as replacement characters, never raises
+            self._db.text_factory = lambda b: b.decode("utf-8", "replace")
             self._db.execute("PRAGMA foreign_keys = ON")
             self._open_schema()
         except sqlite3.OperationalError as exc:
@@ -160,11 +162,15 @@ class MapStore:
                                  or not os.access(self.root, os.W_OK)):
                 raise self._write_error(exc) from None
             raise InputError(f"not a usable map database ({exc})", self.path) from None
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:  # a damaged schema may not even decode
             self._close_quietly()
-            raise InputError(f"not a usable map database ({exc})", self.path) from None
+            raise InputError(f"not a usable map database ({type(exc).__name__}: {exc})", self.path) from None
         if not readonly:
-            self._sweep()
+            try:
+                self._sweep()
+            except sqlite3.DatabaseError as exc:
+                self._close_quietly()
+                raise InputError(f"map database is corrupt ({exc})", self.path) from None
 
     # ------------------------------------------------------------------ opening
     def _check_header(self) -> None:
@@ -276,6 +282,8 @@ class MapStore:
                 committed = True
             except sqlite3.OperationalError as exc:
                 raise self._write_error(exc) from None
+            except sqlite3.DatabaseError as exc:  # "database disk image is malformed" and the like
+                raise InputError(f"map database is corrupt ({exc}); nothing was written", self.path) from None
             except OSError as exc:  # a PLY that cannot be written: full disk, read-only folder
                 if isinstance(exc, OutputError):
                     raise

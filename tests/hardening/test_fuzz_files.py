@@ -301,11 +301,17 @@ def test_map_db_byte_mutations(small_map, ops):
     def load(p):
         with MapStore(p, readonly=True) as s:
             s.load_map(include_tentative=True)
+
+    def extend(p):  # what `aom map` does with the map.db of an earlier run
+        with MapStore(p) as s:
+            amap = s.load_map()
+            s.save_refit(amap.objects)
     with tempfile.TemporaryDirectory() as t:
         d = Path(t)
         shutil.copytree(small_map / "map.points", d / "map.points")
         (d / "map.db").write_bytes(_mutate_bytes(raw, ops))
         only_input_errors(load, d / "map.db")
+        only_input_errors(extend, d / "map.db")
 
 
 SQL_COLUMNS = ["class", "modeled", "number_of_observations", "box_cx", "box_sx", "box_yaw", "points", "num_points",
