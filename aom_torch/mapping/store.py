@@ -134,6 +134,23 @@ class MapStore:
     """
 
     def __init__(self, path: PathLike, readonly: bool = False):
+        # A reader opening the file within moments of a writer's close has been seen (rarely, in
+        # the kill -9 test) to read it as "malformed" once; the file checks clean right after. A
+        # reader retries a few times before it calls the file corrupt; a writer never retries.
+        for attempt in range(5 if readonly else 1):
+            try:
+                self._init(path, readonly)
+                return
+            except InputError as exc:
+                if "malformed" not in str(exc) or attempt == 4 or not readonly:
+                    raise
+                import logging
+                import time
+
+                logging.getLogger(__name__).info("%s read as malformed; retrying (%d)", path, attempt + 1)
+                time.sleep(0.1 * (attempt + 1))
+
+    def _init(self, path: PathLike, readonly: bool) -> None:
         self.path = Path(path)
         self.readonly = readonly
         self.root = self.path.parent.resolve() if self.path.parent.exists() else self.path.parent
@@ -149,7 +166,7 @@ class MapStore:
             raise InputError("map database is missing", self.path)
         try:
             if readonly:
-                self._db = sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True, isolation_level=None)
+                self._db = self._connect_reader()
             else:
                 self._db = sqlite3.connect(str(self.path), isolation_level=None)
             # text that is not UTF-8 (a damaged file) reads as replacement characters, never raises
@@ -173,6 +190,17 @@ class MapStore:
                 raise InputError(f"map database is corrupt ({exc})", self.path) from None
 
     # ------------------------------------------------------------------ opening
+    def _connect_reader(self) -> sqlite3.Connection:
+        """A connection that never writes the map. Where the folder is writable it is an ordinary
+        connection with ``query_only`` (it may then recover the WAL and create ``-shm`` as SQLite
+        readers do; a ``mode=ro`` connection sometimes read a just-closed WAL database as
+        "malformed"); on read-only media, ``mode=ro``."""
+        if os.access(self.path.parent, os.W_OK) and os.access(self.path, os.W_OK):
+            db = sqlite3.connect(f"file:{self.path.resolve()}?mode=rw", uri=True, isolation_level=None)
+            db.execute("PRAGMA query_only = ON")
+            return db
+        return sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True, isolation_level=None)
+
     def _check_header(self) -> None:
         if self.path.is_dir():
             raise InputError("map database path is a folder", self.path)
@@ -495,10 +523,14 @@ class MapStore:
         """The stored observations of one object, oldest first (time, frame, boxes, score, points,
         and ``attributes``: the ``(K,)`` float32 probabilities of that view, or None when the run
         had no attribute stage or the map predates the column)."""
-        extra = ", attributes" if self._has_obs_attributes else ", NULL"
-        cur = self._db.execute(
-            "SELECT time, frame_index, x0, y0, x1, y1, box_cx, box_cy, box_cz, box_sx, box_sy, box_sz, score, "
-            "num_points" + extra + " FROM observations WHERE object_id = ? ORDER BY time, id", (int(object_id),))
+        if self._has_obs_attributes:
+            cur = self._db.execute(
+                "SELECT time, frame_index, x0, y0, x1, y1, box_cx, box_cy, box_cz, box_sx, box_sy, box_sz, score, "
+                "num_points, attributes FROM observations WHERE object_id = ? ORDER BY time, id", (int(object_id),))
+        else:  # a read-only map of an earlier version (the column is added when a writer opens it)
+            cur = self._db.execute(
+                "SELECT time, frame_index, x0, y0, x1, y1, box_cx, box_cy, box_cz, box_sx, box_sy, box_sz, score, "
+                "num_points, NULL FROM observations WHERE object_id = ? ORDER BY time, id", (int(object_id),))
         out = []
         for r in cur:
             rec: dict[str, Any] = {"time": r[0], "frame_index": r[1], "box2d": tuple(r[2:6]),
