@@ -195,11 +195,18 @@ class MapStore:
         connection with ``query_only`` (it may then recover the WAL and create ``-shm`` as SQLite
         readers do; a ``mode=ro`` connection sometimes read a just-closed WAL database as
         "malformed"); on read-only media, ``mode=ro``."""
+        uri = f"file:{self.path.resolve()}"
         if os.access(self.path.parent, os.W_OK) and os.access(self.path, os.W_OK):
-            db = sqlite3.connect(f"file:{self.path.resolve()}?mode=rw", uri=True, isolation_level=None)
+            db = sqlite3.connect(f"{uri}?mode=rw", uri=True, isolation_level=None)
             db.execute("PRAGMA query_only = ON")
             return db
-        return sqlite3.connect(f"file:{self.path.resolve()}?mode=ro", uri=True, isolation_level=None)
+        db = sqlite3.connect(f"{uri}?mode=ro", uri=True, isolation_level=None)
+        try:
+            db.execute("SELECT 1 FROM sqlite_master LIMIT 1").fetchall()
+            return db
+        except sqlite3.OperationalError:  # read-only media: no -shm can be made; nobody can be writing
+            db.close()
+            return sqlite3.connect(f"{uri}?mode=ro&immutable=1", uri=True, isolation_level=None)
 
     def _check_header(self) -> None:
         if self.path.is_dir():
