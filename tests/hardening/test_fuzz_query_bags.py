@@ -52,31 +52,14 @@ def bags(fault_seq, tmp_path_factory):
 BYTE_OPS = st.lists(st.tuples(st.integers(0, 3), st.integers(0, 2**31), st.integers(0, 255)), min_size=1, max_size=5)
 
 
-def _mutate(data: bytes, ops) -> bytes:
-    b = bytearray(data)
-    for kind, pos, val in ops:
-        if not b:
-            break
-        i = pos % len(b)
-        if kind == 0:
-            b[i] ^= (val % 255) + 1
-        elif kind == 1:
-            del b[i:]
-        elif kind == 2:
-            b.insert(i, val % 256)
-        else:
-            del b[i]
-    return bytes(b)
-
-
 @SETTINGS
 @given(fmt=st.sampled_from(["ros1", "mcap"]), ops=BYTE_OPS)
-def test_bag_byte_mutations(bags, fmt, ops):
+def test_bag_byte_mutations(bags, mutate_bytes, fmt, ops):
     from aom_torch.io.rosbag import BagSequence
     src = bags[fmt]
     with tempfile.TemporaryDirectory() as t:
         p = Path(t) / src.name
-        p.write_bytes(_mutate(src.read_bytes(), ops))
+        p.write_bytes(mutate_bytes(src.read_bytes(), ops))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             try:
