@@ -90,6 +90,8 @@ class ReconstructionFitter:
             ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
             if ok.any():
                 pts, w = pts[ok], w[ok]
+        # only the latest views ever vote: older ones would only pile up over a long run
+        del obj.views[:-max(m.view_consistency_max_views, 1)]
         if m.floor_clearance > 0 and len(pts) and not obj.parametric:
             axis = "xyz".index(cfg.general.up_axis[-1])
             sign = -1.0 if cfg.general.up_axis.startswith("-") else 1.0
