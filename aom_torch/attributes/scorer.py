@@ -61,10 +61,11 @@ class AttributeScorer:
         boxes = [d.box for d in detections]
         p = self.model.predict(frame.rgb, boxes)
         out = p[:, self._order.to(p.device)].double().cpu().numpy()
-        if self.hue_attributes == "hsv" and masks is not None and self._hue_cols:
+        rows = [i for i, m in enumerate(masks or ()) if m is not None]
+        if self.hue_attributes == "hsv" and rows and self._hue_cols:  # detections without a mask keep the model's
             from aom_torch.attributes.colour import hsv_colour_probabilities
 
-            hsv = hsv_colour_probabilities(frame.rgb, masks, boxes)
+            hsv = hsv_colour_probabilities(frame.rgb, [masks[i] for i in rows], [boxes[i] for i in rows])
             cols, src = zip(*self._hue_cols)
-            out[:, list(cols)] = hsv[:, list(src)]
+            out[np.ix_(rows, list(cols))] = hsv[:, list(src)]
         return out
