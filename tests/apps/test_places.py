@@ -64,9 +64,11 @@ def test_the_seven_dictionaries_have_the_sizes_of_our_classes_and_attributes():
 def test_trial_names_are_the_rows_of_the_published_table():
     from pathlib import Path
 
-    ref = Path(__file__).resolve().parents[3] / "shared" / "reference" / "seed-tables.json"
-    if not ref.is_file():
-        pytest.skip("seed-tables.json not available")
+    refs = [Path(__file__).resolve().parents[3] / "shared" / "reference" / "seed-tables.json",
+            Path("/work/shared/reference/seed-tables.json")]
+    ref = next((r for r in refs if r.is_file()), None)
+    if ref is None:
+        pytest.skip("seed-tables.json not available (../shared/reference next to the checkout)")
     table = json.loads(ref.read_text())["table_a_2_place_categorization"]
     assert all(TRIAL_NAMES[k] in table for k in DICTIONARIES)
 
