@@ -34,24 +34,6 @@ VALUE = st.recursive(LEAF, lambda c: st.one_of(st.lists(c, max_size=4), st.dicti
                                                                                             max_size=4)), max_leaves=8)
 
 
-def _mutate_bytes(data: bytes, ops: list[tuple[int, int, int]]) -> bytes:
-    """Apply (kind, position, value) edits: 0 flip a byte, 1 truncate, 2 insert a byte, 3 delete a byte."""
-    b = bytearray(data)
-    for kind, pos, val in ops:
-        if not b:
-            break
-        i = pos % len(b)
-        if kind == 0:
-            b[i] ^= (val % 255) + 1
-        elif kind == 1:
-            del b[i:]
-        elif kind == 2:
-            b.insert(i, val % 256)
-        else:
-            del b[i]
-    return bytes(b)
-
-
 BYTE_OPS = st.lists(st.tuples(st.integers(0, 3), st.integers(0, 2**31), st.integers(0, 255)), min_size=1, max_size=6)
 
 
@@ -136,24 +118,24 @@ def test_attribute_model_yaml_mutations(attribute_model_dir, ops):
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_attribute_model_tensor_bytes_mutations(attribute_model_dir, ops):
+def test_attribute_model_tensor_bytes_mutations(attribute_model_dir, ops, mutate_bytes):
     from aom_torch.attributes.model import TENSORS_FILE, AttributeModel
     raw = (attribute_model_dir / TENSORS_FILE).read_bytes()
     with tempfile.TemporaryDirectory() as t:
         d = Path(t) / "m"
         shutil.copytree(attribute_model_dir, d)
-        (d / TENSORS_FILE).write_bytes(_mutate_bytes(raw, ops))
+        (d / TENSORS_FILE).write_bytes(mutate_bytes(raw, ops))
         only_input_errors(AttributeModel.load, d)
 
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_attribute_model_header_mutations(attribute_model_dir, ops):
+def test_attribute_model_header_mutations(attribute_model_dir, ops, mutate_bytes):
     """safetensors keeps a JSON header in front: mutate only there (dtype, shape, offsets)."""
     from aom_torch.attributes.model import TENSORS_FILE, AttributeModel
     raw = (attribute_model_dir / TENSORS_FILE).read_bytes()
     n = int.from_bytes(raw[:8], "little")
-    header = _mutate_bytes(raw[8:8 + n], ops)
+    header = mutate_bytes(raw[8:8 + n], ops)
     with tempfile.TemporaryDirectory() as t:
         d = Path(t) / "m"
         shutil.copytree(attribute_model_dir, d)
@@ -183,11 +165,11 @@ def test_osh_yaml_mutations(osh_files, ops):
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_osh_npz_byte_mutations(osh_files, ops):
+def test_osh_npz_byte_mutations(osh_files, ops, mutate_bytes):
     from aom_torch.segmentation.osh import load_osh
     raw = (osh_files / "osh.npz").read_bytes()
     with tempfile.TemporaryDirectory() as t:
-        (Path(t) / "osh.npz").write_bytes(_mutate_bytes(raw, ops))
+        (Path(t) / "osh.npz").write_bytes(mutate_bytes(raw, ops))
         shutil.copy(osh_files / "osh.yaml", Path(t) / "osh.yaml")
         only_input_errors(load_osh, Path(t) / "osh.npz")
 
@@ -225,11 +207,11 @@ def test_config_mutations(ops):
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_config_byte_mutations(ops):
+def test_config_byte_mutations(ops, mutate_bytes):
     from aom_torch.config import default_yaml, load_config
     with tempfile.TemporaryDirectory() as t:
         p = Path(t) / "c.yaml"
-        p.write_bytes(_mutate_bytes(default_yaml().encode(), ops))
+        p.write_bytes(mutate_bytes(default_yaml().encode(), ops))
         only_input_errors(load_config, p)
 
 
@@ -272,29 +254,29 @@ def test_map_json_mutations(small_map, ops):
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_map_json_byte_mutations(small_map, ops):
+def test_map_json_byte_mutations(small_map, ops, mutate_bytes):
     from aom_torch.mapping.objects import AttributedObjectMap
     with tempfile.TemporaryDirectory() as t:
         d = Path(t)
         shutil.copytree(small_map / "objects", d / "objects")
-        (d / "map.json").write_bytes(_mutate_bytes((small_map / "map.json").read_bytes(), ops))
+        (d / "map.json").write_bytes(mutate_bytes((small_map / "map.json").read_bytes(), ops))
         only_input_errors(AttributedObjectMap.load_json, d / "map.json")
 
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_ply_byte_mutations(small_map, ops):
+def test_ply_byte_mutations(small_map, ops, mutate_bytes):
     from aom_torch.io.ply import read_ply
     ply = next((small_map / "objects").glob("*.ply"))
     with tempfile.TemporaryDirectory() as t:
         p = Path(t) / "o.ply"
-        p.write_bytes(_mutate_bytes(ply.read_bytes(), ops))
+        p.write_bytes(mutate_bytes(ply.read_bytes(), ops))
         only_input_errors(read_ply, p)
 
 
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_map_db_byte_mutations(small_map, ops):
+def test_map_db_byte_mutations(small_map, ops, mutate_bytes):
     from aom_torch.mapping.store import MapStore
     raw = (small_map / "map.db").read_bytes()
 
@@ -309,7 +291,7 @@ def test_map_db_byte_mutations(small_map, ops):
     with tempfile.TemporaryDirectory() as t:
         d = Path(t)
         shutil.copytree(small_map / "map.points", d / "map.points")
-        (d / "map.db").write_bytes(_mutate_bytes(raw, ops))
+        (d / "map.db").write_bytes(mutate_bytes(raw, ops))
         only_input_errors(load, d / "map.db")
         only_input_errors(extend, d / "map.db")
 
@@ -351,7 +333,7 @@ def test_map_db_row_mutations(small_map, col, value):
 # ---------------------------------------------------------------- images
 @SETTINGS
 @given(ops=BYTE_OPS)
-def test_png_mutations(ops):
+def test_png_mutations(ops, mutate_bytes):
     import cv2
 
     from aom_torch.io.images import read_depth, read_rgb
@@ -360,7 +342,7 @@ def test_png_mutations(ops):
     ok_d, dep = cv2.imencode(".png", rng.integers(0, 60000, (24, 32), dtype=np.uint16))
     with tempfile.TemporaryDirectory() as t:
         p = Path(t) / "a.png"
-        p.write_bytes(_mutate_bytes(rgb.tobytes(), ops))
+        p.write_bytes(mutate_bytes(rgb.tobytes(), ops))
         only_input_errors(read_rgb, p)
-        p.write_bytes(_mutate_bytes(dep.tobytes(), ops))
+        p.write_bytes(mutate_bytes(dep.tobytes(), ops))
         only_input_errors(read_depth, p)
