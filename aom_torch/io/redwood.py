@@ -31,6 +31,7 @@ from typing import Iterable, Iterator, NamedTuple, Optional
 import numpy as np
 
 from aom_torch.core.errors import InputError, PathLike
+from aom_torch.io._frames import IndexedFrames
 from aom_torch.core.types import CameraIntrinsics, Frame
 from aom_torch.io._text import atomic_write_text, parse_float, read_lines, strip_prefix
 from aom_torch.io.images import read_depth, read_rgb
@@ -125,7 +126,7 @@ class RedwoodFrameInfo(NamedTuple):
     line: Optional[int]
 
 
-class RedwoodSequence:
+class RedwoodSequence(IndexedFrames):
     """A Redwood-style folder as a lazy sequence of :class:`~aom_torch.core.types.Frame`.
 
     Args:
@@ -188,30 +189,6 @@ class RedwoodSequence:
                              "to pair them", self.path)
         return [(c, d, c, None) for c, d in zip(colors, depths)]
 
-    def __len__(self) -> int:
-        return len(self._infos)
-
-    def __getitem__(self, index: int) -> Frame:
-        if not isinstance(index, (int, np.integer)):
-            raise TypeError(f"frame index must be an integer, got {type(index).__name__}")
-        n = len(self._infos)
-        i = int(index) + n if index < 0 else int(index)
-        if not 0 <= i < n:
-            raise IndexError(f"frame index {index} out of range for {n} frames")
-        return self._load(self._infos[i])
-
-    def __iter__(self) -> Iterator[Frame]:
-        for info in self._infos:
-            yield self._load(info)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        """``(N,)`` frame timestamps (``i / fps``)."""
-        return np.array([i.timestamp for i in self._infos], dtype=np.float64)
-
-    def frame_info(self, index: int) -> RedwoodFrameInfo:
-        """File names and pose of a frame, without reading its images."""
-        return self._infos[index]
 
     def validate(self) -> None:
         """Check that every image exists, without decoding any (first problem raises InputError)."""

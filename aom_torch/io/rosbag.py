@@ -44,6 +44,7 @@ from typing import Any, Iterator, NamedTuple, Optional
 import numpy as np
 
 from aom_torch.core.errors import InputError, PathLike
+from aom_torch.io._frames import IndexedFrames
 from aom_torch.core.geometry import pose_from_tum
 from aom_torch.core.types import CameraIntrinsics, Frame, sanitize_depth
 from aom_torch.io.tum import PoseTrack, _pose_at, associate
@@ -130,7 +131,7 @@ def _track(samples: list[tuple[int, np.ndarray]]) -> PoseTrack:
                      np.arange(len(keys), dtype=np.int64))
 
 
-class BagSequence:
+class BagSequence(IndexedFrames):
     """A ROS bag (ROS 1 ``.bag``, ROS 2 folder, ``.mcap`` or ``.db3`` file) as a lazy sequence of frames.
 
     Args:
@@ -617,32 +618,7 @@ class BagSequence:
             return self.intrinsics_for(*self._size)
         return self[0].intrinsics
 
-    # ------------------------------------------------------------------ sequence protocol
-
-    def __len__(self) -> int:
-        return len(self._infos)
-
-    def __getitem__(self, index: int) -> Frame:
-        if not isinstance(index, (int, np.integer)):
-            raise TypeError(f"frame index must be an integer, got {type(index).__name__}")
-        n = len(self._infos)
-        i = int(index) + n if index < 0 else int(index)
-        if not 0 <= i < n:
-            raise IndexError(f"frame index {index} out of range for {n} frames")
-        return self._load(self._infos[i])
-
-    def __iter__(self) -> Iterator[Frame]:
-        for info in self._infos:
-            yield self._load(info)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        """``(N,)`` frame (colour header) timestamps."""
-        return np.array([i.timestamp for i in self._infos], dtype=np.float64)
-
-    def frame_info(self, index: int) -> BagFrameInfo:
-        """Stamps, message references and pose of a frame, without decoding its images."""
-        return self._infos[index]
+    # ------------------------------------------------------------------ sequence protocol (IndexedFrames)
 
     def validate(self) -> None:
         """Nothing left to check: construction already checked every image header of both topics

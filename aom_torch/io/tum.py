@@ -41,6 +41,7 @@ from typing import Iterator, NamedTuple, Optional, Sequence
 import numpy as np
 
 from aom_torch.core.errors import InputError, PathLike
+from aom_torch.io._frames import IndexedFrames
 from aom_torch.core.geometry import interpolate_pose, pose_from_tum
 from aom_torch.core.types import CameraIntrinsics, Frame
 from aom_torch.io._text import parse_float, png_header, read_lines, strip_prefix
@@ -213,7 +214,7 @@ def _pose_at(track: PoseTrack, t: float, max_dt: float, max_pose_gap: float) -> 
     return interpolate_pose(t0, ps[i - 1], t1, ps[i], t)
 
 
-class TumSequence:
+class TumSequence(IndexedFrames):
     """A TUM RGB-D folder as a lazy sequence of :class:`~aom_torch.core.types.Frame`.
 
     Construction parses the text files (and the intrinsics file) only; a frame's images are
@@ -287,32 +288,7 @@ class TumSequence:
         self._intrinsics: Optional[CameraIntrinsics] = (
             None if self.intrinsics_file is None else load_intrinsics(self.intrinsics_file))
 
-    # ------------------------------------------------------------------ sequence protocol
-
-    def __len__(self) -> int:
-        return len(self._infos)
-
-    def __getitem__(self, index: int) -> Frame:
-        if not isinstance(index, (int, np.integer)):
-            raise TypeError(f"frame index must be an integer, got {type(index).__name__}")
-        n = len(self._infos)
-        i = int(index) + n if index < 0 else int(index)
-        if not 0 <= i < n:
-            raise IndexError(f"frame index {index} out of range for {n} frames")
-        return self._load(self._infos[i])
-
-    def __iter__(self) -> Iterator[Frame]:
-        for info in self._infos:
-            yield self._load(info)
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        """``(N,)`` frame (RGB) timestamps."""
-        return np.array([i.timestamp for i in self._infos], dtype=np.float64)
-
-    def frame_info(self, index: int) -> TumFrameInfo:
-        """Stamps, file names and pose of a frame, without reading its images."""
-        return self._infos[index]
+    # ------------------------------------------------------------------ sequence protocol (IndexedFrames)
 
     def intrinsics_for(self, width: int, height: int) -> CameraIntrinsics:
         """The camera of a ``width`` x ``height`` frame of this sequence.

@@ -165,6 +165,17 @@ def _encode_depth(raw: np.ndarray, depth_scale: float, encoding: str, units: flo
     return np.clip(np.rint(metres.astype(np.float64) * units), 0, 65535).astype(np.uint16)
 
 
+def rename_bag_folder(tmp: Path, out: Path) -> None:
+    """Move a ROS 2 bag folder written at ``tmp`` to ``out``: rosbags names the storage file after
+    the folder and records that name in ``metadata.yaml``, so both follow the new name."""
+    for f in tmp.iterdir():
+        if f.name.startswith(tmp.name):
+            f.rename(tmp / (out.name + f.name[len(tmp.name):]))
+    meta = tmp / "metadata.yaml"
+    meta.write_text(meta.read_text().replace(tmp.name, out.name))
+    tmp.rename(out)
+
+
 def write_tum_bag(seq_dir: PathLike, out: PathLike, fmt: BagFormat = "mcap", *, topics: BagTopics = BagTopics(),
                   rgb_encoding: str = "rgb8", depth_encoding: str = "32FC1", depth_units: Optional[float] = None,
                   depth_scale: float = 5000.0, world_frame: str = "world",
@@ -227,13 +238,9 @@ def write_tum_bag(seq_dir: PathLike, out: PathLike, fmt: BagFormat = "mcap", *, 
                body_frame, pose_topic, pose_type, info_size, set(omit), read_rgb, read_depth_raw,
                resolve_intrinsics)
         if fmt != "ros1":
-            # rosbags names the storage file after the folder; keep the final name inside
-            for f in tmp.iterdir():
-                if f.name.startswith(tmp.name):
-                    f.rename(tmp / (out.name + f.name[len(tmp.name):]))
-            meta = tmp / "metadata.yaml"
-            meta.write_text(meta.read_text().replace(tmp.name, out.name))
-        tmp.rename(out)
+            rename_bag_folder(tmp, out)
+        else:
+            tmp.rename(out)
     except BaseException:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True) if tmp.is_dir() else tmp.unlink()

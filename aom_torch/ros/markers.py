@@ -224,12 +224,9 @@ def write_markers_bag(amap: AttributedObjectMap, out: PathLike, *, storage: Lite
             os.replace(tmp / f"{tmp.name}{out.suffix}", out)
             shutil.rmtree(tmp)
         else:
-            for f in tmp.iterdir():
-                if f.name.startswith(tmp.name):
-                    f.rename(tmp / (out.name + f.name[len(tmp.name):]))
-            meta = tmp / "metadata.yaml"
-            meta.write_text(meta.read_text().replace(tmp.name, out.name))
-            tmp.rename(out)
+            from aom_torch.ros.bag_writer import rename_bag_folder
+
+            rename_bag_folder(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
