@@ -66,6 +66,8 @@ __all__ = ["MapStore", "STORE_VERSION", "APPLICATION_ID"]
 STORE_VERSION = 1
 APPLICATION_ID = 0x414F4D31  # "AOM1"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
+# (st_dev, st_ino) of each database file -> connections this process has open on it
+_OPEN_CONNECTIONS: dict[tuple[int, int], int] = {}
 
 _SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -158,6 +160,7 @@ class MapStore:
         self._pending_delete: list[Path] = []   # superseded files: deleted after the commit
         self._pending_new: list[Path] = []      # files of this transaction: deleted on rollback
         self._in_tx = False
+        self._key: Optional[tuple[int, int]] = None
         self._check_header()
         if not readonly:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -170,9 +173,13 @@ class MapStore:
             else:
                 self._db = sqlite3.connect(str(self.path), isolation_level=None)
             # text that is not UTF-8 (a damaged file) reads as replacement characters, never raises
+            self._track()
             self._db.text_factory = lambda b: b.decode("utf-8", "replace")
             self._db.execute("PRAGMA foreign_keys = ON")
             self._open_schema()
+        except InputError:
+            self._close_quietly()    # never leave a connection open behind an error (see _check_header)
+            raise
         except sqlite3.OperationalError as exc:
             self._close_quietly()
             if not readonly and ("readonly" in str(exc) or "unable to open" in str(exc) or "full" in str(exc)
@@ -208,10 +215,34 @@ class MapStore:
             db.close()
             return sqlite3.connect(f"{uri}?mode=ro&immutable=1", uri=True, isolation_level=None)
 
+    def _track(self) -> None:
+        """Count this process's open connections per database file (see :meth:`_check_header`)."""
+        try:
+            st = self.path.stat()
+        except OSError:  # pragma: no cover - the file was just opened
+            return
+        self._key = (st.st_dev, st.st_ino)
+        _OPEN_CONNECTIONS[self._key] = _OPEN_CONNECTIONS.get(self._key, 0) + 1
+
     def _check_header(self) -> None:
+        """Refuse a file that is not SQLite before SQLite sees it (SQLite would take a short file of
+        other bytes for an empty database and overwrite it).
+
+        The header is read with an ordinary file descriptor only while this process has no
+        connection open on the file: closing any descriptor of a file drops every POSIX lock the
+        process holds on it, SQLite's included, and another process could then checkpoint and
+        delete a WAL that a connection of ours still uses -- the "malformed" reads once seen in
+        the kill -9 test (SQLite's "How To Corrupt", section 2.2). An open connection means that
+        the header was checked when it opened."""
         if self.path.is_dir():
             raise InputError("map database path is a folder", self.path)
-        if self.path.is_file() and self.path.stat().st_size > 0:
+        try:
+            st = self.path.stat()
+        except OSError:
+            return
+        if _OPEN_CONNECTIONS.get((st.st_dev, st.st_ino), 0) > 0:
+            return
+        if self.path.is_file() and st.st_size > 0:
             with open(self.path, "rb") as fh:
                 head = fh.read(16)
             if head != _SQLITE_MAGIC:
@@ -262,9 +293,20 @@ class MapStore:
             except sqlite3.Error:  # pragma: no cover
                 pass
             self._db = None  # type: ignore[assignment]
+            key = getattr(self, "_key", None)
+            if key is not None:
+                n = _OPEN_CONNECTIONS.get(key, 0) - 1
+                if n > 0:
+                    _OPEN_CONNECTIONS[key] = n
+                else:
+                    _OPEN_CONNECTIONS.pop(key, None)
+                self._key = None
 
     def close(self) -> None:
         """Close the database (idempotent)."""
+        self._close_quietly()
+
+    def __del__(self) -> None:
         self._close_quietly()
 
     def __enter__(self) -> "MapStore":
