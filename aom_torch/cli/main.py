@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import os
 import sys
 from typing import Optional, Sequence
 
@@ -36,9 +37,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# commands that run a frame loop for minutes or hours
+_LONG_RUNNING = {"map", "demo", "reprocess"}
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command in _LONG_RUNNING and os.environ.get("AOM_MALLOC_TUNE", "1") != "0":
+        from aom_torch.core.memory import tune_allocator
+
+        tune_allocator()   # flat RSS over long runs (aom_torch.core.memory); AOM_MALLOC_TUNE=0 turns it off
     try:
         return int(args.func(args) or 0)
     except AomError as exc:
