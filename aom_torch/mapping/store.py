@@ -136,9 +136,9 @@ class MapStore:
     """
 
     def __init__(self, path: PathLike, readonly: bool = False):
-        # A reader opening the file within moments of a writer's close has been seen (rarely, in
-        # the kill -9 test) to read it as "malformed" once; the file checks clean right after. A
-        # reader retries a few times before it calls the file corrupt; a writer never retries.
+        # Readers once read a sound file as "malformed" in the kill -9 test; the cause was the
+        # header check dropping this process's SQLite locks (see _check_header), now fixed. A
+        # reader still retries a few times before it calls the file corrupt; a writer never does.
         for attempt in range(5 if readonly else 1):
             try:
                 self._init(path, readonly)
