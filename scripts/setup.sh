@@ -7,20 +7,26 @@ cd "$(dirname "$0")/.."
 VENV=${AOM_VENV:-.venv}
 PY=${PYTHON:-python3}
 
+SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+APT_UPDATED=0
+apt_install() {
+  if [ "$APT_UPDATED" = 0 ]; then $SUDO apt-get update -qq; APT_UPDATED=1; fi
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "$@" >/dev/null
+}
+
 if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
   echo "[setup] installing libusb-1.0-0 (needed by Open3D) with apt"
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libusb-1.0-0 libgomp1 >/dev/null
+  apt_install libusb-1.0-0 libgomp1
 fi
 
 # Test entry point only (make test sets AOM_SETUP_TEST=1): headless Chromium, which the test of
-# `aom report` uses to take a screenshot of the page.
+# `aom report` uses to take a screenshot of the page. apt runs in the background while pip works.
+CHROMIUM_PID=""
+CHROMIUM_LOG="${TMPDIR:-/tmp}/aom-setup-chromium.log"
 if [ "${AOM_SETUP_TEST:-0}" = "1" ] && ! command -v chromium >/dev/null 2>&1; then
-  echo "[setup] installing chromium (headless screenshot of aom report in the tests) with apt"
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
+  echo "[setup] installing chromium (headless screenshot of aom report in the tests) with apt, in the background"
+  ( apt_install chromium ) > "$CHROMIUM_LOG" 2>&1 &
+  CHROMIUM_PID=$!
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then
@@ -44,5 +50,10 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$VENV/bin/python"
   fi
   "$VENV/bin/python" -c 'import aom_torch, open3d, torch, kornia' 
   echo "$want" > "$stamp"
+fi
+if [ -n "$CHROMIUM_PID" ]; then
+  if ! wait "$CHROMIUM_PID"; then
+    tail -20 "$CHROMIUM_LOG"; echo "[setup] apt-get install chromium failed (log: $CHROMIUM_LOG)"; exit 1
+  fi
 fi
 echo "[setup] ready: $VENV (torch $("$VENV/bin/python" -c 'import torch; print(torch.__version__)'))"
