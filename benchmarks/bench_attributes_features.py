@@ -15,6 +15,7 @@ default sizes, which time the same).
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -73,10 +74,13 @@ def bench_hog(img: np.ndarray, repeats: int) -> None:
                                  block_norm="L2-Hys", channel_axis=-1), max(3, repeats // 3))
     t_l0 = median_ms(lambda: hog_blocks(hog_cells(x32, 8, 4), 2), repeats)
     t_pyr = median_ms(lambda: hog_pyramid(x32, 8, 4, (1.0, 2 ** -0.5)), repeats)
+    boxes = torch.tensor(BOXES, dtype=torch.float32)
+    t_box = median_ms(lambda: hog_pyramid(x32, 8, 4, (1.0, 2 ** -0.5), boxes=boxes), repeats)
     print(f"HOG  blocks vs skimage.feature.hog (8x8 cells, 2x2 blocks, L2-Hys): max |diff| float64 {d_blocks:.1e}, "
           f"float32 {d32:.1e}")
-    print(f"HOG  skimage {t_sk:.1f} ms (8-px grid) | ours level 0 {t_l0:.1f} ms (4-px grid, 4x the cells) -> "
-          f"{t_sk / t_l0:.1f}x | ours HOG stage (2 scales) {t_pyr:.1f} ms -> {t_sk / t_pyr:.1f}x")
+    print(f"HOG  skimage {t_sk:.1f} ms (8-px grid, whole image) | ours level 0 {t_l0:.1f} ms (4-px grid, 4x the "
+          f"cells) -> {t_sk / t_l0:.1f}x | ours 2-scale pyramid, whole image {t_pyr:.1f} ms -> {t_sk / t_pyr:.1f}x, "
+          f"restricted to the 5 boxes (the frame's HOG stage) {t_box:.1f} ms -> {t_sk / t_box:.1f}x")
 
 
 def bench_lab(img: np.ndarray, repeats: int) -> None:
@@ -127,10 +131,12 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (before), {os.cpu_count()} CPUs")
     img = test_image()
     bench_hog(img, args.repeats)
     bench_lab(img, args.repeats)
     bench_frame(img, args.repeats, args.model)
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (after)")
     return 0
 
 

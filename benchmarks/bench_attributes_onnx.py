@@ -10,6 +10,7 @@ Usage: ``python benchmarks/bench_attributes_onnx.py [--threads 2] [--repeats 15]
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -23,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_attributes_features import BOXES, median_ms, test_image  # noqa: E402
+from bench_attributes_features import BOXES, test_image  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -33,6 +34,7 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (before), {os.cpu_count()} CPUs")
 
     from aom_torch.attributes.model import AttributeModel, default_model_dir
     from aom_torch.attributes.testing import random_model
@@ -60,12 +62,26 @@ def main(argv=None) -> int:
                 sy, sx = size[0] / 480, size[1] / 640
                 boxes = [[b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy] for b in BOXES]
                 worst = max(worst, float(np.abs(runner(img, boxes) - model.predict(img, boxes).numpy()).max()))
-            t_ort = median_ms(lambda: runner(img, boxes), args.repeats)
-            t_eager = median_ms(lambda: model.predict(img, boxes), args.repeats)
+            # interleaved, so that both see the same load
+            ts_ort, ts_eager = [], []
+            runner(img, boxes), model.predict(img, boxes)
+            for _ in range(args.repeats):
+                ts_ort.append(_seconds(lambda: runner(img, boxes)))
+                ts_eager.append(_seconds(lambda: model.predict(img, boxes)))
+            t_ort, t_eager = 1000 * statistics.median(ts_ort), 1000 * statistics.median(ts_eager)
+            ratio = statistics.median(a / b for a, b in zip(ts_ort, ts_eager))
             print(f"{size[0]}x{size[1]}, 5 boxes: max |onnxruntime - torch| {worst:.1e} over 4 frames; "
                   f"latency onnxruntime {t_ort:.1f} ms, torch eager {t_eager:.1f} ms "
-                  f"({args.threads} threads) -> ratio {t_ort / t_eager:.2f}")
+                  f"({args.threads} threads, medians of {args.repeats} interleaved runs) -> ratio of medians "
+                  f"{t_ort / t_eager:.2f}, median of per-pair ratios {ratio:.2f}")
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (after)")
     return 0
+
+
+def _seconds(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
 
 
 if __name__ == "__main__":

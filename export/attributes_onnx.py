@@ -13,11 +13,14 @@ quantisation to the three codebooks, the 7-region histograms (``ScatterElements`
 clamping) run in :class:`OnnxAttributeRunner` before the graph, in numpy.
 
 Notes:
-    The graph differs from the eager path only in where work is skipped: texture is filtered on
-    the whole image rather than on the boxes' union rectangle, and HOG cells are pooled from a
-    one-hot vote image rather than by one scatter-add. Both give the same numbers (to float32
-    rounding). The image must be at least 16x16 (one HOG block); pyramid levels smaller than a
-    block at export time are left out of the graph.
+    The graph skips the same work as the eager path: texture is filtered and HOG computed only on
+    the boxes' bounding rectangle (plus the filters' reach), with every window bound a tensor so
+    that the sizes stay dynamic. Where onnxruntime has a slow kernel the graph uses other,
+    equal-valued operations: the nearest centre's top two scores by group maxima rather than
+    ArgMax + ScatterElements + ReduceMax, the strongest HOG channel by 0/1 weights rather than
+    Where. The numbers agree with eager PyTorch to float32 rounding. The image must be at least
+    16x16 (one HOG block); pyramid levels smaller than a block at export time are left out of
+    the graph.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ Stages (each computed once per frame, shared by all its boxes, and only where a 
     3. texture: MR8 responses (:mod:`~aom_torch.features.texton`) on the grey image cropped to
        the union's bounding rectangle plus the filters' reach (the same values as on the whole
        image), read at the kept samples;
-    4. HOG blocks on the pyramid (:mod:`~aom_torch.features.hog`), kept when their centre lies
-       in a box;
+    4. HOG blocks on the pyramid (:mod:`~aom_torch.features.hog`), computed per level only on
+       the window of blocks whose centres can lie in the boxes' bounding rectangle (the same
+       values as on the whole level), kept when their centre lies in a box;
     5. nearest-centre quantisation to the three codebooks;
     6. 7 region histograms per feature type and box (:mod:`~aom_torch.features.histograms`),
        concatenated as ``[colour 7 x Kc | texture 7 x Kt | HOG 7 x Kh]``.
@@ -176,14 +177,16 @@ def frame_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSetti
         sig = tuple(s / stride for s in settings.texton_sigmas)
         iso = settings.texton_iso_sigma / stride
         gray = rgb_to_grayscale(grid)
-        if tracing or keep.numel() == 0:
+        if tracing:
+            texton = _texton_cropped_graph(gray, mask, keep, sig, iso)
+        elif keep.numel() == 0:
             resp = mr8_responses(gray, sig, iso)
             texton = resp.reshape(resp.shape[1], -1)[:, keep].t()
         else:
             texton = _texton_cropped(gray, mask, keep, sig, iso)
     with clock("hog"):
         levels = hog_pyramid(rgb, settings.hog_cell, settings.hog_step, settings.hog_scales,
-                             settings.hog_orientations)
+                             settings.hog_orientations, boxes)
         descs, centres = [], []
         for lv in levels:
             k = inside_boxes(lv.centres, boxes).any(0).nonzero()[:, 0]
@@ -209,6 +212,32 @@ def _texton_cropped(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Tensor, 
         r0, r1, c0, c1 = 0, h, 0, w
     resp = mr8_responses(gray[..., r0:r1, c0:c1], sigmas, iso)
     kr, kc = keep // w - r0, keep % w - c0
+    return resp[0][:, kr, kc].t()
+
+
+def _texton_cropped_graph(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Tensor, sigmas,
+                          iso: float) -> torch.Tensor:
+    """:func:`_texton_cropped` with tensor bounds, for the traced (ONNX) graph: the rectangle
+    is widened to more than the filters' reach where the image allows (reflect padding needs it)."""
+    from aom_torch.features.hog import _first_last, _span
+
+    reach = max((gaussian_derivative_kernels(s).shape[1] - 1) // 2 for s in (*sigmas, iso))
+    ones_r, ones_c = torch.ones_like(mask[:, 0], dtype=torch.int64), torch.ones_like(mask[0, :], dtype=torch.int64)
+    h, w = ones_r.sum(), ones_c.sum()
+
+    def bounds(any_: torch.Tensor, n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        first, end = _first_last(any_)
+        lo = torch.clamp(first - reach, min=0)
+        hi = torch.minimum(end + reach, n)
+        size = torch.maximum(hi - lo, torch.minimum(n, torch.full_like(n, reach + 1)))
+        lo = torch.minimum(lo, n - size)
+        return lo, lo + size
+
+    r0, r1 = bounds(mask.any(1), h)
+    c0, c1 = bounds(mask.any(0), w)
+    crop = gray.index_select(2, _span(r0, r1)).index_select(3, _span(c0, c1))
+    resp = mr8_responses(crop, sigmas, iso)
+    kr, kc = torch.div(keep, w, rounding_mode="floor") - r0, keep % w - c0
     return resp[0][:, kr, kc].t()
 
 

@@ -24,15 +24,20 @@ Notes:
     ``atan2`` also for float32 images; channel magnitudes are computed as ``hypotf`` does, so
     8-bit images' many exact ties between channels resolve as in skimage. The pyramid resamples
     with an explicit bilinear map (gathers), so eager PyTorch and the ONNX graph agree bit for
-    bit.
+    bit. Given boxes, :func:`hog_pyramid` computes each level only on the window of blocks whose
+    centres can lie in the boxes' bounding rectangle, plus the one pixel the centred differences
+    read and the pixels that the pre-blur and resampling of the window read: every value is the
+    one the whole level gives, elementwise the same operations (cell sums and block norms may
+    differ in the last bit, as their reductions run over other sizes).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -54,17 +59,53 @@ def hog_gradients(image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torc
     """
     check_shape(image, "B,C,H,W", "image")
     x = image.to(float_dtype(image.dtype))
-    g_row = F.pad(x[:, :, 2:, :] - x[:, :, :-2, :], (0, 0, 1, 1))
-    g_col = F.pad(x[:, :, :, 2:] - x[:, :, :, :-2], (1, 1, 0, 0))
-    mag = _hypot(g_row, g_col)
+    if x.shape[1] not in (1, 3):
+        raise ValueError(f"image: expected 1 or 3 channels, got {x.shape[1]}")
+    if torch.jit.is_tracing():
+        g_row = F.pad(x[:, :, 2:, :] - x[:, :, :-2, :], (0, 0, 1, 1))
+        g_col = F.pad(x[:, :, :, 2:] - x[:, :, :, :-2], (1, 1, 0, 0))
+        mag = _hypot(g_row, g_col)
+    else:
+        # the same values with fewer passes: differences written into zeroed buffers, the
+        # magnitude's float64 sum of squares in place (see _hypot)
+        # contiguous like F.pad's output: torch.hypot's last bit depends on the memory layout
+        # (vectorised or not), and that bit decides ties between channels
+        g_row, g_col = x.new_zeros(x.shape), x.new_zeros(x.shape)
+        torch.sub(x[:, :, 2:, :], x[:, :, :-2, :], out=g_row[:, :, 1:-1, :])
+        torch.sub(x[:, :, :, 2:], x[:, :, :, :-2], out=g_col[:, :, :, 1:-1])
+        if x.dtype == torch.float64 and x.device.type == "cpu":
+            # numpy's hypot, the one skimage calls: torch.hypot's vectorised loop (contiguous
+            # tensors) can differ in the last bit, which flips ties between channels
+            mag = torch.from_numpy(np.hypot(g_row.numpy(), g_col.numpy()))
+        elif x.dtype == torch.float64:
+            mag = torch.hypot(g_row, g_col)
+        else:
+            a = g_row.to(torch.float64)
+            sq = a.mul_(a)
+            b = g_col.to(torch.float64)
+            mag = sq.addcmul_(b, b).sqrt_().to(x.dtype)
     if x.shape[1] == 1:
         return g_row, g_col, mag
-    if x.shape[1] != 3:
-        raise ValueError(f"image: expected 1 or 3 channels, got {x.shape[1]}")
+    # the first channel of largest magnitude (numpy's argmax), by two selections
     one = mag[:, 1:2] > mag[:, 0:1]
-    two = mag[:, 2:3] > torch.maximum(mag[:, 0:1], mag[:, 1:2])
-    index = one.to(torch.int64) * (~two).to(torch.int64) + 2 * two.to(torch.int64)
-    return g_row.gather(1, index), g_col.gather(1, index), mag.gather(1, index)
+    m01 = torch.maximum(mag[:, 0:1], mag[:, 1:2])
+    two = mag[:, 2:3] > m01
+    if torch.jit.is_tracing():
+        # onnxruntime's Where is slow: select by 0/1 weights instead (x * 1 + 0 + 0 is x exactly;
+        # only the sign of a zero gradient may change, which no later step looks at)
+        w2 = two.to(x.dtype)
+        w1 = (one & ~two).to(x.dtype)
+        w0 = 1.0 - w1 - w2
+
+        def pick_graph(g: torch.Tensor) -> torch.Tensor:
+            return g[:, 0:1] * w0 + g[:, 1:2] * w1 + g[:, 2:3] * w2
+
+        return pick_graph(g_row), pick_graph(g_col), mag.amax(1, keepdim=True)
+
+    def pick(g: torch.Tensor) -> torch.Tensor:
+        return torch.where(two, g[:, 2:3], torch.where(one, g[:, 1:2], g[:, 0:1]))
+
+    return pick(g_row), pick(g_col), torch.where(two, mag[:, 2:3], m01)
 
 
 def _hypot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -99,9 +140,10 @@ def orientation_bins(g_row: torch.Tensor, g_col: torch.Tensor, orientations: int
     v = g_row.abs()
     c = g_col * torch.sign(g_row) + (g_row == 0).to(g_col.dtype) * g_col.abs()   # column gradient after the fold
     half = orientations // 2
-    tans = torch.tensor([math.tan(k * math.pi / orientations) for k in range(1, half + 1)],
-                        dtype=torch.float64, device=g_row.device).view((-1,) + (1,) * g_row.dim())
-    ge = (v.to(torch.float64)[None] >= tans * c.abs().to(torch.float64)[None]).sum(0)
+    v64, c64 = v.to(torch.float64), c.abs().to(torch.float64)
+    ge = torch.zeros_like(v, dtype=torch.int64)
+    for k in range(1, half + 1):       # one image-sized pass per edge, no (edges, ...) temporaries
+        ge = ge + (v64 >= math.tan(k * math.pi / orientations) * c64).to(torch.int64)
     right = (c > 0).to(torch.int64)    # folded angle below 90 degrees
     return (orientations - 1 - ge) + right * (2 * ge - (orientations - 1))
 
@@ -122,24 +164,46 @@ def hog_cells(image: torch.Tensor, cell: int = 8, step: int = 4, orientations: i
     check_shape(image, "B,C,H,W", "image")
     if cell % step:
         raise ValueError(f"step: must divide the cell size {cell}, got {step}")
-    bsz, _, h, w = image.shape
+    h, w = image.shape[-2:]
     if h < cell or w < cell:
         raise ValueError(f"image: HOG needs at least {cell}x{cell} pixels, got {h}x{w}")
-    g_row, g_col, magnitude = hog_gradients(image)
+    return _cells(*hog_gradients(image), cell, step, orientations)
+
+
+def _cells(g_row: torch.Tensor, g_col: torch.Tensor, magnitude: torch.Tensor, cell: int, step: int,
+           orientations: int) -> torch.Tensor:
+    """:func:`hog_cells` from the gradients of the strongest channel (``(B, 1, H, W)`` each)."""
+    bsz, _, h, w = magnitude.shape
+    device = magnitude.device
     bins = orientation_bins(g_row, g_col, orientations)
     th, tw = h // step, w // step
-    if torch.jit.is_tracing():
+    if torch.jit.is_tracing() and bsz == 1:
+        # the eager scatter-add below with symbolic sizes (one ScatterElements-add node, not a
+        # one-hot (O, H, W) vote image): the tile grid's shape comes from a pooled image
+        grid = F.avg_pool2d(magnitude, step, step)                                   # (1, 1, th, tw)
+        th_, tw_ = (torch.ones_like(grid[0, 0, :, 0], dtype=torch.int64).sum(),
+                    torch.ones_like(grid[0, 0, 0, :], dtype=torch.int64).sum())
+        rows = torch.arange(th_ * step, device=device)
+        cols = torch.arange(tw_ * step, device=device)
+        tile = (torch.div(rows, step, rounding_mode="floor")[:, None] * tw_
+                + torch.div(cols, step, rounding_mode="floor")[None, :])
+        b = bins[0, 0].index_select(0, rows).index_select(1, cols)
+        m = magnitude[0, 0].index_select(0, rows).index_select(1, cols)
+        index = (b * (th_ * tw_) + tile).reshape(-1)
+        sums = torch.zeros_like(grid.reshape(-1)).repeat(orientations).scatter_add(0, index, m.reshape(-1))
+        tiles = sums.reshape(1, orientations, -1, 1).reshape_as(grid.expand(-1, orientations, -1, -1))
+    elif torch.jit.is_tracing():
         # graph-friendly: one-hot votes, mean over step x step tiles (sizes stay symbolic)
         votes = torch.zeros_like(magnitude).repeat(1, orientations, 1, 1).scatter(1, bins, magnitude)
         tiles = F.avg_pool2d(votes, step, step) * float(step * step)
     else:
         # eager: the tile sums by one scatter-add, without a (B, O, H, W) vote image
-        rows = torch.arange(th * step, device=image.device) // step
-        cols = torch.arange(tw * step, device=image.device) // step
+        rows = torch.arange(th * step, device=device) // step
+        cols = torch.arange(tw * step, device=device) // step
         tile = (rows[:, None] * tw + cols[None, :]).reshape(-1)
-        index = torch.arange(bsz, device=image.device)[:, None] * orientations + bins[:, 0, :th * step, :tw * step].reshape(bsz, -1)
+        index = torch.arange(bsz, device=device)[:, None] * orientations + bins[:, 0, :th * step, :tw * step].reshape(bsz, -1)
         index = index * (th * tw) + tile[None]
-        sums = torch.zeros(bsz * orientations * th * tw, dtype=magnitude.dtype, device=image.device)
+        sums = torch.zeros(bsz * orientations * th * tw, dtype=magnitude.dtype, device=device)
         sums.scatter_add_(0, index.reshape(-1), magnitude[:, 0, :th * step, :tw * step].reshape(-1))
         tiles = sums.view(bsz, orientations, th, tw)
     r = cell // step
@@ -193,7 +257,7 @@ def pyramid_scales(scales_per_octave: int = 2, octaves: int = 1) -> list[float]:
 def _blur(image: torch.Tensor, sigma: float) -> torch.Tensor:
     """Separable Gaussian blur (radius ``ceil(2 sigma)``, reflect) by shifted sums: tiny kernels
     are much faster this way than through ``conv2d`` on the CPU."""
-    r = max(1, int(math.ceil(2 * sigma)))
+    r = _blur_radius(sigma)
     g = [math.exp(-0.5 * (t / sigma) ** 2) for t in range(-r, r + 1)]
     g = [v / sum(g) for v in g]
     x = F.pad(image, (r, r, r, r), mode="reflect" if min(image.shape[-2:]) > r else "replicate")
@@ -210,19 +274,27 @@ def bilinear_resize(image: torch.Tensor, scale: float) -> torch.Tensor:
     so both give the same bits (onnxruntime's ``Resize`` rounds source coordinates differently,
     about 1e-5 on 640x480, which moves some HOG blocks across codebook boundaries).
     """
-    def axis(n_in: torch.Tensor, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        n_out = torch.floor(n_in * scale).to(torch.int64)
-        src = ((torch.arange(n_out, device=like.device).to(torch.float32) + 0.5) / scale - 0.5).clamp(min=0.0)
-        i0 = torch.floor(src)
-        frac = (src - i0).to(like.dtype)
-        i0 = i0.to(torch.int64)
-        i1 = torch.minimum(i0 + 1, n_in.to(torch.int64) - 1)
-        return i0, i1, frac
-
     rows = torch.ones_like(image[0, 0, :, 0], dtype=torch.float32).sum()
     cols = torch.ones_like(image[0, 0, 0, :], dtype=torch.float32).sum()
-    r0, r1, fr = axis(rows, image)
-    c0, c1, fc = axis(cols, image)
+    return _bilinear_gather(image, _bilinear_axis(rows, scale, image), _bilinear_axis(cols, scale, image))
+
+
+def _bilinear_axis(n_in: torch.Tensor, scale: float,
+                   like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Source indices ``i0, i1`` and weights of ``i1`` of every output row (column) of :func:`bilinear_resize`."""
+    n_out = torch.floor(n_in * scale).to(torch.int64)
+    src = ((torch.arange(n_out, device=like.device).to(torch.float32) + 0.5) / scale - 0.5).clamp(min=0.0)
+    i0 = torch.floor(src)
+    frac = (src - i0).to(like.dtype)
+    i0 = i0.to(torch.int64)
+    i1 = torch.minimum(i0 + 1, n_in.to(torch.int64) - 1)
+    return i0, i1, frac
+
+
+def _bilinear_gather(image: torch.Tensor, rows: tuple, cols: tuple) -> torch.Tensor:
+    """Interpolate ``image`` at the ``(i0, i1, frac)`` row and column maps of :func:`_bilinear_axis`."""
+    r0, r1, fr = rows
+    c0, c1, fc = cols
     fr = fr[:, None]
     y = image.index_select(2, r0) * (1 - fr) + image.index_select(2, r1) * fr
     yt = y.transpose(2, 3).contiguous()            # gathering rows is much faster than columns
@@ -240,7 +312,36 @@ def resize_level(image: torch.Tensor, scale: float) -> torch.Tensor:
     """
     if scale == 1.0:
         return image
-    return bilinear_resize(_blur(image, 0.5 * math.sqrt(1.0 / (scale * scale) - 1.0)), scale)
+    return bilinear_resize(_blur(image, _pre_blur(scale)), scale)
+
+
+def _pre_blur(scale: float) -> float:
+    return 0.5 * math.sqrt(1.0 / (scale * scale) - 1.0)
+
+
+def _blur_radius(sigma: float) -> int:
+    return max(1, int(math.ceil(2 * sigma)))
+
+
+def _resize_window(image: torch.Tensor, scale: float, r0: int, r1: int, c0: int, c1: int) -> torch.Tensor:
+    """Rows ``[r0, r1)`` and columns ``[c0, c1)`` of :func:`resize_level`, with the same values,
+    blurring and resampling only the input pixels they depend on."""
+    if scale == 1.0:
+        return image[..., r0:r1, c0:c1]
+    h, w = image.shape[-2:]
+    sigma = _pre_blur(scale)
+    rad = _blur_radius(sigma)
+    rows = [t[r0:r1] for t in _bilinear_axis(torch.tensor(float(h), device=image.device), scale, image)]
+    cols = [t[c0:c1] for t in _bilinear_axis(torch.tensor(float(w), device=image.device), scale, image)]
+    # blurred pixels needed, then the input pixels the blur reads (its padding stays outside them)
+    a0, a1 = max(0, int(rows[0].min()) - rad), min(h, int(rows[1].max()) + 1 + rad)
+    b0, b1 = max(0, int(cols[0].min()) - rad), min(w, int(cols[1].max()) + 1 + rad)
+    if min(a1 - a0, b1 - b0) <= rad:                       # too small for reflect padding: whole level
+        return resize_level(image, scale)[..., r0:r1, c0:c1]
+    blurred = _blur(image[..., a0:a1, b0:b1], sigma)
+    rows[0], rows[1] = rows[0] - a0, rows[1] - a0
+    cols[0], cols[1] = cols[0] - b0, cols[1] - b0
+    return _bilinear_gather(blurred, tuple(rows), tuple(cols))
 
 
 @dataclass
@@ -262,11 +363,14 @@ def block_centres(blocks: torch.Tensor, step: int, block_pixels: int, scale: flo
 
 
 def hog_pyramid(image: torch.Tensor, cell: int = 8, step: int = 4, scales: Sequence[float] = (1.0, 2 ** -0.5),
-                orientations: int = HOG_ORIENTATIONS) -> list[HogLevel]:
+                orientations: int = HOG_ORIENTATIONS, boxes: Optional[torch.Tensor] = None) -> list[HogLevel]:
     """HOG blocks of every pyramid level of one image; levels too small for a block are skipped.
 
     Args:
         image: ``(1, C, H, W)`` in [0, 1], C = 3 or 1.
+        boxes: optional ``(D, 4)`` pixel boxes ``[x0, y0, x1, y1]``: then each level is computed
+            only on the rectangle of the blocks whose centre lies in the boxes' bounding
+            rectangle (the same values as on the whole level), and only those blocks are returned.
     Returns:
         one :class:`HogLevel` per kept scale.
 
@@ -274,16 +378,117 @@ def hog_pyramid(image: torch.Tensor, cell: int = 8, step: int = 4, scales: Seque
     [(35, 36), (8, 36)]
     """
     check_shape(image, "1,C,H,W", "image")
+    if boxes is not None:
+        check_shape(boxes, "D,4", "boxes")
     levels = []
     block_pixels = HOG_BLOCK_CELLS * cell
     for s in scales:
         h, w = int(math.floor(image.shape[-2] * s)), int(math.floor(image.shape[-1] * s))
         if h < block_pixels or w < block_pixels:
             continue
+        if boxes is not None:
+            window = _level_in_boxes_graph if torch.jit.is_tracing() else _level_in_boxes
+            levels.append(window(image, s, cell, step, orientations, boxes, h, w))
+            continue
         blocks = hog_blocks(hog_cells(resize_level(image, s), cell, step, orientations), cell // step)
         centres = block_centres(blocks, step, block_pixels, s)
         levels.append(HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s))
     return levels
+
+
+def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orientations: int, boxes: torch.Tensor,
+                    h: int, w: int) -> HogLevel:
+    """The blocks of level ``s`` (``h x w`` pixels) in the rows and columns of blocks whose
+    centres can lie in a box, computed on that window of the level plus one pixel for the gradients."""
+    block_pixels = HOG_BLOCK_CELLS * cell
+    r = cell // step
+    if s != 1.0:
+        # the level's size as resize_level makes it (float32 product, see _bilinear_axis)
+        h = int(torch.floor(torch.tensor(float(image.shape[-2])) * s))
+        w = int(torch.floor(torch.tensor(float(image.shape[-1])) * s))
+        if h < block_pixels or w < block_pixels:
+            return HogLevel(image.new_zeros(0, HOG_BLOCK_CELLS * HOG_BLOCK_CELLS * orientations),
+                            image.new_zeros(0, 2, dtype=torch.float32), s)
+    nby, nbx = (h - cell) // step + 1 - r, (w - cell) // step + 1 - r        # blocks per column / row
+    # centres as block_centres computes them (float32, input pixels)
+    ys = ((torch.ones(nby, device=image.device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
+    xs = ((torch.ones(nbx, device=image.device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
+    b = boxes.to(torch.float32)
+    in_y = ((ys[None] >= b[:, 1:2]) & (ys[None] < b[:, 3:4])).any(0).nonzero()[:, 0]
+    in_x = ((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0).nonzero()[:, 0]
+    dim = HOG_BLOCK_CELLS * HOG_BLOCK_CELLS * orientations
+    if in_y.numel() == 0 or in_x.numel() == 0:
+        return HogLevel(image.new_zeros(0, dim), image.new_zeros(0, 2, dtype=torch.float32), s)
+    i0, i1 = int(in_y[0]), int(in_y[-1]) + 1
+    j0, j1 = int(in_x[0]), int(in_x[-1]) + 1
+    # level pixels of these blocks, plus the neighbours their centred differences read
+    y0, y1 = i0 * step, (i1 - 1) * step + block_pixels
+    x0, x1 = j0 * step, (j1 - 1) * step + block_pixels
+    wy0, wy1, wx0, wx1 = max(0, y0 - 1), min(h, y1 + 1), max(0, x0 - 1), min(w, x1 + 1)
+    window = _resize_window(image, s, wy0, wy1, wx0, wx1)
+    grads = [g[..., y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0] for g in hog_gradients(window)]
+    blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
+    gy, gx = ys[i0:i1], xs[j0:j1]
+    centres = torch.stack([gx[None, :].expand(gy.shape[0], -1), gy[:, None].expand(-1, gx.shape[0])], -1).reshape(-1, 2)
+    return HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s)
+
+
+def _first_last(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """First index and one past the last of the True entries of a 1-D mask, as tensors (the
+    whole range when there is none); traceable with symbolic sizes."""
+    n = torch.ones_like(mask, dtype=torch.int64).sum()
+    m = mask.to(torch.int64)
+    first = m.argmax()
+    end = n - m.flip(0).argmax()
+    none = m.max() == 0
+    return torch.where(none, torch.zeros_like(first), first), torch.where(none, n, end)
+
+
+def _span(start: torch.Tensor, end: torch.Tensor) -> torch.Tensor:
+    return torch.arange(start, end, device=start.device)
+
+
+def _level_in_boxes_graph(image: torch.Tensor, s: float, cell: int, step: int, orientations: int, boxes: torch.Tensor,
+                          h: int, w: int) -> HogLevel:
+    """:func:`_level_in_boxes` with every window bound a tensor, for the traced (ONNX) graph:
+    the sizes stay symbolic, so the graph computes each level only on the boxes' window."""
+    block_pixels = HOG_BLOCK_CELLS * cell
+    r = cell // step
+    ones_r = torch.ones_like(image[0, 0, :, 0], dtype=torch.float32)
+    ones_c = torch.ones_like(image[0, 0, 0, :], dtype=torch.float32)
+    hs = torch.floor(ones_r.sum() * s).to(torch.int64)                 # level size, symbolic
+    ws = torch.floor(ones_c.sum() * s).to(torch.int64)
+    nby = torch.div(hs - cell, step, rounding_mode="floor") + 1 - r
+    nbx = torch.div(ws - cell, step, rounding_mode="floor") + 1 - r
+    ys = (torch.arange(nby, device=image.device).to(torch.float32) * step + block_pixels / 2) / s
+    xs = ((torch.arange(nbx, device=image.device).to(torch.float32)) * step + block_pixels / 2) / s
+    b = boxes.to(torch.float32)
+    i0, i1 = _first_last(((ys[None] >= b[:, 1:2]) & (ys[None] < b[:, 3:4])).any(0))
+    j0, j1 = _first_last(((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0))
+    y0, y1 = i0 * step, (i1 - 1) * step + block_pixels
+    x0, x1 = j0 * step, (j1 - 1) * step + block_pixels
+    zero = torch.zeros_like(y0)
+    wy0, wy1 = torch.maximum(y0 - 1, zero), torch.minimum(y1 + 1, hs)
+    wx0, wx1 = torch.maximum(x0 - 1, zero), torch.minimum(x1 + 1, ws)
+    if s == 1.0:
+        window = image.index_select(2, _span(wy0, wy1)).index_select(3, _span(wx0, wx1))
+    else:
+        sigma = _pre_blur(s)
+        rad = _blur_radius(sigma)
+        rr0, rr1, fr = (t.index_select(0, _span(wy0, wy1)) for t in _bilinear_axis(ones_r.sum(), s, image))
+        cc0, cc1, fc = (t.index_select(0, _span(wx0, wx1)) for t in _bilinear_axis(ones_c.sum(), s, image))
+        hin, win = ones_r.sum().to(torch.int64), ones_c.sum().to(torch.int64)
+        a0, a1 = torch.clamp(rr0.min() - rad, min=0), torch.minimum(rr1.max() + 1 + rad, hin)
+        b0, b1 = torch.clamp(cc0.min() - rad, min=0), torch.minimum(cc1.max() + 1 + rad, win)
+        blurred = _blur(image.index_select(2, _span(a0, a1)).index_select(3, _span(b0, b1)), sigma)
+        window = _bilinear_gather(blurred, (rr0 - a0, rr1 - a0, fr), (cc0 - b0, cc1 - b0, fc))
+    rows, cols = _span(y0 - wy0, y1 - wy0), _span(x0 - wx0, x1 - wx0)
+    grads = [g.index_select(2, rows).index_select(3, cols) for g in hog_gradients(window)]
+    blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
+    gy, gx = ys.index_select(0, _span(i0, i1)), xs.index_select(0, _span(j0, j1))
+    centres = torch.stack([gx[None, :] + torch.zeros_like(gy)[:, None], gy[:, None] + torch.zeros_like(gx)[None, :]],
+                          -1).reshape(-1, 2)
+    return HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s)
 
 
 class HOG(nn.Module):

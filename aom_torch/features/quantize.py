@@ -3,6 +3,8 @@
 ``argmin_k ||x - c_k||^2 = argmax_k (2 x . c_k - ||c_k||^2)``: one ``addmm`` per chunk of rows
 and a max over the centres, so the ``(N, K)`` score matrix is never held for all rows at once.
 Rows whose best two centres are too close to call in float32 are decided again in float64.
+In a traced (ONNX) graph the best two scores come from TopK, for large codebooks from the
+maxima of groups of :data:`GROUP` centres (onnxruntime's ArgMax + ScatterElements are slow).
 """
 
 from __future__ import annotations
@@ -10,12 +12,15 @@ from __future__ import annotations
 from typing import Optional
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from aom_torch.core.errors import ModelFileError
 from aom_torch.features._checks import check_shape
 
 DEFAULT_CHUNK = 2048
+GROUP = 32
+"""Centres per group in the traced graph's top-two search."""
 
 
 TIE_TOLERANCE = 1e-5
@@ -50,21 +55,59 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     bias = -cnorm
     refine = refine_ties and x.dtype != torch.float64
     cmax = cnorm.max() if refine and cnorm.numel() else None
+    tracing = torch.jit.is_tracing()
+
+    groups = 0
+    top2 = refine and tracing and int(c.shape[0]) > 1
+    if top2 and int(c.shape[0]) >= 8 * GROUP:
+        # the graph's top two: the maxima of groups of GROUP centres (one fast ReduceMax over all
+        # scores), the best two groups, then the best two inside the best group (instead of
+        # ArgMax + ScatterElements, a copy of all scores, + ReduceMax); padded centres score -1e30
+        k = int(c.shape[0])                  # a constant of the graph: the codebook's size
+        groups = -(-k // GROUP)
+        pad = groups * GROUP - k
+        c2t = F.pad(c2t, (0, pad))
+        bias = F.pad(bias, (0, pad), value=-1e30)
 
     def codes(rows: torch.Tensor) -> torch.Tensor:
         scores = torch.addmm(bias, rows, c2t)
-        best = scores.max(1)
-        if not refine:
-            return best.indices
+        if groups:
+            # which of two exactly tied scores comes first does not matter: such rows are re-decided
+            grouped = scores.reshape(-1, groups, GROUP)
+            top_groups = grouped.amax(2).topk(min(2, groups), 1)
+            g = top_groups.indices[:, 0]
+            row = torch.ones_like(g).cumsum(0) - 1
+            inner = scores.reshape(-1, GROUP).index_select(0, row * groups + g).topk(2, 1)
+            best_values, best_indices = inner.values[:, 0], g * GROUP + inner.indices[:, 0]
+            runner_up = inner.values[:, 1]
+            if groups > 1:
+                runner_up = torch.maximum(runner_up, top_groups.values[:, 1])
+        elif top2:
+            # small codebooks: one TopK node (onnxruntime's ArgMax + ScatterElements is slower)
+            top = scores.topk(2, 1)
+            best_values, best_indices, runner_up = top.values[:, 0], top.indices[:, 0], top.values[:, 1]
+        else:
+            best = scores.max(1)
+            if not refine:
+                return best.indices
+            best_values, best_indices = best.values, best.indices
+            runner_up = scores.scatter_(1, best_indices[:, None], float("-inf")).amax(1)
         # |float32 error| of a score <= ~D eps (|x|^2 + |c|^2): flag rows whose runner-up is that close
         tol = TIE_TOLERANCE * ((rows * rows).sum(1) + cmax)
-        runner_up = scores.scatter_(1, best.indices[:, None], float("-inf")).amax(1)
-        amb = (best.values - runner_up <= tol).nonzero()[:, 0]
-        out = best.indices
-        if torch.jit.is_tracing() or amb.numel():
+        amb = (best_values - runner_up <= tol).nonzero()[:, 0]
+        out = best_indices
+        if tracing or amb.numel():
             xd = rows[amb].to(torch.float64)
             cd = centres.to(torch.float64)
-            d = ((xd[:, None, :] - cd[None]) ** 2).sum(-1)
+            if tracing:
+                # one (rows, K) pass per dimension: onnxruntime broadcasts (R, 1, D) - (1, K, D) slowly
+                d = xd[:, :1].new_zeros(1)
+                for j in range(int(cd.shape[1])):
+                    diff = xd[:, j:j + 1] - cd[:, j][None]
+                    d = d + diff * diff
+            else:
+                diff = xd[:, None, :] - cd[None]
+                d = (diff * diff).sum(-1)
             out = out.index_put((amb,), d.min(1).indices)
         return out
 

@@ -14,7 +14,8 @@ from export.attributes_onnx import OnnxAttributeRunner, export_attributes_onnx  
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    model = random_model((16, 32, 64), names=("metal", "wood", "red", "shiny"), density=0.3)
+    # 300 HOG centres: the graph's grouped top-two search (K >= 256, padded to groups of 32) runs
+    model = random_model((16, 32, 300), names=("metal", "wood", "red", "shiny"), density=0.3)
     path = export_attributes_onnx(model, tmp_path_factory.mktemp("onnx") / "attributes.onnx", (48, 64))
     return model, OnnxAttributeRunner(path, threads=1)
 
@@ -30,6 +31,17 @@ def test_onnxruntime_equals_eager_torch_within_1e_5(exported, size):
         ref = model.predict(img, boxes).numpy()
         assert ours.shape == (4, 4)
         np.testing.assert_allclose(ours, ref, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("size,boxes", [((120, 160), [[50, 40, 90, 80]]),
+                                        ((97, 131), [[100, 70, 131, 97], [0, 0, 1, 1]]),
+                                        ((61, 83), [[30, 2, 45, 20], [60, 40, 83, 61]])])
+def test_onnxruntime_equals_eager_torch_for_small_boxes_inside_the_image(exported, size, boxes):
+    # the graph filters and computes HOG only on the boxes' window: interior windows, windows at
+    # the image's corner and a box without samples (1x1 at the origin) must give eager's numbers
+    model, runner = exported
+    img = random_image(*size, seed=3)
+    np.testing.assert_allclose(runner(img, boxes), model.predict(img, boxes).numpy(), atol=1e-5, rtol=0)
 
 
 def test_runner_knows_the_attribute_names_and_handles_no_boxes(exported):

@@ -148,3 +148,42 @@ def test_blocks_equal_skimage_on_a_real_8_bit_frame():
                      channel_axis=-1, feature_vector=False)
         ours = hog_blocks(hog_cells(torch.from_numpy(x).permute(2, 0, 1)[None], 8, 4), 2)[0, :, ::2, ::2]
         assert np.abs(ours.permute(1, 2, 0).reshape(ref.shape).double().numpy() - ref).max() < 1e-4
+
+
+@pytest.mark.parametrize("shape,boxes", [((64, 80), [[20, 10, 50, 40]]),                   # interior window
+                                         ((61, 83), [[60, 40, 83, 61], [0, 0, 9, 30]]),     # at the corners
+                                         ((48, 52), [[0, 0, 52, 48]]),                      # whole image
+                                         ((40, 90), [[3, 3, 5, 5]])])                       # no block centre inside
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_pyramid_restricted_to_boxes_gives_the_whole_levels_blocks(shape, boxes, dtype):
+    # the whole levels' blocks are skimage's (tests above); the window must not change them
+    from aom_torch.features.histograms import inside_boxes
+
+    x = torch.from_numpy(_image(shape, np.float32 if dtype == torch.float32 else np.float64, 7)).permute(2, 0, 1)[None]
+    b = torch.tensor(boxes, dtype=torch.float32)
+    full = hog_pyramid(x, 8, 4, [1.0, 2 ** -0.5])
+    win = hog_pyramid(x, 8, 4, [1.0, 2 ** -0.5], boxes=b)
+    assert len(full) == len(win)
+    for lf, lw in zip(full, win):
+        kf, kw = inside_boxes(lf.centres, b).any(0), inside_boxes(lw.centres, b).any(0)
+        assert torch.equal(lf.centres[kf], lw.centres[kw])
+        assert lw.descriptors.shape[0] <= lf.descriptors.shape[0]
+        if kf.any():
+            assert (lf.descriptors[kf] - lw.descriptors[kw]).abs().max() < 1e-6
+
+
+@pytest.mark.parametrize("layout", ["hwc_view", "contiguous"])
+def test_float64_8_bit_image_ties_channels_as_skimage_in_any_memory_layout(layout):
+    # 8-bit values in float64: many channels of equal magnitude; which one wins must not depend
+    # on whether the tensor is a permuted numpy view or contiguous
+    # (torch.hypot on this contiguous 640x480 image differs from numpy's in the last bit somewhere)
+    from aom_torch.attributes.testing import random_image
+
+    img = random_image(480, 640, 0) / 255.0
+    ref = sk_hog(img, orientations=9, pixels_per_cell=(8, 8), cells_per_block=(2, 2), block_norm="L2-Hys",
+                 channel_axis=-1, feature_vector=False)
+    x = torch.from_numpy(img).permute(2, 0, 1)[None]
+    if layout == "contiguous":
+        x = x.contiguous()
+    ours = hog_blocks(hog_cells(x, 8, 4), 2)[0, :, ::2, ::2].permute(1, 2, 0).reshape(ref.shape)
+    assert np.abs(ours.numpy() - ref).max() < 1e-4

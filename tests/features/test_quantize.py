@@ -39,3 +39,22 @@ def test_dimension_mismatch_is_a_model_file_error():
         nearest_centre(torch.rand(5, 8), torch.rand(4, 3))
     with pytest.raises(InputError, match=r"expected shape \(N, D\)"):
         nearest_centre(torch.rand(5), torch.rand(4, 3))
+
+
+@pytest.mark.parametrize("k", [2, 100, 300, 1000])
+def test_traced_graph_top_two_search_equals_float64_brute_force(k):
+    # the traced (ONNX) graph finds the top two by group maxima for K >= 256 (padded to groups of
+    # 32) and by TopK below; float32 points with exact and near ties must still get the nearest
+    # centre by float64 distance, lowest index on exact ties
+    g = torch.Generator().manual_seed(k)
+    c = torch.randn(k, 8, generator=g)
+    x = torch.randn(500, 8, generator=g)
+    x[:50] = c[torch.randint(0, k, (50,), generator=g)]                              # on a centre
+    i = torch.arange(50) % k
+    x[50:100] = 0.5 * (c[i] + c[(i + 1) % k])                                       # midpoints: near ties
+    traced = torch.jit.trace(lambda pts: nearest_centre(pts, c, None), (torch.randn(7, 8, generator=g),),
+                             check_trace=False)
+    d = ((x.double()[:, None, :] - c.double()[None]) ** 2).sum(-1)
+    ref = d.argmin(1)                                                 # first index of the minimum
+    assert torch.equal(traced(x), ref)
+    assert torch.equal(nearest_centre(x, c), ref)
