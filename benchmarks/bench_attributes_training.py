@@ -15,6 +15,15 @@ with support, and its mean. ``--save DIR`` writes that model (the shipped one is
 
 Usage: ``python benchmarks/bench_attributes_training.py [--work DIR] [--n 5000] [--threads 1]
 [--save aom_torch/models/attributes_sim] [--plot docs/attributes/oad_example.png]``
+
+``--masks`` (:func:`mask_study`) evaluates the scorer as ``aom map`` uses it instead: sequences
+rendered with masks, depth and poses (``RenderSettings(save_masks=True)``, default work folder
+``/tmp/aom_attr_h4``), box features plus features pooled over each object's mask
+(:mod:`aom_torch.attributes.pooling`), HSV hues on the mask, and per attribute the model (box
+model, mask head, mask head with the class one-hot) and alpha chosen by validation on the last
+quarter of the training seeds; ``--baseline-only`` prints the held-out table of the shipped model;
+``--held-out-masks hcs`` takes the held-out masks from the chapter-2 segmenter instead of the
+simulator; ``--save`` writes the box model and ``mask_head.*`` into one folder.
 """
 
 from __future__ import annotations
@@ -290,5 +299,367 @@ def plot_oad(model, work: Path, out: Path) -> None:
     print(f"OAD plot: {out}")
 
 
+def mask_study(argv=None) -> int:
+    """``--masks``: the scorer as ``aom map`` uses it (box model, HSV hues on the mask, optional
+    mask head), per-attribute choice of model and alpha by validation on training seeds only,
+    the held-out table, and (``--save``) the shipped model folder with its mask head."""
+    ap = argparse.ArgumentParser(description="mask-pooled attribute study")
+    ap.add_argument("--masks", action="store_true")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/aom_attr_h4"))
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--train-seeds", default="100-111", help="training seeds")
+    ap.add_argument("--train-frames", type=int, default=20, help="frames per training sequence")
+    ap.add_argument("--extra-seeds", default=None, help="more training seeds, rendered with --extra-frames")
+    ap.add_argument("--extra-frames", type=int, default=20)
+    ap.add_argument("--frame-step", type=int, default=1, help="use every n-th frame of training sequences")
+    ap.add_argument("--held-out-seeds", default="9000-9001")
+    ap.add_argument("--sweep", type=float, nargs="+", default=[1e-3, 3e-4, 1e-4])
+    ap.add_argument("--no-render", action="store_true")
+    ap.add_argument("--base-model", type=Path, default=None, help="codebooks and the baseline (default: shipped)")
+    ap.add_argument("--save", type=Path, default=None)
+    ap.add_argument("--plot", type=Path, default=None)
+    ap.add_argument("--max-steps", type=int, default=5000)
+    ap.add_argument("--baseline-only", action="store_true", help="only the held-out table of --base-model")
+    ap.add_argument("--held-out-masks", default="true",
+                    help="masks of the held-out boxes: 'true' (the simulator's instance masks) or a segmenter of "
+                         "`aom map` (hcs, box, grabcut...) run on the boxes as detections")
+    ap.add_argument("--also-held-out-masks", nargs="*", default=[],
+                    help="evaluate the new model also with these segmenters' masks on the held-out boxes")
+    ap.add_argument("--keep-box-model", action="store_true",
+                    help="ship the --base-model's box classifiers unchanged (for detections without a mask and the "
+                         "attributes the head does not take) and add only the mask head")
+    ap.add_argument("--classes", action="store_true",
+                    help="also a candidate with the detection's class one-hot in the mask head (class-conditional)")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities
+    from aom_torch.attributes.model import AttributeModel, load_attribute_model
+    from aom_torch.attributes.pooling import MaskAttributeHead
+    from aom_torch.cli.train_cmd import parse_seeds
+    from aom_torch.config import Config
+    from aom_torch.core.errors import InputError
+    from aom_torch.core.classes import CLASSES
+    from training.mask_attributes import (cached_features, choose_per_attribute, class_one_hot, feature_set,
+                                          fit_logistic, scores, sequence_classes)
+    from training.metrics import roc_auc
+    from training.sim_attributes import HELD_OUT_SCENES, TRAIN_SCENES, RenderSettings, render_sequence
+
+    names = tuple(Config().general.attributes)
+    base = load_attribute_model(args.base_model)
+    fb = base.features.feature_size
+    hsv_at = fb + sum(base.features.sizes)               # the 10 HSV fractions in the mask features
+    train_seeds = list(parse_seeds(args.train_seeds))
+    extra = list(parse_seeds(args.extra_seeds)) if args.extra_seeds else []
+    held = list(parse_seeds(args.held_out_seeds))
+    if set(train_seeds + extra) & set(held):
+        raise SystemExit(f"training and held-out seeds overlap: {sorted(set(train_seeds + extra) & set(held))}")
+
+    def load(scenes, seeds, frames, step, cache="feat", segmenter=None):
+        parts, classes = [], []
+        for d in seeds:
+            for sc in scenes:
+                f = args.work / "sim" / f"{sc}_{d}"
+                if not (f / "annotations.json").is_file():
+                    if args.no_render:
+                        continue
+                    try:
+                        render_sequence(args.work / "sim", sc, d, RenderSettings(frames=frames, save_masks=True))
+                    except InputError:
+                        continue
+                p = cached_features(f, base.features, names, args.work / cache, step, segmenter)
+                if len(p["box"]):
+                    parts.append(p)
+                    classes += sequence_classes(f, step)
+                    if len(classes) != sum(len(q["box"]) for q in parts):
+                        raise SystemExit(f"{f}: cached features do not match its annotations (frame step?)")
+        data = feature_set(parts, names)
+        if args.classes:
+            data.features = torch.cat([data.features, class_one_hot(classes, CLASSES)], 1)
+        return data
+
+    if args.held_out_masks == "true":
+        test = load(HELD_OUT_SCENES, held, HELD_OUT_FRAMES, 1)
+    else:
+        from aom_torch.mapping.pipeline import make_segmenter
+
+        test = load(HELD_OUT_SCENES, held, HELD_OUT_FRAMES, 1, f"feat_{args.held_out_masks}",
+                    make_segmenter(args.held_out_masks, Config()))
+    hue = [names.index(n) for n in COLOUR_NAMES[:6] if n in names]
+    if args.baseline_only:
+        z = scores(test.features[:, :fb], base.weight, base.bias)
+        a_box = roc_auc(z, test.labels, test.known)
+        a_hsv = a_box.clone()
+        p = torch.from_numpy(fractions_to_probabilities(test.features[:, hsv_at:hsv_at + 10].double().numpy()))
+        zz = z.double().clone()
+        for j in hue:
+            zz[:, j] = p[:, COLOUR_NAMES.index(names[j])]
+        a_hsv = roc_auc(zz, test.labels, test.known)
+        trained = torch.tensor(base.trained)
+        pos = (test.labels * test.known).sum(0)
+        print(f"{len(test)} held-out boxes ({len(torch.unique(test.groups))} objects); model {args.base_model or 'shipped'}")
+        print(f"{'attribute':20s} {'test +':>6s} {'box':>6s} {'scorer':>6s}")
+        for j, n in enumerate(names):
+            f = lambda v: "-" if torch.isnan(v) else f"{float(v):.3f}"   # noqa: E731
+            print(f"{n:20s} {int(pos[j]):6d} {f(a_box[j]):>6s} {f(a_hsv[j]):>6s}")
+        ok = trained & ~torch.isnan(a_hsv) & ~torch.isnan(a_box)
+        print(f"mean over the {int(ok.sum())} trained attributes with held-out support: box model "
+              f"{float(a_box[ok].mean()):.3f}; scorer (hues: HSV on the {args.held_out_masks} mask) "
+              f"{float(a_hsv[ok].mean()):.3f}")
+        return 0
+    train = load(TRAIN_SCENES, train_seeds, args.train_frames, args.frame_step)
+    if extra:
+        more = load(TRAIN_SCENES, extra, args.extra_frames, args.frame_step)
+        train = type(train)(torch.cat([train.features, more.features]), torch.cat([train.labels, more.labels]),
+                            torch.cat([train.known, more.known]), torch.cat([train.groups, more.groups]), names)
+    print(f"data: {len(train)} training boxes ({len(torch.unique(train.groups))} objects, seeds {args.train_seeds}"
+          f"{' + ' + args.extra_seeds if extra else ''}), {len(test)} held-out boxes "
+          f"({len(torch.unique(test.groups))} objects, seeds {args.held_out_seeds}); {fb} box + "
+          f"{train.features.shape[1] - fb} mask features")
+
+    def hsv_scores(data):
+        p = torch.from_numpy(fractions_to_probabilities(data.features[:, hsv_at:hsv_at + 10].double().numpy()))
+        z = torch.full((len(data), len(names)), float("nan"), dtype=torch.float64)
+        for j in hue:
+            z[:, j] = p[:, COLOUR_NAMES.index(names[j])]
+        return z
+
+    def auc(z, data):
+        return roc_auc(z, data.labels, data.known)
+
+    # ---- the shipped model as the scorer uses it ------------------------------------------------
+    a_box = auc(scores(test.features[:, :fb], base.weight, base.bias), test)
+    a_hsv = auc(hsv_scores(test), test)
+    a_ship = a_box.clone()
+    a_ship[hue] = a_hsv[hue]
+
+    # ---- per-attribute model and alpha by validation on training seeds ---------------------------
+    seeds = train.groups // 10 ** 6
+    all_seeds = sorted(set(train_seeds + extra))
+    cut = all_seeds[-max(1, len(all_seeds) // 4)]
+    fit_i, val_i = (seeds < cut).nonzero()[:, 0], (seeds >= cut).nonzero()[:, 0]
+    fit, val = train.subset(fit_i), train.subset(val_i)
+    print(f"validation: fit on training seeds < {cut} ({len(fit)} boxes), validate on {cut}-{all_seeds[-1]} "
+          f"({len(val)} boxes); the held-out seeds take no part")
+    fc = len(CLASSES) if args.classes else 0
+    fm = train.features.shape[1] - fb - fc
+    cands = [("box", slice(0, fb)), ("mask", slice(0, fb + fm))] + ([("class", slice(None))] if fc else [])
+    colmap = dict(cands)
+    val_auc = {}
+    for a in args.sweep:
+        for kind, cols in cands:
+            sub = type(fit)(fit.features[:, cols], fit.labels, fit.known, fit.groups, names)
+            w, b, _, sec = fit_logistic(sub, a, args.max_steps)
+            val_auc[(kind, a)] = auc(scores(val.features[:, cols], w, b), val)
+            print(f"  {kind:4s} alpha {a:g}: mean validation AUC {float(np.nanmean(val_auc[(kind, a)].numpy())):.4f} "
+                  f"({sec:.0f} s)")
+    hsv_val = auc(hsv_scores(val), val)
+    best_box = choose_per_attribute({k: v for k, v in val_auc.items() if k[0] == "box"}, names)
+    best_mask = choose_per_attribute({k: v for k, v in val_auc.items() if k[0] != "box"}, names)
+    def better(cand, j):
+        return float(torch.nan_to_num(val_auc[cand[j]][j], nan=-1)) > float(torch.nan_to_num(val_auc[best_box[j]][j], nan=-1))
+
+    use = [n for j, n in enumerate(names) if j not in hue and better(best_mask, j)]
+    # the same choice without the class one-hot (an ablation: attributes from appearance and shape only)
+    best_nc = choose_per_attribute({k: v for k, v in val_auc.items() if k[0] == "mask"}, names)
+    use_nc = [n for j, n in enumerate(names) if j not in hue and better(best_nc, j)]
+
+    # ---- refit the chosen candidates on all training seeds -------------------------------------
+    fits = {}
+    for key in sorted(set(best_box) | set(best_mask[j] for j, n in enumerate(names) if n in use)
+                      | set(best_nc[j] for j, n in enumerate(names) if n in use_nc)):
+        cols = colmap[key[0]]
+        sub = type(train)(train.features[:, cols], train.labels, train.known, train.groups, names)
+        fits[key] = fit_logistic(sub, key[1], args.max_steps)
+        print(f"  refit {key[0]} alpha {key[1]:g} on all training boxes: {fits[key][3]:.0f} s")
+    w_box, b_box = torch.zeros(len(names), fb), torch.zeros(len(names))
+    w_head, b_head = torch.zeros(len(names), fb + fm + fc), torch.zeros(len(names))
+    trained = torch.zeros(len(names), dtype=torch.bool)
+    for j in range(len(names)):
+        w, b, t, _ = fits[best_box[j]]
+        w_box[j], b_box[j], trained[j] = w[j], b[j], t[j]
+        if names[j] in use:
+            w, b, _, _ = fits[best_mask[j]]
+            w_head[j, :w.shape[1]], b_head[j] = w[j], b[j]
+    a_new_box = auc(scores(test.features[:, :fb], w_box, b_box), test)        # the retrained box model alone
+    if args.keep_box_model:
+        w_box, b_box, trained = base.weight.clone(), base.bias.clone(), torch.tensor(base.trained)
+    z_box = scores(test.features[:, :fb], w_box, b_box)
+    z_head = scores(test.features, w_head, b_head)
+    z = z_box.double().clone()
+    for j, n in enumerate(names):
+        if n in use:
+            z[:, j] = z_head[:, j]
+    a_new = auc(z, test)
+    a_new[hue] = a_hsv[hue]
+    z_nc = z_box.double().clone()
+    for j, n in enumerate(names):
+        if n in use_nc:
+            w, b, _, _ = fits[best_nc[j]]
+            z_nc[:, j] = scores(test.features[:, :w.shape[1]], w[j:j + 1], b[j:j + 1])[:, 0]
+    a_nc = auc(z_nc, test)
+    a_nc[hue] = a_hsv[hue]
+
+    pos_tr = (train.labels * train.known).sum(0)
+    neg_tr = ((1 - train.labels) * train.known).sum(0)
+    pos_te = (test.labels * test.known).sum(0)
+    print(f"\nheld-out ROC-AUC ({len(test)} boxes of unseen objects in unseen rooms), scorer as `aom map` uses it "
+          f"(hues: HSV on the mask; masks: {args.held_out_masks}):")
+    print(f"{'attribute':20s} {'train +/-':>11s} {'test +':>6s} {'shipped':>8s} {'box':>6s} {'hsv':>6s} {'no cls':>6s} "
+          f"{'new':>6s}  choice")
+    sup = []
+    for j, n in enumerate(names):
+        ok = pos_tr[j] > 0 and neg_tr[j] > 0 and not torch.isnan(a_new[j]) and not torch.isnan(a_ship[j])
+        if ok:
+            sup.append(j)
+        f = lambda v: "-" if torch.isnan(v) else f"{float(v):.3f}"   # noqa: E731
+        ch = "hsv" if j in hue else (f"{best_mask[j][0]} {best_mask[j][1]:g}" if n in use else f"box {best_box[j][1]:g}")
+        print(f"{n:20s} {int(pos_tr[j]):5d}/{int(neg_tr[j]):<5d} {int(pos_te[j]):6d} {f(a_ship[j]):>8s} "
+              f"{f(a_new_box[j]):>6s} {f(a_hsv[j]):>6s} {f(a_nc[j]):>6s} {f(a_new[j]):>6s}  {ch}")
+    m_ship, m_new = float(a_ship[sup].mean()), float(a_new[sup].mean())
+    m_box = float(torch.nan_to_num(a_new_box, nan=0)[sup].mean())
+    print(f"mean over the {len(sup)} attributes with support: shipped model + HSV hues {m_ship:.3f}; "
+          f"shipped box model alone {float(a_box[sup].mean()):.3f}; retrained box model {m_box:.3f}; "
+          f"new without the class one-hot (mask head for {len(use_nc)}) {float(a_nc[sup].mean()):.3f}; "
+          f"new (box + mask head for {len(use)} attributes, HSV hues) {m_new:.3f}")
+    print(f"mask head used for: {use}" + ("; the other attributes and mask-less detections: the --base-model's "
+                                          "box classifiers" if args.keep_box_model else ""))
+    extra_metrics = {}
+    for extra_masks in args.also_held_out_masks:
+        from aom_torch.mapping.pipeline import make_segmenter
+
+        t2 = load(HELD_OUT_SCENES, held, HELD_OUT_FRAMES, 1, f"feat_{extra_masks}", make_segmenter(extra_masks, Config()))
+        h2 = auc(hsv_scores(t2), t2)
+        s2 = auc(scores(t2.features[:, :fb], base.weight, base.bias), t2)
+        s2[hue] = h2[hue]
+        zb2 = scores(t2.features[:, :fb], w_box, b_box).double()
+        zh2 = scores(t2.features, w_head, b_head).double()
+        n2, nc2 = zb2.clone(), zb2.clone()
+        for j, n in enumerate(names):
+            if n in use:
+                n2[:, j] = zh2[:, j]
+            if n in use_nc:
+                w, b, _, _ = fits[best_nc[j]]
+                nc2[:, j] = scores(t2.features[:, :w.shape[1]], w[j:j + 1], b[j:j + 1])[:, 0].double()
+        a2, anc2 = auc(n2, t2), auc(nc2, t2)
+        a2[hue], anc2[hue] = h2[hue], h2[hue]
+        print(f"\nthe same held-out boxes with {extra_masks} masks (segmenter run on the boxes as detections):")
+        print(f"{'attribute':20s} {'shipped':>8s} {'no cls':>6s} {'new':>6s}")
+        for j in sup:
+            print(f"{names[j]:20s} {float(s2[j]):8.3f} {float(anc2[j]):6.3f} {float(a2[j]):6.3f}")
+        extra_metrics[f"held_out_mean_auc_scorer_{extra_masks}_masks"] = round(float(a2[sup].mean()), 4)
+        print(f"mean over the same {len(sup)} attributes ({extra_masks} masks): shipped + HSV hues "
+              f"{float(s2[sup].mean()):.3f}; new without the class one-hot {float(anc2[sup].mean()):.3f}; "
+              f"new {float(a2[sup].mean()):.3f}")
+    nz_box = float((w_box[trained] != 0).float().mean())
+    print(f"non-zero weights: box {nz_box:.3%}, head {int((w_head != 0).sum())} values")
+
+    if args.save:
+        cmd = "python benchmarks/bench_attributes_training.py " + " ".join(argv or sys.argv[1:])
+        meta = {"training": {"source": {"kind": "simulator", "scenes": list(TRAIN_SCENES), "train_seeds": args.train_seeds,
+                                        "extra_seeds": args.extra_seeds, "frames_per_sequence": args.train_frames,
+                                        "extra_frames": args.extra_frames, "frame_step": args.frame_step,
+                                        "held_out_seeds": args.held_out_seeds, "boxes": len(train),
+                                        "objects": int(len(torch.unique(train.groups))), "command": cmd},
+                             "l1_strength": {n: best_box[j][1] for j, n in enumerate(names)},
+                             "selection": f"per attribute, validation on training seeds >= {cut}",
+                             "codebooks": "of the previous shipped model (training seeds 100-103)"},
+                "metrics": {"held_out_auc_box": {n: (None if torch.isnan(a_new_box[j]) else round(float(a_new_box[j]), 4))
+                                                 for j, n in enumerate(names)}}}
+        meta["metrics"]["held_out_mean_auc"] = round(m_new, 4)
+        meta["metrics"]["held_out_mean_auc_definition"] = ("scorer as aom map uses it: true masks, HSV hues, mask head "
+                                                           f"for {len(use)} attributes")
+        meta["metrics"]["held_out_mean_auc_box_alone"] = round(m_box, 4)
+        model = AttributeModel(base.features, w_box, b_box, names, trained.tolist(), meta)
+        head = MaskAttributeHead(w_head, b_head, names, use, fb, fm, classes=CLASSES if fc else (), meta={
+            "training": {"l1_strength": {n: best_mask[j][1] for j, n in enumerate(names) if n in use},
+                         "features": {n: best_mask[j][0] for j, n in enumerate(names) if n in use},
+                         "command": cmd},
+            "metrics": {"held_out_auc_scorer": {n: (None if torch.isnan(a_new[j]) else round(float(a_new[j]), 4))
+                                                for j, n in enumerate(names)},
+                        "held_out_mean_auc_scorer": round(m_new, 4), **extra_metrics}})
+        if args.keep_box_model:                       # the base model's files as they are, plus the head
+            import shutil
+
+            from aom_torch.attributes.model import META_FILE, TENSORS_FILE, default_model_dir
+
+            src = Path(args.base_model or default_model_dir()).resolve()
+            Path(args.save).mkdir(parents=True, exist_ok=True)
+            if src != Path(args.save).resolve():
+                for name in (TENSORS_FILE, META_FILE):
+                    shutil.copyfile(src / name, Path(args.save) / name)
+        else:
+            model.save(args.save)
+        head.save(args.save)
+        size = sum(f.stat().st_size for f in Path(args.save).iterdir())
+        print(f"saved {args.save} ({size / 1e3:.0f} kB)")
+        if args.plot:
+            plot_oad_scorer(args.save, args.work, args.plot)
+    return 0
+
+
+def plot_oad_scorer(model_dir: Path, work: Path, out: Path) -> None:
+    """Fig. 4.2 with the scorer as ``aom map`` uses it (true masks, depth and pose of the held-out
+    sequence): the OAD of the most-seen held-out chair."""
+    import cv2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aom_torch.attributes.oad import ObjectAttributeDescriptor
+    from aom_torch.attributes.scorer import AttributeScorer
+    from aom_torch.core.types import CameraIntrinsics, Detection, Frame
+    from aom_torch.io.images import read_depth, read_rgb
+
+    best = None
+    for folder in sorted((work / "sim").glob("*_900*")):
+        if not (folder / "annotations.json").is_file():
+            continue
+        meta = json.loads((folder / "annotations.json").read_text())
+        counts: dict[int, int] = {}
+        for fr in meta["frames"]:
+            for o in fr["objects"]:
+                counts[o] = counts.get(o, 0) + 1
+        for o, n in counts.items():
+            if meta["objects"][str(o)]["class"] == "chair" and (best is None or n > best[2]):
+                best = (folder, meta, n, o)
+    if best is None:
+        return
+    folder, meta, _, oid = best
+    scorer = AttributeScorer(model_dir)
+    oad = ObjectAttributeDescriptor(scorer.names)
+    crop = None
+    fx, fy, cx, cy = meta["intrinsics"]
+    for fr in meta["frames"]:
+        if oid not in fr["objects"]:
+            continue
+        img = read_rgb(folder / fr["file"])
+        inst = cv2.imread(str(folder / fr["mask"]), cv2.IMREAD_UNCHANGED)
+        box = fr["boxes"][fr["objects"].index(oid)]
+        frame = Frame(img, read_depth(folder / fr["depth"]), CameraIntrinsics(fx, fy, cx, cy, img.shape[1], img.shape[0]),
+                      np.asarray(fr["T_world_cam"]), 0.0)
+        oad.update(scorer(frame, [Detection(meta["objects"][str(oid)]["class"], tuple(box))], [inst == oid + 1])[0])
+        if crop is None:
+            x0, y0, x1, y1 = (int(round(v)) for v in box)
+            crop = img[y0:y1, x0:x1]
+    truth = meta["objects"][str(oid)]["attributes"]
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 3.2]})
+    a0.imshow(crop)
+    a0.set_axis_off()
+    a0.set_title(f"{meta['objects'][str(oid)]['class']} ({folder.name}, object {oid})")
+    colours = ["tab:green" if truth.get(n) else "tab:gray" for n in scorer.names]
+    a1.bar(range(len(scorer.names)), oad.values, color=colours)
+    a1.set_xticks(range(len(scorer.names)))
+    a1.set_xticklabels(scorer.names, rotation=70, ha="right", fontsize=8)
+    a1.set_ylim(0, 1)
+    a1.set_ylabel("attribute probability (OAD)")
+    a1.set_title(f"Object Attribute Descriptor after {oad.count} observations (green: true attributes)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    print(f"OAD plot: {out}; " + ", ".join(f"{n} {v:.2f}" for n, v in zip(scorer.names, oad.values)))
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(mask_study() if "--masks" in sys.argv[1:] else main())

@@ -11,6 +11,11 @@ folder and reused.
     "frames": [{"file", "boxes": [[x0, y0, x1, y1], ...], "objects": [id, ...]}]}``
 ``ROOT/<scene>_<seed>/<index>.png``
     the sensor RGB of each kept frame.
+``ROOT/<scene>_<seed>/<index>.mask.png``, ``<index>.depth.png``
+    with ``RenderSettings(save_masks=True)``: the instance labels (16-bit, object id + 1, 0 = none;
+    the frame's ``"mask"`` entry) and the sensor depth (16-bit, metres x 5000, TUM; ``"depth"``;
+    ``"T_world_cam"`` the true pose, ``"intrinsics"`` fx, fy, cx, cy in the header),
+    so that mask-pooled features, the HSV colour rule on masks and 3D cues can be evaluated.
 
 Boxes are the objects' true boxes (from the instance mask) with a small seeded jitter, as a
 detector's would be; an object is kept in a frame when at least ``min_visible`` of it is
@@ -53,6 +58,7 @@ class RenderSettings:
     min_visible: float = 0.5
     min_side: int = 20
     jitter: float = 0.04
+    save_masks: bool = False
 
 
 def sequence_dir(root: PathLike, scene: str, seed: int) -> Path:
@@ -92,9 +98,20 @@ def render_sequence(root: PathLike, scene: str, seed: int, settings: RenderSetti
             continue
         name = f"{i:04d}.png"
         write_rgb(out / name, f.rgb)
-        frames.append({"file": name, "boxes": boxes, "objects": ids})
+        entry = {"file": name, "boxes": boxes, "objects": ids}
+        if settings.save_masks:
+            from aom_torch.io.images import write_depth, write_mask
+
+            entry["mask"], entry["depth"] = f"{i:04d}.mask.png", f"{i:04d}.depth.png"
+            entry["T_world_cam"] = [[round(float(v), 6) for v in row] for row in f.T_world_cam]
+            write_mask(out / entry["mask"], f.mask)
+            write_depth(out / entry["depth"], f.depth)
+        frames.append(entry)
     meta = {"scene": scene, "seed": int(seed), "width": settings.width, "height": settings.height,
             "objects": objects, "frames": frames}
+    if settings.save_masks:
+        k = sim.K
+        meta["intrinsics"] = [float(k.fx), float(k.fy), float(k.cx), float(k.cy)]
     tmp = out / "annotations.json.tmp"
     tmp.write_text(json.dumps(meta), encoding="utf-8")
     tmp.replace(out / "annotations.json")

@@ -8,6 +8,15 @@ on each detection's segmentation mask instead (:mod:`aom_torch.attributes.colour
 simulated scenes their ROC-AUC is 0.96-1.00 against 0.53-0.99 for the box classifiers, whose
 boxes mix the object's colour with the background's; black / gray / light / bright stay learned
 (rendered brightness depends on shading, which the classifiers learned and thresholds do not).
+
+When the model folder also holds a mask head (:class:`aom_torch.attributes.pooling.MaskAttributeHead`,
+stored in the same two files; the shipped model has one), detections with a mask get the
+attributes the head lists in ``use`` from logistic regressions on the box features *and*
+features pooled over the mask (its colour / texton / HOG histograms, colour statistics and, with
+depth and pose, 3D shape statistics; the shipped head also takes the detection's class as a
+one-hot); the other attributes, and detections without a mask, keep the box model's. The
+features of both come from one pass of the descriptors and one quantisation. Held-out figures:
+``docs/attributes/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -30,10 +39,16 @@ class AttributeScorer:
         names: attribute order of the output (default: the model's); every name must be in
             the model.
         device: torch device of the stage.
+        hue_attributes: ``hsv`` (the six hues from the mask's HSV histogram) or ``learned``.
+        mask_head: ``"auto"`` (the head in the model folder, if any), None (box model only) or a
+            :class:`~aom_torch.attributes.pooling.MaskAttributeHead`.
     """
 
     def __init__(self, model: AttributeModel | PathLike | None = None, names: Optional[Sequence[str]] = None,
-                 device: str | torch.device = "cpu", hue_attributes: str = "hsv") -> None:
+                 device: str | torch.device = "cpu", hue_attributes: str = "hsv", mask_head="auto") -> None:
+        from aom_torch.attributes.model import default_model_dir
+        from aom_torch.attributes.pooling import MaskAttributeHead
+
         self.model = model.to(device) if isinstance(model, AttributeModel) else load_attribute_model(model, device)
         self.model.eval()
         self.names = tuple(names) if names is not None else self.model.names
@@ -47,6 +62,16 @@ class AttributeScorer:
         self.hue_attributes = hue_attributes
         # (output column, column of hsv_colour_probabilities) of the hue attributes in the output
         self._hue_cols = [(i, COLOUR_NAMES.index(n)) for i, n in enumerate(self.names) if n in COLOUR_NAMES[:6]]
+        if isinstance(mask_head, str) and mask_head == "auto":
+            # the head beside a model folder (none for a model object given in memory)
+            folder = None if isinstance(model, AttributeModel) else (default_model_dir() if model is None else model)
+            mask_head = None if folder is None else MaskAttributeHead.load(folder, self.model.features)
+        if mask_head is not None and not isinstance(mask_head, MaskAttributeHead):
+            raise ModelFileError(f"mask_head must be 'auto', None or a MaskAttributeHead, got {type(mask_head).__name__}")
+        self.head = mask_head
+        # (output column, column of the head's output) of the attributes the head decides
+        self._head_cols = [] if mask_head is None else [
+            (i, mask_head.names.index(n)) for i, n in enumerate(self.names) if n in mask_head.use]
 
     @classmethod
     def from_config(cls, cfg) -> "AttributeScorer":
@@ -59,13 +84,34 @@ class AttributeScorer:
         if not detections:
             return None
         boxes = [d.box for d in detections]
-        p = self.model.predict(frame.rgb, boxes)
-        out = p[:, self._order.to(p.device)].double().cpu().numpy()
         rows = [i for i, m in enumerate(masks or ()) if m is not None]
+        if self._head_cols and rows:
+            out = self._with_head(frame, detections, boxes, masks, rows)
+        else:
+            p = self.model.predict(frame.rgb, boxes)
+            out = p[:, self._order.to(p.device)].double().cpu().numpy()
         if self.hue_attributes == "hsv" and rows and self._hue_cols:  # detections without a mask keep the model's
             from aom_torch.attributes.colour import hsv_colour_probabilities
 
             hsv = hsv_colour_probabilities(frame.rgb, [masks[i] for i in rows], [boxes[i] for i in rows])
             cols, src = zip(*self._hue_cols)
             out[np.ix_(rows, list(cols))] = hsv[:, list(src)]
+        return out
+
+    def _with_head(self, frame: Frame, detections, boxes, masks, rows) -> np.ndarray:
+        from aom_torch.attributes.model import attribute_probabilities
+        from aom_torch.attributes.pooling import pooled_features
+
+        masks = list(masks)[:len(boxes)] + [None] * max(0, len(boxes) - len(masks))
+        k = frame.intrinsics
+        xb, xm = pooled_features(self.model.features, frame.rgb, boxes, masks, frame.depth,
+                                 (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
+        dev = self.model.weight.device
+        with torch.no_grad():
+            p = attribute_probabilities(xb.to(dev), self.model.weight, self.model.bias)
+        out = p[:, self._order.to(p.device)].double().cpu().numpy()
+        labels = [detections[i].class_name for i in rows]
+        ph = self.head.probabilities(xb[rows], xm[rows], labels).double().numpy()
+        cols, src = zip(*self._head_cols)
+        out[np.ix_(rows, list(cols))] = ph[:, list(src)]
         return out

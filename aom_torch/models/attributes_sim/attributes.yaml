@@ -145,3 +145,148 @@ metrics:
     bright: 0.8078
   held_out_mean_auc: 0.8322
   nonzero_fraction: 0.01132
+mask_head:
+  format: aom_torch.attributes.mask_head
+  version: 1
+  attributes:
+  - metal
+  - plastic
+  - cloth
+  - glass
+  - wood
+  - wool
+  - leather
+  - 2d_boxy
+  - 3d_boxy
+  - round
+  - vertical_cylinder
+  - horizontal_cylinder
+  - clear
+  - shiny
+  - text
+  - furniture_arm
+  - furniture_leg
+  - furniture_back
+  - furniture_seat
+  - screen
+  - red
+  - yellow
+  - green
+  - cyan
+  - blue
+  - magenta
+  - black
+  - gray
+  - light
+  - bright
+  use:
+  - metal
+  - plastic
+  - cloth
+  - glass
+  - wood
+  - leather
+  - 2d_boxy
+  - round
+  - vertical_cylinder
+  - clear
+  - furniture_arm
+  - furniture_leg
+  - furniture_back
+  - furniture_seat
+  - screen
+  - black
+  - gray
+  - light
+  - bright
+  box_feature_size: 9688
+  mask_feature_size: 1439
+  appearance_size: 40
+  shape_size: 15
+  classes:
+  - bottle
+  - chair
+  - sofa
+  - diningtable
+  - tvmonitor
+  - stairway
+  nonzero_weights: 871
+  training:
+    l1_strength:
+      metal: 0.0003
+      plastic: 0.0001
+      cloth: 0.0003
+      glass: 0.0001
+      wood: 0.0003
+      leather: 0.0001
+      2d_boxy: 0.0001
+      round: 0.0001
+      vertical_cylinder: 0.0001
+      clear: 0.0003
+      furniture_arm: 0.0003
+      furniture_leg: 0.0003
+      furniture_back: 0.0003
+      furniture_seat: 0.0003
+      screen: 0.0003
+      black: 0.0003
+      gray: 0.0001
+      light: 0.0003
+      bright: 0.0001
+    features:
+      metal: class
+      plastic: mask
+      cloth: class
+      glass: mask
+      wood: mask
+      leather: class
+      2d_boxy: class
+      round: class
+      vertical_cylinder: class
+      clear: class
+      furniture_arm: class
+      furniture_leg: class
+      furniture_back: class
+      furniture_seat: class
+      screen: class
+      black: class
+      gray: class
+      light: mask
+      bright: class
+    command: python benchmarks/bench_attributes_training.py --masks --no-render --train-seeds
+      100-111 --sweep 3e-4 1e-4 --classes --keep-box-model --max-steps 3000 --also-held-out-masks
+      hcs --base-model /tmp/aom_attr_h4/old_shipped --save /tmp/aom_attr_h4/ship --plot
+      /tmp/aom_attr_h4/oad_ship.png
+  metrics:
+    held_out_auc_scorer:
+      metal: 0.7495
+      plastic: 0.7501
+      cloth: 0.8126
+      glass: 0.8117
+      wood: 0.9964
+      wool: null
+      leather: 0.8873
+      2d_boxy: 0.9812
+      3d_boxy: 0.8776
+      round: 0.9966
+      vertical_cylinder: 1.0
+      horizontal_cylinder: null
+      clear: 0.9583
+      shiny: 0.659
+      text: 0.9487
+      furniture_arm: 0.8063
+      furniture_leg: 1.0
+      furniture_back: 1.0
+      furniture_seat: 1.0
+      screen: 1.0
+      red: 1.0
+      yellow: 0.9996
+      green: 1.0
+      cyan: null
+      blue: 1.0
+      magenta: 1.0
+      black: 0.9801
+      gray: 0.8821
+      light: 0.7815
+      bright: 0.8515
+    held_out_mean_auc_scorer: 0.9159
+    held_out_mean_auc_scorer_hcs_masks: 0.8907
