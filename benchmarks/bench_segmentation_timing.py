@@ -11,11 +11,14 @@ overloaded machine the CPU time is the better estimate of what a quiet core woul
 
 What is timed:
 
-- ``core`` (the figure of the issue, prior + pairwise + cut): crop, :class:`MRFPotentials`
-  (unary and pairwise tensors) and ``MRFSegmenter.cut_box`` (graph cut plus, for the default
-  HCS, the appearance refinement), for one box; ``hcs0`` is HCS without refinement (chapter 2),
-  the peer the refined default is compared with (ratio printed); the other variants run as
-  chapter 2;
+- ``core`` (the figure of the issue, prior + pairwise + cut): ``MRFSegmenter.box_mask`` for one
+  box: crop, the terms (on the CPU the numpy terms of :mod:`aom_torch.segmentation.cpu_terms`)
+  and the graph cut, plus, for the default HCS on boxes of at least ``refine_min_pixels``, the
+  appearance refinement; ``hcs0`` is HCS without refinement (chapter 2), the peer the refined
+  default is compared with (ratio printed); ``hcs_tensor`` is the default HCS with the tensor
+  terms of :class:`MRFPotentials` (the path CUDA takes; on the CPU the previous implementation),
+  for the speed-up of the numpy terms; the other variants run as chapter 2 (HCSN always takes
+  the tensor terms);
 - ``e2e``: ``MRFSegmenter.segment_frame`` end to end (adds the image-sized mask and the 3D
   points in camera and world frames);
 - GrabCut: ``GrabCutSegmenter.segment`` (5 iterations, on the box grown by 10 %);
@@ -38,7 +41,10 @@ import time
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
+for _v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # one core, before numpy loads
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -46,12 +52,13 @@ sys.path.insert(0, str(ROOT))
 from aom_torch.config import SegmentationConfig  # noqa: E402
 from aom_torch.core.types import CameraIntrinsics, Detection, Frame  # noqa: E402
 from aom_torch.segmentation.baselines import GrabCutSegmenter  # noqa: E402
-from aom_torch.segmentation.mrf import MRFSegmenter, crop_batch  # noqa: E402
+from aom_torch.segmentation.mrf import MRFSegmenter  # noqa: E402
 from aom_torch.segmentation.osh import load_osh  # noqa: E402
 
-METHODS = ("hcs", "hcs0", "hc", "hs", "gcs", "hcsn", "grabcut")
-#: hcs0: HCS as chapter 2 publishes it (``refine_iterations=0``), the peer of the default HCS.
-LABELS = {"grabcut": "GrabCut (5 it.)", "hcs0": "HCS, no refinement"}
+METHODS = ("hcs", "hcs0", "hcs_tensor", "hc", "hs", "gcs", "hcsn", "grabcut")
+#: hcs0: HCS as chapter 2 publishes it (``refine_iterations=0``), the peer of the default HCS;
+#: hcs_tensor: the default HCS with the tensor terms (``box_terms = None``).
+LABELS = {"grabcut": "GrabCut (5 it.)", "hcs0": "HCS, no refinement", "hcs_tensor": "HCS, tensor terms"}
 SIZES = (100, 200)
 ROOMS = ("lounge", "corridor", "office", "kitchen", "diningroom", "bedroom")
 
@@ -77,19 +84,7 @@ def frames_and_boxes(seeds: list[int], frames: int, size: int):
 
 def core_call(seg: MRFSegmenter, frame: Frame, cls: str, box):
     """Prior + pairwise + cut for one box: what the speed goal of the issue counts."""
-    import torch
-
-    rgb_np, depth_np = crop_batch(frame, [box])
-    rgb = torch.from_numpy(rgb_np).permute(0, 3, 1, 2).float().div_(255.0)
-    depth = torch.from_numpy(depth_np)[:, None]
-    k = frame.intrinsics
-    with torch.no_grad():
-        u, wr, wd = seg.potentials(rgb, depth, torch.tensor([box], dtype=torch.float32),
-                                   torch.tensor([seg._class_index(cls)]),
-                                   torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32),
-                                   torch.tensor([float(frame.width), float(frame.height)]))
-    h, w = box[3] - box[1], box[2] - box[0]
-    return seg.cut_box(frame, box, rgb_np[0, :h, :w], depth_np[0, :h, :w], u[0].numpy(), wr[0].numpy(), wd[0].numpy())
+    return seg.box_mask(frame, box, seg.class_index(cls))
 
 
 def timed(fn, repeats: int) -> tuple[list[float], list[float]]:
@@ -159,6 +154,10 @@ def main(argv: Optional[list[str]] = None) -> int:
     def make(m):
         if m == "grabcut":
             return GrabCutSegmenter(5)
+        if m == "hcs_tensor":
+            seg = MRFSegmenter(osh, method="hcs")
+            seg.box_terms = None
+            return seg
         if m == "hcs0":
             return MRFSegmenter(osh, SegmentationConfig(refine_iterations=0), method="hcs")
         if m != "hcs":  # the other variants as chapter 2 (Fig. 2.5)
@@ -200,6 +199,13 @@ def main(argv: Optional[list[str]] = None) -> int:
                       % (segs["hcs"].config.refine_iterations, ", ".join(rs)))
         table["hcs_over_hcs0_core_cpu"] = {s: stat(("hcs", "core", s), 1)[0] / stat(("hcs0", "core", s), 1)[0]
                                            for s in SIZES}
+    if "hcs_tensor" in segs:
+        rs = [f"{s}x{s}: {stat(('hcs_tensor', 'core', s), 1)[0] / stat(('hcs', 'core', s), 1)[0]:.2f}x" for s in SIZES]
+        ratio_line += ("\n\n" if ratio_line else "") + (
+            "HCS with the tensor terms over HCS with the numpy terms (the CPU default), core CPU time: %s."
+            % ", ".join(rs))
+        table["hcs_tensor_over_hcs_core_cpu"] = {
+            s: stat(("hcs_tensor", "core", s), 1)[0] / stat(("hcs", "core", s), 1)[0] for s in SIZES}
     fw, _ = stat(("hcs", "frame", 0), 0)
     fc, _ = stat(("hcs", "frame", 0), 1)
     table["hcs_frame_5x300"] = {"wall_ms": fw, "cpu_ms": fc}

@@ -3,7 +3,9 @@
 - :mod:`.osh`: Object Scale Histograms (training counts, compact files, ``-ln OSH`` tables).
 - :mod:`.potentials`: the MRF terms as batched tensor ops (eqs. 2.1-2.6, Lai et al.'s normal
   term), :class:`MRFPotentials` and its ONNX export.
-- :mod:`.graphcut`: the cut with PyMaxflow's grid API.
+- :mod:`.cpu_terms`: the same terms for one box with numpy, in the form the cut takes (the CPU
+  fast path of :class:`MRFSegmenter`).
+- :mod:`.graphcut`: the cut with PyMaxflow, built from arrays in one call each.
 - :mod:`.mrf`: :class:`MRFSegmenter` (the ``Segmenter`` protocol; every detection of a frame in
   one call) and :class:`Segmentation` results with masks and camera / world points.
 - :mod:`.baselines`: whole box, valid-depth box, GrabCut, ground-truth labels.

@@ -5,9 +5,11 @@ The energy (eq. 2.2) of a labelling ``y`` (True = foreground) is::
     E(y) = sum_i unary[y_i, i] + sum_{i -> right(i)} w_right_i [y_i != y_right(i)]
                                + sum_{i -> down(i)}  w_down_i  [y_i != y_down(i)]
 
-It is built in one call per array (``add_grid_nodes``, two ``add_grid_edges`` with a one-entry
-``structure`` and the per-site ``weights``, ``add_grid_tedges``) and solved by Boykov-Kolmogorov
-max-flow: no Python loop over pixels.
+It is built in one call per array (``add_grid_nodes``; ``add_edges`` with the node pairs of
+:func:`lattice_edges`, cached per lattice size, and the flat weight vector; ``add_grid_tedges``)
+and solved by Boykov-Kolmogorov max-flow: no Python loop over pixels. :func:`lattice_cut` takes
+the terms in that form directly (the fast path of :mod:`.cpu_terms`); :func:`grid_cut` takes
+the ``(2, h, w)`` unary and ``(h, w)`` right / lower weight arrays and reshapes them.
 
 Construction: the source side is foreground. A node that ends on the sink side (background)
 cuts its source link, so the source capacity is the cost of the background label and the sink
@@ -17,12 +19,12 @@ constant only).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from aom_torch.core.errors import InputError
 
-_RIGHT = np.array([[0, 0, 0], [0, 0, 1], [0, 0, 0]], dtype=np.float64)
-_DOWN = np.array([[0, 0, 0], [0, 0, 0], [0, 1, 0]], dtype=np.float64)
 
 
 def _maxflow():
@@ -44,6 +46,62 @@ def _check(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray) -> tuple[
     return h, w
 
 
+@lru_cache(maxsize=16)
+def _zeros(shape: tuple[int, int]) -> np.ndarray:
+    """Read-only float64 zeros: the sink capacities when the t-links are given signed."""
+    z = np.zeros(shape, dtype=np.float64)
+    z.flags.writeable = False
+    return z
+
+
+@lru_cache(maxsize=16)
+def lattice_edges(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Node pairs of the 4-lattice of an ``h x w`` grid (node id ``r * w + c``): the ``h (w - 1)``
+    right edges in row-major order, then the ``(h - 1) w`` lower edges. Read-only int32 arrays."""
+    ids = np.arange(h * w, dtype=np.int32).reshape(h, w)
+    i = np.concatenate([ids[:, :-1].reshape(-1), ids[:-1].reshape(-1)])
+    j = np.concatenate([ids[:, 1:].reshape(-1), ids[1:].reshape(-1)])
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
+
+
+def lattice_cut(tlinks: np.ndarray, nlinks: np.ndarray, keep_graph: bool = False):
+    """Minimum cut of a lattice given as t-links and a flat n-link vector (the fast form).
+
+    Args:
+        tlinks: ``(h, w)`` float64, ``cost(background) - cost(foreground)`` of each site.
+        nlinks: ``(h (w - 1) + (h - 1) w,)`` float64 >= 0, the weights of the edges of
+            :func:`lattice_edges`, in that order.
+        keep_graph: also return the solved graph, for :func:`grid_recut`.
+    Returns:
+        ``(h, w)`` bool, True = foreground (and the graph state with ``keep_graph``).
+
+    >>> lattice_cut(np.array([[5.0, -0.5, -5.0]]), np.array([1.0, 1.0])).astype(int).tolist()
+    [[1, 0, 0]]
+    """
+    if tlinks.ndim != 2 or tlinks.size == 0:
+        raise InputError(f"tlinks must be a non-empty (h, w) array, got shape {tlinks.shape}")
+    h, w = tlinks.shape
+    m = h * (w - 1) + (h - 1) * w
+    if nlinks.shape != (m,):
+        raise InputError(f"nlinks of a {w}x{h} lattice must have shape ({m},), got {nlinks.shape}")
+    # a sum is finite iff every term is (inf - inf and NaN give NaN): two reductions, no masks
+    if not np.isfinite(float(tlinks.sum()) + float(nlinks.sum())):
+        raise InputError("MRF terms must be finite")
+    if m and nlinks.min() < 0:
+        raise InputError("pairwise weights must be >= 0")
+    g = _maxflow().Graph[float](h * w, m)
+    ids = g.add_grid_nodes((h, w))
+    if m:
+        i, j = lattice_edges(h, w)
+        g.add_edges(i, j, nlinks, nlinks)
+    # t-link weights may be negative (Boykov-Kolmogorov: source minus sink capacity is what counts)
+    g.add_grid_tedges(ids, tlinks, _zeros((h, w)))
+    g.maxflow()
+    fg = ~g.get_grid_segments(ids)
+    return (fg, (g, ids)) if keep_graph else fg
+
+
 def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray, keep_graph: bool = False):
     """Minimum-energy binary labelling of a lattice.
 
@@ -62,28 +120,11 @@ def grid_cut(unary: np.ndarray, w_right: np.ndarray, w_down: np.ndarray, keep_gr
     """
     h, w = _check(unary, w_right, w_down)
     unary = np.asarray(unary)
-    wr = np.array(w_right, dtype=np.float64)
-    wd = np.array(w_down, dtype=np.float64)
-    # a sum is finite iff every term is (inf - inf and NaN give NaN): three reductions, no masks
-    if not np.isfinite(float(unary.sum(dtype=np.float64)) + float(wr.sum()) + float(wd.sum())):
-        raise InputError("MRF terms must be finite")
-    if wr.min(initial=0.0) < 0 or wd.min(initial=0.0) < 0:
-        raise InputError("pairwise weights must be >= 0")
-    wr[:, -1] = 0.0
-    wd[-1, :] = 0.0
+    wr = np.asarray(w_right)[:, :-1]
+    wd = np.asarray(w_down)[:-1, :]
+    nlinks = np.concatenate([wr.reshape(-1), wd.reshape(-1)]).astype(np.float64, copy=False)
     # t-links: cost of the other label minus the smaller cost (one of the two is 0)
-    diff = unary[1].astype(np.float64) - unary[0]
-    maxflow = _maxflow()
-    g = maxflow.Graph[float](h * w, 2 * h * w)
-    ids = g.add_grid_nodes((h, w))
-    if w > 1:
-        g.add_grid_edges(ids, weights=wr, structure=_RIGHT, symmetric=True)
-    if h > 1:
-        g.add_grid_edges(ids, weights=wd, structure=_DOWN, symmetric=True)
-    g.add_grid_tedges(ids, np.maximum(diff, 0.0), np.maximum(-diff, 0.0))
-    g.maxflow()
-    fg = ~g.get_grid_segments(ids)
-    return (fg, (g, ids)) if keep_graph else fg
+    return lattice_cut(unary[1].astype(np.float64) - unary[0], nlinks, keep_graph)
 
 
 def grid_recut(state, extra_unary: np.ndarray) -> np.ndarray:
@@ -101,10 +142,18 @@ def grid_recut(state, extra_unary: np.ndarray) -> np.ndarray:
     g, ids = state
     if extra_unary.shape != (2,) + ids.shape:
         raise InputError(f"extra_unary must have shape (2, {ids.shape[0]}, {ids.shape[1]}), got {extra_unary.shape}")
-    diff = extra_unary[1].astype(np.float64) - extra_unary[0]
-    if not np.isfinite(float(diff.sum())):
+    return lattice_recut(state, extra_unary[1].astype(np.float64) - extra_unary[0])
+
+
+def lattice_recut(state, extra_tlinks: np.ndarray) -> np.ndarray:
+    """:func:`grid_recut` with the extra term in t-link form: ``(h, w)`` float64
+    ``extra(background) - extra(foreground)``."""
+    g, ids = state
+    if extra_tlinks.shape != ids.shape:
+        raise InputError(f"extra_tlinks must have shape {ids.shape}, got {extra_tlinks.shape}")
+    if not np.isfinite(float(extra_tlinks.sum())):
         raise InputError("MRF terms must be finite")
-    g.add_grid_tedges(ids, np.maximum(diff, 0.0), np.maximum(-diff, 0.0))
+    g.add_grid_tedges(ids, extra_tlinks, _zeros(ids.shape))
     g.mark_grid_nodes(ids)
     g.maxflow(reuse_trees=True)
     return ~g.get_grid_segments(ids)

@@ -3,16 +3,19 @@
 Stages, for all detections of a frame at once:
 
 1. clamp every box to the image; boxes under ``min_box_size`` px a side are not segmented;
-2. crop RGB and depth into one padded batch ``(N, C, Hm, Wm)``;
-3. unary and pairwise terms in one tensor call (:func:`~.potentials.mrf_potentials`, CPU or
-   CUDA): OSH backprojection (eq. 2.3) or the Gaussian prior (GCS), ``D_XYZ`` (eq. 2.5),
-   ``D_color`` (eq. 2.6), ``kappa`` (eq. 2.4) and, for HCSN, the normal term of Lai et al.;
-4. one graph cut per box on the CPU (:func:`~.graphcut.grid_cut`), then, with
+2. unary and pairwise terms: OSH backprojection (eq. 2.3) or the Gaussian prior (GCS),
+   ``D_XYZ`` (eq. 2.5), ``D_color`` (eq. 2.6), ``kappa`` (eq. 2.4) and, for HCSN, the normal
+   term of Lai et al. On the CPU (every variant but HCSN) with numpy, box by box, straight in
+   the form the cut takes (:mod:`.cpu_terms`: a box of 100x100 px is too small for torch's
+   per-op overhead); on CUDA (and for HCSN) in one tensor call for all boxes
+   (:func:`~.potentials.mrf_potentials` on one padded batch ``(N, C, Hm, Wm)``). Both give the
+   same terms (the t-links bitwise, the n-links to the last bit of ``cos`` / ``sin``);
+3. one graph cut per box on the CPU (:func:`~.graphcut.lattice_cut`), then, with
    ``refine_iterations`` > 0 (the default, 1; beyond chapter 2), a GrabCut-like refinement:
    per-box colour + depth histograms learnt from the cut (:mod:`.refine`) are added to the
    unary term, the OSH term kept as the prior, and the graph is solved again with its search
-   trees reused (:func:`~.graphcut.grid_recut`);
-5. image-sized masks, and the object's points in the camera and world frames.
+   trees reused (:func:`~.graphcut.lattice_recut`);
+4. image-sized masks, and the object's points in the camera and world frames.
 
 Fallbacks (never a crash; each is reported in :attr:`Segmentation.status`; with
 ``strict=True`` the first two raise :class:`~aom_torch.core.errors.InputError` instead):
@@ -40,10 +43,11 @@ from aom_torch.config import SegmentationConfig
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 from aom_torch.core.geometry import backproject, transform_points
 from aom_torch.core.types import Detection, Frame, clamp_box
-from aom_torch.segmentation.graphcut import grid_cut, grid_recut
+from aom_torch.segmentation.cpu_terms import BoxTerms
+from aom_torch.segmentation.graphcut import grid_recut, lattice_cut, lattice_recut
 from aom_torch.segmentation.osh import ObjectScaleHistograms, load_osh
-from aom_torch.segmentation.potentials import METHODS, Method, MRFPotentials
-from aom_torch.segmentation.refine import appearance_codes, appearance_unary, ring_pixels
+from aom_torch.segmentation.potentials import METHOD_TERMS, METHODS, Method, MRFPotentials
+from aom_torch.segmentation.refine import appearance_codes, appearance_tlinks, appearance_unary, ring_pixels
 
 Status = Literal["ok", "no_osh", "no_depth", "too_small"]
 
@@ -141,13 +145,24 @@ class MRFSegmenter:
             kappa=c.kappa, hsv_scale=c.hsv_scale, xyz_floor=c.xyz_distance_floor,
             colour_floor=c.colour_distance_floor, lam=c.hcsn_lambda, eps=c.hcsn_epsilon,
             empty_bin_probability=c.empty_bin_probability).to(self.device)
+        #: the numpy terms of :mod:`.cpu_terms`, used on the CPU for every variant but HCSN
+        #: (None: the tensor terms of :attr:`potentials`; setting it to None forces them).
+        self.box_terms: Optional[BoxTerms] = None
+        if self.device.type == "cpu" and not METHOD_TERMS[self.method][2]:
+            self.box_terms = BoxTerms(
+                self.method, None if tables[0] is None else tables[0].numpy(),
+                None if tables[1] is None else tables[1].numpy(), osh.scale_max, alpha=c.alpha, beta=c.beta,
+                gamma=c.gamma, kappa=c.kappa, hsv_scale=c.hsv_scale, xyz_floor=c.xyz_distance_floor,
+                colour_floor=c.colour_distance_floor, empty_bin_probability=c.empty_bin_probability)
         self._warned: set[str] = set()
         #: seconds spent in the last call: potentials (tensor part) and cuts.
         self.last_timing: dict[str, float] = {}
 
     # ------------------------------------------------------------------ helpers
 
-    def _class_index(self, name: str) -> int:
+    def class_index(self, name: str) -> int:
+        """Row of a class in the OSH tables; -1 for the Gaussian prior (GCS, or no histogram:
+        warns once per class, or raises with ``missing_osh: error``)."""
         if self.method == "gcs":
             return -1
         i = self.osh.class_index(name)
@@ -159,6 +174,8 @@ class MRFSegmenter:
             warnings.warn(f"no Object Scale Histogram for class {name!r}: using the centred "
                           "Gaussian prior (GCS) for it", stacklevel=3)
         return i
+
+    _class_index = class_index
 
     def _clamp(self, frame: Frame, det: Detection) -> Optional[tuple[int, int, int, int]]:
         try:
@@ -180,8 +197,7 @@ class MRFSegmenter:
 
     @torch.no_grad()
     def segment_frame(self, frame: Frame, detections: Sequence[Detection]) -> list[Segmentation]:
-        """Segment every detection of a frame (one tensor call for the potentials of all)."""
-        t0 = time.perf_counter()
+        """Segment every detection of a frame (on CUDA, one tensor call for the terms of all)."""
         boxes = [self._clamp(frame, d) for d in detections]
         todo = [i for i, b in enumerate(boxes) if b is not None]
         results: list[Optional[Segmentation]] = [None] * len(detections)
@@ -190,41 +206,88 @@ class MRFSegmenter:
                 results[i] = self._empty(frame, d, None, "too_small")
         t_pot = t_cut = 0.0
         if todo:
-            kept = [boxes[i] for i in todo]
+            kept: list[tuple[int, int, int, int]] = [boxes[i] for i in todo]  # type: ignore[misc]
             cls = [self._class_index(detections[i].class_name) for i in todo]
-            rgb_np, depth_np = crop_batch(frame, kept)  # type: ignore[arg-type]
-            dev = self.device
-            rgb = torch.from_numpy(rgb_np).to(dev).permute(0, 3, 1, 2).float().div_(255.0)
-            depth = torch.from_numpy(depth_np).to(dev)[:, None]
-            k = frame.intrinsics
-            unary, wr, wd = self.potentials(
-                rgb, depth, torch.tensor(kept, dtype=torch.float32, device=dev),
-                torch.tensor(cls, dtype=torch.int64, device=dev),
-                torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32, device=dev),
-                torch.tensor([frame.width, frame.height], dtype=torch.float32, device=dev))
-            unary, wr, wd = unary.cpu().numpy(), wr.cpu().numpy(), wd.cpu().numpy()
-            t1 = time.perf_counter()
-            t_pot = t1 - t0
+            if self.box_terms is not None:  # CPU: numpy terms, one box at a time
+                fgs = []
+                for box, ci in zip(kept, cls):
+                    t1 = time.perf_counter()
+                    terms = self.box_terms_of(frame, box, ci)
+                    t2 = time.perf_counter()
+                    fgs.append(self.cut_box(frame, box, *terms))
+                    t_pot += t2 - t1
+                    t_cut += time.perf_counter() - t2
+            else:
+                t1 = time.perf_counter()
+                fgs, t_cut = self._tensor_masks(frame, kept, cls)
+                t_pot = time.perf_counter() - t1 - t_cut
             for j, i in enumerate(todo):
-                x0, y0, x1, y1 = kept[j]  # type: ignore[misc]
-                h, w = y1 - y0, x1 - x0
-                fg = self.cut_box(frame, kept[j], rgb_np[j, :h, :w], depth_np[j, :h, :w],  # type: ignore[arg-type]
-                                  unary[j, :, :h, :w], wr[j, :h, :w], wd[j, :h, :w])
+                x0, y0, x1, y1 = kept[j]
                 mask = np.zeros((frame.height, frame.width), dtype=bool)
-                mask[y0:y1, x0:x1] = fg
+                mask[y0:y1, x0:x1] = fgs[j]
                 status: Status = "ok"
                 if cls[j] < 0 and self.method != "gcs":
                     status = "no_osh"
-                elif not (depth_np[j, :h, :w] > 0).any():
+                elif not (frame.depth[y0:y1, x0:x1] > 0).any():
                     status = "no_depth"
                 results[i] = self._finish(frame, detections[i], kept[j], mask, status)
-            t_cut = time.perf_counter() - t1
         self.last_timing = {"potentials": t_pot, "cut": t_cut}
         return [r for r in results if r is not None]
 
+    def box_terms_of(self, frame: Frame, box: tuple[int, int, int, int], class_index: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``rgb, depth`` crops (views of the frame) and the ``tlinks, nlinks`` of one clamped box
+        with the numpy terms (:class:`~.cpu_terms.BoxTerms`; needs :attr:`box_terms`)."""
+        assert self.box_terms is not None
+        x0, y0, x1, y1 = box
+        rgb, depth = frame.rgb[y0:y1, x0:x1], frame.depth[y0:y1, x0:x1]
+        k = frame.intrinsics
+        t, n = self.box_terms.terms(rgb, depth, box, class_index, (k.fx, k.fy, k.cx, k.cy),
+                                    (frame.width, frame.height))
+        return rgb, depth, t, n
+
+    def box_mask(self, frame: Frame, box: tuple[int, int, int, int], class_index: int) -> np.ndarray:
+        """``(h, w)`` bool foreground of one clamped box: prior + pairwise + cut (+ refinement).
+
+        ``class_index``: the row of the detection's class (:meth:`class_index`). The numpy terms
+        when :attr:`box_terms` is set, else the tensor terms for a batch of one.
+        """
+        if self.box_terms is not None:
+            return self.cut_box(frame, box, *self.box_terms_of(frame, box, class_index))
+        return self._tensor_masks(frame, [box], [class_index])[0][0]
+
+    @torch.no_grad()
+    def _tensor_masks(self, frame: Frame, kept: list[tuple[int, int, int, int]], cls: list[int]
+                      ) -> tuple[list[np.ndarray], float]:
+        """Masks of clamped boxes from one tensor call of :attr:`potentials` (padded batch, any
+        device), and the seconds spent in the cuts."""
+        rgb_np, depth_np = crop_batch(frame, kept)
+        dev = self.device
+        rgb = torch.from_numpy(rgb_np).to(dev).permute(0, 3, 1, 2).float().div_(255.0)
+        depth = torch.from_numpy(depth_np).to(dev)[:, None]
+        k = frame.intrinsics
+        unary, wr, wd = self.potentials(
+            rgb, depth, torch.tensor(kept, dtype=torch.float32, device=dev),
+            torch.tensor(cls, dtype=torch.int64, device=dev),
+            torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32, device=dev),
+            torch.tensor([frame.width, frame.height], dtype=torch.float32, device=dev))
+        unary, wr, wd = unary.cpu().numpy(), wr.cpu().numpy(), wd.cpu().numpy()
+        t1 = time.perf_counter()
+        out = []
+        for j, (x0, y0, x1, y1) in enumerate(kept):
+            h, w = y1 - y0, x1 - x0
+            tl = unary[j, 1, :h, :w].astype(np.float64) - unary[j, 0, :h, :w]
+            nl = np.concatenate([wr[j, :h, :w - 1].reshape(-1), wd[j, :h - 1, :w].reshape(-1)]).astype(np.float64)
+            out.append(self.cut_box(frame, kept[j], rgb_np[j, :h, :w], depth_np[j, :h, :w], tl, nl))
+        return out, time.perf_counter() - t1
+
     def cut_box(self, frame: Frame, box: tuple[int, int, int, int], rgb: np.ndarray, depth: np.ndarray,
-                unary: np.ndarray, wr: np.ndarray, wd: np.ndarray) -> np.ndarray:
+                tlinks: np.ndarray, nlinks: np.ndarray) -> np.ndarray:
         """Graph cut of one box's terms, then ``refine_iterations`` appearance refinements.
+
+        Args:
+            rgb, depth: the box's ``(h, w, 3)`` uint8 and ``(h, w)`` crops; tlinks, nlinks: its
+                terms in the form of :func:`~.graphcut.lattice_cut`.
 
         Refinement (:mod:`.refine`, GrabCut-like, beyond chapter 2): per-box colour + depth
         histograms learnt from the current cut (the background also from a ring outside the
@@ -233,8 +296,8 @@ class MRFSegmenter:
         """
         c = self.config
         if c.refine_iterations <= 0 or depth.size < c.refine_min_pixels:
-            return grid_cut(unary, wr, wd)
-        fg, state = grid_cut(unary, wr, wd, keep_graph=True)
+            return lattice_cut(tlinks, nlinks)
+        fg, state = lattice_cut(tlinks, nlinks, keep_graph=True)
         codes, rng, n = appearance_codes(rgb, depth, c.refine_levels, c.refine_depth_bins)
         margin = int(round(c.refine_ring * max(box[2] - box[0], box[3] - box[1])))
         ring, ring_w = None, 1.0
@@ -247,6 +310,9 @@ class MRFSegmenter:
                                           ring_pixels(frame.depth, box, margin, step),
                                           c.refine_levels, c.refine_depth_bins, rng)
             ring_w = float(step * step)
+        if c.refine_iterations == 1:  # the default: t-link form, one gather (bitwise the loop below)
+            extra_t = appearance_tlinks(codes, n, fg, ring, c.refine_weight, ring_w)
+            return fg if extra_t is None else lattice_recut(state, extra_t)
         applied = None
         for _ in range(c.refine_iterations):
             extra = appearance_unary(codes, n, fg, ring, c.refine_weight, ring_w)

@@ -38,25 +38,60 @@ def appearance_codes(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins
     >>> c.tolist(), rng, n
     ([[0, 22]], (1.0, 2.0), 24)
     """
+    mult = levels ** 2 * (depth_bins + 1 if depth_bins > 0 else 1)
     lut = (np.arange(256, dtype=np.int32) * levels) >> 8  # 0..levels-1
-    q = lut[rgb]
-    colour = (q[..., 0] * levels + q[..., 1]) * levels + q[..., 2]
+    # one table per channel that also holds the channel's place in the code: three gathers, two adds
+    colour = np.take(lut * mult, rgb[..., 0])
+    colour += np.take(lut * (mult // levels), rgb[..., 1])
+    colour += np.take(lut * (mult // levels ** 2), rgb[..., 2])
     if depth_bins <= 0:
         return colour, (0.0, 0.0), levels ** 3
+    depth = np.asarray(depth)
     valid = depth > 0
     if depth_range is None:
         if valid.any():
-            d = depth[valid]
-            depth_range = (float(d.min()), float(d.max()))
+            if depth.dtype == np.float32:  # a frame's depth: no masked copy
+                depth_range = (_min_positive(depth), float(np.fmax.reduce(depth, axis=None)))  # fmax: NaN-free
+            else:
+                d = depth[valid]
+                depth_range = (float(d.min()), float(d.max()))
         else:
             depth_range = (0.0, 0.0)
     lo, hi = depth_range
     scale = np.float32(depth_bins / max(hi - lo, 1e-6))
-    db = np.clip((depth - np.float32(lo)) * scale, 0, depth_bins - 1).astype(np.int32)
-    db[~valid] = depth_bins
-    colour *= depth_bins + 1
-    colour += db
+    d = depth - np.float32(lo)
+    d *= scale
+    np.fmax(d, 0, out=d)  # fmax: NaN (no depth) becomes 0
+    np.minimum(d, depth_bins - 1, out=d)
+    colour += d.astype(np.int32)
+    colour += (~valid) * np.int32(depth_bins)  # no depth: 0 above (depth 0 <= lo), so exactly depth_bins
     return colour, depth_range, levels ** 3 * (depth_bins + 1)
+
+
+def _min_positive(depth: np.ndarray) -> float:
+    """Smallest value > 0 of a float32 array that has one, without a masked copy.
+
+    The bits of float32 values >= +0 sort as the values; minus 1 (unsigned, wrapping) sends +0 to
+    the top, and negative values (sign bit set) and NaN already lie above every positive float.
+    """
+    bits = depth.view(np.uint32) - np.uint32(1)
+    return float(np.array(bits.min() + np.uint32(1), dtype=np.uint32).view(np.float32))
+
+
+def _label_log_likelihoods(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes: Optional[np.ndarray],
+                           ring_weight: float, pseudo_count: float) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """``ln p(code | fg)`` and ``ln p(code | bg)`` per code (``(n_codes,)`` each), or None."""
+    # one bincount of code * 2 + label gives both histograms (no boolean-mask copies)
+    both = np.bincount((codes.reshape(-1) * 2 + fg.reshape(-1)), minlength=2 * n_codes)
+    cf = both[1::2].astype(np.float64)
+    cb = both[0::2].astype(np.float64)
+    if ring_codes is not None and ring_codes.size and ring_weight > 0:
+        cb += ring_weight * np.bincount(ring_codes.reshape(-1), minlength=n_codes)
+    if cf.sum() <= 0 or cb.sum() <= 0:
+        return None
+    lf = np.log(cf + pseudo_count) - np.log(cf.sum() + pseudo_count * n_codes)
+    lb = np.log(cb + pseudo_count) - np.log(cb.sum() + pseudo_count * n_codes)
+    return lf, lb
 
 
 def appearance_unary(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes: Optional[np.ndarray] = None,
@@ -72,21 +107,28 @@ def appearance_unary(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes
     >>> bool(u[0, 0, 0] < u[1, 0, 0]) and bool(u[0, 0, 3] > u[1, 0, 3])
     True
     """
-    flat = codes.reshape(-1)
-    f = fg.reshape(-1)
-    cf = np.bincount(flat[f], minlength=n_codes).astype(np.float64)
-    cb = np.bincount(flat[~f], minlength=n_codes).astype(np.float64)
-    if ring_codes is not None and ring_codes.size and ring_weight > 0:
-        cb += ring_weight * np.bincount(ring_codes.reshape(-1), minlength=n_codes)
-    if cf.sum() <= 0 or cb.sum() <= 0:
+    ll = _label_log_likelihoods(codes, n_codes, fg, ring_codes, ring_weight, pseudo_count)
+    if ll is None:
         return None
-    lf = np.log(cf + pseudo_count) - np.log(cf.sum() + pseudo_count * n_codes)
-    lb = np.log(cb + pseudo_count) - np.log(cb.sum() + pseudo_count * n_codes)
+    lf, lb = ll
     out = np.empty((2,) + codes.shape, dtype=np.float64)
     out[0] = -lf[codes]
     out[1] = -lb[codes]
     out *= weight
     return out
+
+
+def appearance_tlinks(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes: Optional[np.ndarray] = None,
+                      weight: float = 1.0, ring_weight: float = 1.0, pseudo_count: float = 1.0
+                      ) -> Optional[np.ndarray]:
+    """``(h, w)`` float64 ``u[1] - u[0]`` of :func:`appearance_unary` (the t-link form of
+    :func:`~.graphcut.lattice_cut`), bitwise the same, with one gather per pixel instead of
+    two: the difference is taken per code first."""
+    ll = _label_log_likelihoods(codes, n_codes, fg, ring_codes, ring_weight, pseudo_count)
+    if ll is None:
+        return None
+    lf, lb = ll
+    return np.take((-lb * weight) - (-lf * weight), codes)
 
 
 def ring_pixels(image: np.ndarray, box: tuple[int, int, int, int], margin: int, step: int = 1) -> np.ndarray:

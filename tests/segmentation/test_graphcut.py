@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from aom_torch.core.errors import InputError
-from aom_torch.segmentation.graphcut import grid_cut, mrf_energy
+from aom_torch.segmentation.graphcut import grid_cut, lattice_cut, lattice_edges, mrf_energy
 
 
 def _brute_force_minimum(unary, wr, wd):
@@ -64,3 +64,37 @@ def test_a_single_pixel_takes_its_cheaper_label():
 def test_bad_terms_are_rejected_with_a_clear_message(args, message):
     with pytest.raises(InputError, match=message):
         grid_cut(*args)
+
+
+def test_lattice_edges_are_the_right_then_the_lower_neighbours_in_row_major_order():
+    h, w = 3, 4
+    want = [(r * w + c, r * w + c + 1) for r in range(h) for c in range(w - 1)] + \
+        [(r * w + c, (r + 1) * w + c) for r in range(h - 1) for c in range(w)]
+    i, j = lattice_edges(h, w)
+    assert list(zip(i.tolist(), j.tolist())) == want
+    assert lattice_edges(1, 1)[0].size == 0
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_lattice_cut_reaches_the_brute_force_minimum_and_equals_grid_cut(seed):
+    rng = np.random.default_rng(100 + seed)
+    h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
+    unary = rng.random((2, h, w)) * 10
+    wr, wd = rng.random((h, w)) * 6, rng.random((h, w)) * 6
+    wr[:, -1] = 0.0
+    wd[-1, :] = 0.0
+    nlinks = np.concatenate([wr[:, :-1].reshape(-1), wd[:-1].reshape(-1)])
+    y = lattice_cut(unary[1] - unary[0], nlinks)
+    assert mrf_energy(y, unary, wr, wd) == pytest.approx(_brute_force_minimum(unary, wr, wd), rel=1e-9, abs=1e-9)
+    np.testing.assert_array_equal(y, grid_cut(unary, wr, wd))
+
+
+@pytest.mark.parametrize("args, message", [
+    ((np.zeros((2, 3)), np.zeros(6)), r"nlinks of a 3x2 lattice must have shape \(7,\)"),
+    ((np.zeros(3), np.zeros(2)), r"tlinks must be a non-empty \(h, w\) array"),
+    ((np.zeros((2, 2)), -np.ones(4)), r"pairwise weights must be >= 0"),
+    ((np.array([[np.inf, 0.0]]), np.ones(1)), r"MRF terms must be finite"),
+])
+def test_lattice_cut_rejects_bad_terms_with_a_clear_message(args, message):
+    with pytest.raises(InputError, match=message):
+        lattice_cut(*args)

@@ -9,10 +9,12 @@ import pytest
 from aom_torch.config import SegmentationConfig
 from aom_torch.core.errors import ConfigError
 from aom_torch.core.types import CameraIntrinsics, Detection, Frame
-from aom_torch.segmentation.graphcut import grid_cut, grid_recut, mrf_energy
+from aom_torch.core.errors import InputError
+from aom_torch.segmentation.graphcut import grid_cut, grid_recut, lattice_recut, mrf_energy
 from aom_torch.segmentation.mrf import MRFSegmenter
 from aom_torch.segmentation.osh import ObjectScaleHistograms
-from aom_torch.segmentation.refine import appearance_codes, appearance_unary, ring_pixels
+from aom_torch.segmentation.refine import (_min_positive, appearance_codes, appearance_tlinks, appearance_unary,
+                                           ring_pixels)
 
 
 def test_codes_are_the_joint_colour_and_relative_depth_bins():
@@ -69,6 +71,45 @@ def test_recut_with_reused_trees_equals_a_fresh_cut_of_the_summed_terms(seed):
     e_got, e_fresh = (mrf_energy(m, unary + extra, wr, wd) for m in (got, fresh))
     assert e_got == pytest.approx(e_fresh, rel=1e-9, abs=1e-6)  # both minimal (ties may differ)
     assert (got == fresh).mean() > 0.99
+
+
+def test_the_tlink_form_of_the_refinement_is_bitwise_the_unary_form():
+    rng = np.random.default_rng(8)
+    h, w = 30, 40
+    codes = rng.integers(0, 64, (h, w))
+    fg = rng.random((h, w)) < 0.5
+    ring = rng.integers(0, 64, 300)
+    u = appearance_unary(codes, 64, fg, ring, weight=600.0, ring_weight=9.0)
+    t = appearance_tlinks(codes, 64, fg, ring, weight=600.0, ring_weight=9.0)
+    np.testing.assert_array_equal(t, u[1] - u[0])
+    assert appearance_tlinks(codes, 64, np.ones_like(fg), None) is None
+    unary = rng.normal(0, 40, (2, h, w))
+    wr, wd = rng.uniform(0, 30, (h, w)), rng.uniform(0, 30, (h, w))
+    _, s1 = grid_cut(unary, wr, wd, keep_graph=True)
+    _, s2 = grid_cut(unary, wr, wd, keep_graph=True)
+    np.testing.assert_array_equal(grid_recut(s1, u), lattice_recut(s2, t))
+    with pytest.raises(InputError, match=r"extra_tlinks must have shape \(30, 40\)"):
+        lattice_recut(s2, t[:, :3])
+
+
+def test_the_depth_range_of_the_codes_skips_missing_negative_and_nan_depth():
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        d = rng.uniform(0.2, 5.0, (int(rng.integers(1, 30)), int(rng.integers(1, 30)))).astype(np.float32)
+        d[rng.random(d.shape) < 0.4] = 0.0
+        d[rng.random(d.shape) < 0.05] = -0.0
+        d[rng.random(d.shape) < 0.05] = -1.5
+        d[rng.random(d.shape) < 0.05] = np.nan
+        if not (d > 0).any():
+            continue
+        assert _min_positive(d) == float(d[d > 0].min())
+        if (d[:, ::2] > 0).any():
+            assert _min_positive(d[:, ::2]) == float(d[:, ::2][d[:, ::2] > 0].min())
+        rgb = rng.integers(0, 256, d.shape + (3,), dtype=np.uint8)
+        codes, rng_, n = appearance_codes(rgb, d, 4, 3)
+        assert rng_ == (float(d[d > 0].min()), float(d[d > 0].max()))
+        assert codes.min() >= 0 and codes.max() < n
+        assert (codes[~(d > 0)] % 4 == 3).all()  # the no-depth bin
 
 
 def see_through_scene():

@@ -1,0 +1,267 @@
+"""The MRF terms of one box with numpy, for the cut on the CPU (the fast path of ``MRFSegmenter``).
+
+:func:`~.potentials.mrf_potentials` computes the terms of a padded batch of boxes as tensors
+(CPU, CUDA, ONNX). On the CPU a box of 100x100 pixels is small for torch: each of its ~150 ops
+costs several microseconds of dispatch. This module gives the graph cut what it needs for one
+box in far fewer, larger numpy ops, with the same float32 arithmetic in the same order:
+
+1. t-links: ``cost(background) - cost(foreground)`` of eq. 2.3, the only form of the unary term
+   the cut uses. One gather per box from a per-class float64 table that holds exactly
+   ``float64(alpha * -ln OSH_bg) - float64(alpha * -ln OSH_fg)`` of the float32 terms (the
+   ``(u_n, v_n)`` table of pixels without depth merged in), so the t-links are bitwise those of
+   the tensor path. The table is laid out ``[v_n][u_n][d_n]`` (a row of pixels reads nearby
+   memory), the no-depth entry of a cell after its ``B`` depth bins. The Gaussian prior (GCS,
+   classes without OSH) depends on the box size only and is kept per size.
+2. n-links: ``D_XYZ + D_color + kappa`` (eqs. 2.4-2.6) of the ``h (w - 1)`` right edges, then
+   the ``(h - 1) w`` lower edges, as one flat float64 vector in the edge order of
+   :func:`~.graphcut.lattice_edges`, ready for :func:`~.graphcut.lattice_cut`.
+
+Notes:
+    The HSV cone coordinates use numpy's ``cos`` / ``sin``, which may differ from torch's in the
+    last bit; everything else is the same IEEE float32 operation as the tensor path. The normal
+    term of HCSN is not implemented here (that variant keeps the tensor path).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Optional
+
+import numpy as np
+import torch
+
+from aom_torch.core.errors import InputError
+from aom_torch.segmentation.potentials import METHOD_TERMS, gaussian_unary
+
+_F32 = np.float32
+
+
+class BoxTerms:
+    """Settings and tables of the numpy terms; :meth:`terms` gives one box's t- and n-links.
+
+    Memory: one float64 t-link table of ``B^2 (B + 1)`` entries per class, built when the class is
+    first seen (8 MB for the dissertation's ``B = 100``).
+
+    Args:
+        method: a variant of Table 2.1 without the normal term (``"hcs"``, ``"hc"``, ``"hs"``,
+            ``"gcs"``).
+        neglog3, neglog2: ``(C, 2, B^3)`` / ``(C, 2, B^2)`` float32 ``-ln OSH`` tables of
+            :meth:`ObjectScaleHistograms.neg_log_tables`, or None (Gaussian prior for all).
+        scale_max: upper edge of the ``d_n`` axis.
+        Other keywords: the weights of :func:`~.potentials.mrf_potentials`.
+
+    >>> bt = BoxTerms("hs", None, None, 3.0, alpha=500.0, beta=0.5, gamma=2000.0, kappa=250.0,
+    ...               hsv_scale=255.0, xyz_floor=1e-3, colour_floor=1.0, empty_bin_probability=1e-6)
+    >>> t, n = bt.terms(np.zeros((2, 3, 3), np.uint8), np.ones((2, 3), np.float32), (0, 0, 3, 2), -1,
+    ...                 (525.0, 525.0, 319.5, 239.5), (640, 480))
+    >>> t.shape, n.tolist()  # HS: kappa on the 2 x 2 right and 1 x 3 lower edges
+    ((2, 3), [250.0, 250.0, 250.0, 250.0, 250.0, 250.0, 250.0])
+    """
+
+    def __init__(self, method: str, neglog3: Optional[np.ndarray], neglog2: Optional[np.ndarray],
+                 scale_max: float, *, alpha: float, beta: float, gamma: float, kappa: float,
+                 hsv_scale: float, xyz_floor: float, colour_floor: float, empty_bin_probability: float):
+        if method not in METHOD_TERMS or METHOD_TERMS[method][2]:
+            raise InputError(f"the numpy terms support {[m for m, t in METHOD_TERMS.items() if not t[2]]}, "
+                             f"got {method!r}")
+        self.method = method
+        self.colour, self.spatial, _ = METHOD_TERMS[method]
+        self.has_tables = method != "gcs" and neglog3 is not None and neglog2 is not None
+        self.neglog3 = np.asarray(neglog3, dtype=np.float32) if self.has_tables else None
+        self.neglog2 = np.asarray(neglog2, dtype=np.float32) if self.has_tables else None
+        self.bins = math.isqrt(self.neglog2.shape[-1]) if self.neglog2 is not None else 0
+        self.scale_max = float(scale_max)
+        self.alpha, self.beta, self.gamma, self.kappa = float(alpha), float(beta), float(gamma), float(kappa)
+        self.hsv_scale, self.xyz_floor, self.colour_floor = float(hsv_scale), float(xyz_floor), float(colour_floor)
+        self.empty_bin_probability = float(empty_bin_probability)
+        self._tables: dict[int, np.ndarray] = {}
+        self._gauss: dict[tuple[int, int], np.ndarray] = {}
+
+    # ------------------------------------------------------------------ unary
+
+    def tlink_table(self, class_index: int) -> np.ndarray:
+        """``(B * B * (B + 1),)`` float64 t-link table of a class (built on first use).
+
+        Entry ``(iv * B + iu) * (B + 1) + id`` holds the 3D bin ``(iu, iv, id)`` for ``id < B``,
+        and the no-depth bin ``(iu, iv)`` for ``id = B``: one gather for every pixel.
+        """
+        t = self._tables.get(class_index)
+        if t is None:
+            assert self.neglog3 is not None and self.neglog2 is not None
+            b, a = self.bins, _F32(self.alpha)
+            u3 = (a * self.neglog3[class_index]).reshape(2, b, b, b)  # float32 alpha * -ln p, [label][iu][iv][id]
+            u2 = (a * self.neglog2[class_index]).reshape(2, b, b)
+            t = np.empty((b, b, b + 1), dtype=np.float64)  # [iv][iu][id or no depth]
+            t[:, :, :b] = (u3[1].astype(np.float64) - u3[0]).transpose(1, 0, 2)
+            t[:, :, b] = (u2[1].astype(np.float64) - u2[0]).T
+            t = self._tables[class_index] = t.reshape(-1)
+        return t
+
+    def gaussian_tlinks(self, h: int, w: int) -> np.ndarray:
+        """``(h, w)`` float64 t-links of the Gaussian prior (GCS) for an ``h x w`` box."""
+        t = self._gauss.get((h, w))
+        if t is None:
+            u = gaussian_unary(torch.tensor([[w, h]], dtype=torch.float32), h, w, self.alpha,
+                               self.empty_bin_probability, torch.float32)[0].numpy()
+            t = u[1].astype(np.float64) - u[0]
+            t.flags.writeable = False  # shared by every box of that size
+            if len(self._gauss) >= 64:
+                self._gauss.clear()
+            self._gauss[(h, w)] = t
+        return t
+
+    def osh_tlinks(self, depth: np.ndarray, valid: np.ndarray, class_index: int, image_size: tuple[int, int]
+                   ) -> np.ndarray:
+        """``(h, w)`` float64 t-links of eq. 2.3 by backprojection (``depth`` >= 0, 0 where invalid)."""
+        h, w = depth.shape
+        b = self.bins
+        W, H = image_size
+        diag = np.sqrt(_F32(w * w + h * h)) / np.sqrt(_F32(W * W + H * H))
+        dz = depth * diag
+        dz *= _F32(1.0 / self.scale_max)
+        dz *= _F32(b)
+        np.minimum(dz, _F32(b - 1), out=dz)  # >= 0: the cast truncates, i.e. floors
+        idx = dz.astype(np.intp)  # 0 where there is no depth ...
+        idx += (~valid) * b  # ... so exactly b, the no-depth entry
+        idx += _cells(h, w, b)
+        return np.take(self.tlink_table(class_index), idx)
+
+    # ------------------------------------------------------------------ pairwise
+
+    def _cone(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """HSV cone coordinates ``(s cos h, s sin h, v) * hsv_scale`` of ``(h, w, 3)`` uint8."""
+        rgbf = np.ascontiguousarray(rgb.transpose(2, 0, 1)).astype(np.float32)
+        rgbf /= _F32(255.0)  # as tensor.float() / 255.0
+        r, g, b = rgbf
+        maxc = np.maximum(np.maximum(r, g), b)
+        delta = maxc - np.minimum(np.minimum(r, g), b)
+        inv = _F32(1.0) / np.maximum(delta, _F32(1e-12))
+        s = delta / np.maximum(maxc, _F32(1e-12))
+        # hue in sixths, the formula picked by the max channel (red first, then green): selects
+        # as products with one-hot masks (exact: x * 1 + 0 = x), far faster than masked copies
+        is_r = maxc == r
+        is_g = (maxc == g) & ~is_r
+        is_b = ~(is_r | is_g)
+        hue = np.subtract(g, b) * is_r
+        t = np.subtract(b, r)
+        t *= is_g
+        hue += t
+        np.subtract(r, g, out=t)
+        t *= is_b
+        hue += t
+        hue *= inv
+        hue += is_g.view(np.uint8) * _F32(2.0) + is_b.view(np.uint8) * _F32(4.0)
+        # remainder(hue, 6): only the red formula goes below 0 (not below -1)
+        hue += (hue < 0) * _F32(6.0)
+        hue *= _F32(math.pi / 3.0)
+        s *= _F32(self.hsv_scale)
+        maxc *= _F32(self.hsv_scale)
+        c = np.cos(hue)
+        c *= s
+        s *= np.sin(hue)
+        return c, s, maxc
+
+    def nlinks(self, rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, x0: int, y0: int,
+               intrinsics: tuple[float, float, float, float]) -> np.ndarray:
+        """``(h (w - 1) + (h - 1) w,)`` float64 weights of the right, then the lower edges."""
+        h, w = depth.shape
+        nr = h * (w - 1)
+        caps = np.empty(nr + (h - 1) * w, dtype=np.float64)
+        cone = self._cone(rgb) if self.colour and self.gamma > 0 else None
+        xyz = None
+        if self.spatial and self.beta > 0:
+            fx, fy, cx, cy = (_F32(v) for v in intrinsics)
+            u = (_F32(x0) + np.arange(w, dtype=_F32)) - cx
+            v = (_F32(y0) + np.arange(h, dtype=_F32)) - cy
+            px = u[None, :] * depth
+            px /= fx
+            py = v[:, None] * depth
+            py /= fy
+            xyz = (px, py, depth)
+        gamma, beta, kappa = _F32(self.gamma), _F32(self.beta), _F32(self.kappa)
+        for axis, out in ((1, caps[:nr]), (0, caps[nr:])):
+            n = (h, w)[axis]
+            if n < 2:
+                continue
+            ta = (slice(None), slice(1, None)) if axis else (slice(1, None), slice(None))
+            tb = (slice(None), slice(0, n - 1)) if axis else (slice(0, n - 1), slice(None))
+            wgt = None
+            if cone is not None:  # gamma / max(d_HSV, floor), as 1 / x * gamma (torch's scalar / tensor)
+                wgt = np.maximum(_norm3(cone, ta, tb), _F32(self.colour_floor))
+                np.divide(_F32(1.0), wgt, out=wgt)
+                wgt *= gamma
+            if xyz is not None:
+                ds = np.maximum(_norm3(xyz, ta, tb), _F32(self.xyz_floor))
+                np.divide(_F32(1.0), ds, out=ds)
+                ds *= beta
+                ds *= valid[ta] & valid[tb]  # D_XYZ only where both ends have depth
+                if wgt is None:
+                    wgt = ds
+                else:
+                    wgt += ds
+            if wgt is None:
+                out[:] = kappa
+            else:
+                wgt += kappa
+                out.reshape(wgt.shape)[...] = wgt
+        return caps
+
+    # ------------------------------------------------------------------ both
+
+    def terms(self, rgb: np.ndarray, depth: np.ndarray, box: tuple[int, int, int, int], class_index: int,
+              intrinsics: tuple[float, float, float, float], image_size: tuple[int, int]
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """t-links and n-links of one box.
+
+        Args:
+            rgb: ``(h, w, 3)`` uint8 crop of the box; depth: ``(h, w)`` float32 metres, 0 = none.
+            box: ``(x0, y0, x1, y1)`` in the image; class_index: row in the tables, -1 for the
+                Gaussian prior; intrinsics: ``fx, fy, cx, cy``; image_size: ``(W, H)``.
+        Returns:
+            ``tlinks (h, w)`` float64 (``cost(bg) - cost(fg)``) and ``nlinks`` float64 as
+            :meth:`nlinks`.
+        """
+        h, w = depth.shape
+        if rgb.shape != (h, w, 3) or rgb.dtype != np.uint8 or (box[2] - box[0], box[3] - box[1]) != (w, h):
+            raise InputError(f"rgb must be ({h}, {w}, 3) uint8 and the box {w}x{h}, got rgb {rgb.shape} "
+                             f"{rgb.dtype} and box {list(box)}")
+        n_classes = 0 if self.neglog3 is None else len(self.neglog3)
+        if self.has_tables and class_index >= n_classes:
+            raise InputError(f"class index {class_index} is outside the {n_classes} classes of the OSH tables")
+        depth = np.asarray(depth, dtype=np.float32)
+        valid = depth > 0
+        if not (depth.min() >= 0 and depth.max() < np.inf):  # NaN, inf or < 0: no depth (as a Frame)
+            valid &= np.isfinite(depth)
+            depth = np.where(valid, depth, _F32(0.0))
+        if self.has_tables and class_index >= 0:
+            t = self.osh_tlinks(depth, valid, class_index, image_size)
+        else:
+            t = self.gaussian_tlinks(h, w)
+        return t, self.nlinks(rgb, depth, valid, box[0], box[1], intrinsics)
+
+
+@lru_cache(maxsize=16)
+def _cells(h: int, w: int, bins: int) -> np.ndarray:
+    """``(h, w)`` ``(iv * B + iu) * (B + 1)``: where the ``(u_n, v_n)`` cell of each pixel of an
+    ``h x w`` box starts in a t-link table (eq. 2.1, the float32 operations of ``osh_unary``).
+    Read-only."""
+    fb = _F32(bins)
+    iu = np.minimum(np.floor((np.arange(w, dtype=_F32) + _F32(0.5)) / _F32(w) * fb), bins - 1).astype(np.intp)
+    iv = np.minimum(np.floor((np.arange(h, dtype=_F32) + _F32(0.5)) / _F32(h) * fb), bins - 1).astype(np.intp)
+    c = (iv[:, None] * bins + iu[None, :]) * (bins + 1)
+    c.flags.writeable = False
+    return c
+
+
+def _norm3(p: tuple[np.ndarray, np.ndarray, np.ndarray], a: tuple, b: tuple) -> np.ndarray:
+    """``|p[a] - p[b]|`` over the three channels, ``sqrt(d0^2 + d1^2 + d2^2)`` in that order."""
+    d = p[0][a] - p[0][b]
+    acc = d * d
+    d = p[1][a] - p[1][b]
+    d *= d
+    acc += d
+    d = p[2][a] - p[2][b]
+    d *= d
+    acc += d
+    return np.sqrt(acc, out=acc)
