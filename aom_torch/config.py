@@ -58,6 +58,8 @@ class GeneralConfig:
     """Largest time difference, seconds, for associating rgb, depth, poses and detections."""
     threads: int = 0
     """Torch CPU threads of the tensor stages (0 = torch's default, one per core); 1 is faster when other processes share the cores."""
+    release_memory_every: int = 500
+    """Frames between returns of freed heap memory to the system in the mapping loop (glibc malloc_trim; keeps RSS flat over long runs, aom_torch.core.memory; 0 = never)."""
 
     def validate(self, prefix: str) -> None:
         unknown = [c for c in self.classes if c not in CLASSES]
@@ -68,6 +70,7 @@ class GeneralConfig:
         _positive(f"{prefix}.depth_scale", self.depth_scale)
         _positive(f"{prefix}.max_dt", self.max_dt)
         _non_negative(f"{prefix}.threads", self.threads)
+        _non_negative(f"{prefix}.release_memory_every", self.release_memory_every)
 
 
 @dataclass
@@ -168,10 +171,15 @@ class AttributesConfig:
     """Torch device of the attribute stage (cpu, cuda, cuda:1, ...)."""
     hue_attributes: Literal["hsv", "learned"] = "hsv"
     """The six hue attributes (red ... magenta): appendix A's HSV histogram thresholds on the segmentation mask (hsv), or the learned box classifiers (learned); black/gray/light/bright stay learned (shading)."""
+    mask_head: Literal["auto", "off"] = "auto"
+    """Mask head of the attribute model (features pooled over the segmentation mask): auto = used for detections with a mask when the model folder has one; off = box model only (quote 'off' in YAML)."""
 
     def validate(self, prefix: str) -> None:
         if self.hue_attributes not in ("hsv", "learned"):
             raise ConfigError(f"{prefix}.hue_attributes must be 'hsv' or 'learned', got {self.hue_attributes!r}")
+        if not (isinstance(self.mask_head, str) and self.mask_head in ("auto", "off")):
+            hint = " (in YAML write 'off' in quotes: unquoted off reads as false)" if self.mask_head is False else ""
+            raise ConfigError(f"{prefix}.mask_head: must be 'auto' or 'off', got {self.mask_head!r}{hint}")
         for name in ("colour_centres", "texton_centres", "hog_centres", "hog_cell", "hog_step",
                      "hog_scales_per_octave", "hog_octaves"):
             _positive(f"{prefix}.{name}", getattr(self, name))
@@ -198,8 +206,8 @@ class ReconstructionConfig:
     """Also remove points denser than mean/mode minus outlier_std deviations (Fig. 2.4's ±s)."""
     outlier_bins: int = 0
     """Histogram bins of the mode method; 0 = Freedman-Diaconis rule."""
-    knn_backend: Literal["auto", "torch", "open3d"] = "auto"
-    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), auto = open3d on CPU, torch on CUDA."""
+    knn_backend: Literal["auto", "torch", "open3d", "scipy"] = "auto"
+    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), auto = open3d on CPU (scipy for refits in a worker thread, mapping.refit_in_background), torch on CUDA."""
 
     def validate(self, prefix: str) -> None:
         _positive(f"{prefix}.voxel_size", self.voxel_size)
@@ -230,6 +238,10 @@ class MappingConfig:
     """Only the latest this many views vote."""
     view_consistency_margin: float = 0.05
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
+    refit_in_background: bool = True
+    """Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop)."""
+    refit_stats_voxel: float = 0.0
+    """Edge of a coarser grid on which refits judge their model voxels: the k-NN outlier statistics and the multi-view box vote run once per cell and hold for the model voxels inside it (metres; faster, but 0.01 lowered the precision of the demo's table; 0 = judge every model voxel, reconstruction.voxel_size)."""
     floor_clearance: float = 0.015
     """Model points closer than this to the floor plane (0 along general.up_axis) are dropped at refits (the floor between legs and under a table is inside every view's box; 0 = off)."""
     view_voxel: float = 0.005
@@ -265,6 +277,10 @@ class MappingConfig:
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)
         _positive(f"{prefix}.view_consistency_max_views", self.view_consistency_max_views)
         _non_negative(f"{prefix}.view_consistency_margin", self.view_consistency_margin)
+        _non_negative(f"{prefix}.refit_stats_voxel", self.refit_stats_voxel)
+        if not self.refit_stats_voxel < float("inf"):
+            raise ConfigError(f"{prefix}.refit_stats_voxel: must be a finite edge in metres (0 = off), "
+                              f"got {self.refit_stats_voxel}")
         _non_negative(f"{prefix}.floor_clearance", self.floor_clearance)
         _non_negative(f"{prefix}.view_component_voxel", self.view_component_voxel)
         _positive(f"{prefix}.view_component_min_points", self.view_component_min_points)

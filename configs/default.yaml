@@ -16,6 +16,8 @@ general:
   max_dt: 0.02
   # Torch CPU threads of the tensor stages (0 = torch's default, one per core); 1 is faster when other processes share the cores.
   threads: 0
+  # Frames between returns of freed heap memory to the system in the mapping loop (glibc malloc_trim; keeps RSS flat over long runs, aom_torch.core.memory; 0 = never).
+  release_memory_every: 500
 
 segmentation:
   # MRF variant of Table 2.1 (default HCS: histogram + colour + spatial + smoothness).
@@ -90,6 +92,8 @@ attributes:
   device: cpu
   # The six hue attributes (red ... magenta): appendix A's HSV histogram thresholds on the segmentation mask (hsv), or the learned box classifiers (learned); black/gray/light/bright stay learned (shading).
   hue_attributes: hsv
+  # Mask head of the attribute model (features pooled over the segmentation mask): auto = used for detections with a mask when the model folder has one; off = box model only (quote 'off' in YAML).
+  mask_head: auto
 
 reconstruction:
   # Voxel grid size during model fitting, metres (0.5 cm, §5.2).
@@ -104,7 +108,7 @@ reconstruction:
   outlier_two_sided: false
   # Histogram bins of the mode method; 0 = Freedman-Diaconis rule.
   outlier_bins: 0
-  # k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), auto = open3d on CPU, torch on CUDA.
+  # k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), auto = open3d on CPU (scipy for refits in a worker thread, mapping.refit_in_background), torch on CUDA.
   knn_backend: auto
 
 mapping:
@@ -128,6 +132,10 @@ mapping:
   view_consistency_max_views: 60
   # Boxes are grown by this fraction of their size (detector jitter) for the vote.
   view_consistency_margin: 0.05
+  # Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop).
+  refit_in_background: true
+  # Edge of a coarser grid on which refits judge their model voxels: the k-NN outlier statistics and the multi-view box vote run once per cell and hold for the model voxels inside it (metres; faster, but 0.01 lowered the precision of the demo's table; 0 = judge every model voxel, reconstruction.voxel_size).
+  refit_stats_voxel: 0.0
   # Model points closer than this to the floor plane (0 along general.up_axis) are dropped at refits (the floor between legs and under a table is inside every view's box; 0 = off).
   floor_clearance: 0.015
   # Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point).

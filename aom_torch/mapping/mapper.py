@@ -9,6 +9,7 @@ plug in their own :class:`Fitter` and assignment rule.
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Protocol
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.config import Config
-from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectModel, Observation, box_consistency
+from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectModel, Observation, ViewGeometry, box_consistency
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
 
@@ -61,46 +62,116 @@ class ReconstructionFitter:
     point weights (a view voxel-downsampled on arrival carries how many raw points each voxel
     stands for). The k-NN statistics, the mean or mode outlier removal and the voxel size
     come from ``cfg.reconstruction``. The box is the axis-aligned box of the new model.
+    With ``mapping.refit_stats_voxel`` larger than the voxel size, the outlier statistics and
+    the box vote judge the cells of that coarser grid (their centroids, weighted by the
+    populations they hold) and each cell's verdict holds for the model voxels inside it.
+
+    A refit is :meth:`snapshot` (copies what it reads; main thread), :meth:`compute` (pure; it
+    may run in a worker thread, see :attr:`Mapper.background`) and :meth:`apply`.
     """
 
     def __init__(self, device: str = "cpu") -> None:
         self.device = device
 
     def fit(self, obj: ObjectModel, cfg: Config) -> None:
-        from aom_torch.reconstruction.multiview import reconstruct_online
+        self.apply(obj, self.compute(self.snapshot(obj, cfg), cfg))
 
-        views = [o for o in obj.observations if len(o.points)]
-        mp = obj.model.points
-        mw = obj.model.weights if len(obj.model.weights) == len(mp) else np.ones(len(mp))
-        if not views and not len(mp):
-            return
-        if cfg.mapping.refit_voxel_first:
-            # pool model and views in the voxel grid first: overlapping views collapse into the
-            # model's voxels, so the k-NN of the outlier removal sees ~one point per voxel
-            allp = np.concatenate([mp] + [o.points for o in views])
-            allw = np.concatenate([mw] + [o.weights if o.weights is not None else np.ones(len(o.points))
-                                          for o in views])
-            mp, mw, _ = voxel_downsample_weighted(allp, cfg.reconstruction.voxel_size, allw, origin=np.zeros(3))
-            views = []
-        pts, w = reconstruct_online(mp, mw, [o.points for o in views], cfg.reconstruction, self.device,
-                                    observation_weights=[o.weights for o in views])
+    def snapshot(self, obj: ObjectModel, cfg: Config) -> "RefitInput":
+        """What a refit reads, copied out of ``obj`` (the refit can then run in another thread)."""
         m = cfg.mapping
-        if m.view_consistency > 0 and len(pts) and len(obj.views) >= m.view_consistency_min_views:
-            seen, inside = box_consistency(pts, obj.views[-m.view_consistency_max_views:], m.view_consistency_margin)
-            ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
-            if ok.any():
-                pts, w = pts[ok], w[ok]
+        snap = RefitInput(obj.model.points, obj.model.weights,
+                          [(o.points, o.weights) for o in obj.observations if len(o.points)],
+                          list(obj.views[-m.view_consistency_max_views:]), len(obj.views), obj.parametric)
         # only the latest views ever vote: older ones would only pile up over a long run
         del obj.views[:-max(m.view_consistency_max_views, 1)]
-        if m.floor_clearance > 0 and len(pts) and not obj.parametric:
+        return snap
+
+    @staticmethod
+    def apply(obj: ObjectModel, result: Optional[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Install the result of :meth:`compute` (None: the model stays as it was)."""
+        if result is not None:
+            obj.model.points, obj.model.weights = result
+            obj.model.box = Box3D.from_points(result[0])
+
+    def compute(self, snap: "RefitInput", cfg: Config,
+                backend: Optional[str] = None) -> Optional[tuple[np.ndarray, np.ndarray]]:
+        """The new model ``(points (M, 3), weights (M,))`` of one refit, or None; reads only ``snap``."""
+        import dataclasses
+
+        from aom_torch.reconstruction.multiview import reconstruct_online, remove_outliers_weighted
+
+        rcfg = cfg.reconstruction if backend is None else dataclasses.replace(cfg.reconstruction, knn_backend=backend)
+        views = snap.observations
+        mp = snap.points
+        mw = snap.weights if len(snap.weights) == len(mp) else np.ones(len(mp))
+        if not views and not len(mp):
+            return None
+        m = cfg.mapping
+        coarse = m.refit_stats_voxel if m.refit_voxel_first and m.refit_stats_voxel > rcfg.voxel_size else 0.0
+        if m.refit_voxel_first:
+            # pool model and views in the voxel grid first: overlapping views collapse into the
+            # model's voxels, so the k-NN of the outlier removal sees ~one point per voxel
+            allp = np.concatenate([mp] + [p for p, _ in views])
+            allw = np.concatenate([mw] + [w if w is not None else np.ones(len(p)) for p, w in views])
+            mp, mw, _ = voxel_downsample_weighted(allp, rcfg.voxel_size, allw, origin=np.zeros(3))
+            views = []
+        cells = None
+        if coarse:
+            # judge whole cells of the coarser grid: the weighted k-NN statistics run on the
+            # cells' centroids (weights: the populations they hold) and a cell's verdict holds
+            # for every model voxel inside it
+            cen, cw, parent = voxel_downsample_weighted(mp, coarse, mw, origin=np.zeros(3))
+            keep = np.zeros(len(cen), dtype=bool)
+            keep[remove_outliers_weighted(cen, cw, rcfg, self.device)] = True
+            ok = keep[parent]
+            pts, w = mp[ok], mw[ok]
+            # cells are kept whole, so they keep their centroids: the box vote below reuses them
+            renum = np.cumsum(keep) - 1
+            cells = (cen[keep], renum[parent[ok]])
+        else:
+            pts, w = reconstruct_online(mp, mw, [p for p, _ in views], rcfg, self.device,
+                                        observation_weights=[w for _, w in views])
+        if m.view_consistency > 0 and len(pts) and snap.num_views >= m.view_consistency_min_views:
+            judged, owner = (pts, None) if cells is None else cells
+            seen, inside = box_consistency(judged, snap.views, m.view_consistency_margin)
+            ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
+            if owner is not None:
+                ok = ok[owner]
+            if ok.any():
+                pts, w = pts[ok], w[ok]
+        if m.floor_clearance > 0 and len(pts) and not snap.parametric:
             axis = "xyz".index(cfg.general.up_axis[-1])
             sign = -1.0 if cfg.general.up_axis.startswith("-") else 1.0
             ok = sign * pts[:, axis] > m.floor_clearance
             if ok.any():
                 pts, w = pts[ok], w[ok]
-        if len(pts):
-            obj.model.points, obj.model.weights = pts, w
-            obj.model.box = Box3D.from_points(pts)
+        return (pts, w) if len(pts) else None
+
+
+@dataclass
+class RefitInput:
+    """A copy of what one refit of :class:`ReconstructionFitter` reads from its model."""
+
+    points: np.ndarray
+    weights: np.ndarray
+    observations: list[tuple[np.ndarray, Optional[np.ndarray]]]
+    """The queued views: points ``(N, 3)`` and weights ``(N,)`` or None."""
+    views: list[ViewGeometry]
+    """The cameras that vote in the box consistency (the latest ``view_consistency_max_views``)."""
+    num_views: int
+    parametric: bool
+
+
+@dataclass
+class _Pending:
+    """A refit running in the worker thread, applied at the mapper's next :meth:`Mapper.apply_pending`."""
+
+    obj: ObjectModel
+    fitter: ReconstructionFitter
+    future: "Future"
+    time: float
+    boxes: list[Box3D]
+    """The boxes of the observations it consumed (Alg. 5.1 still matches them while it runs)."""
 
 
 @dataclass
@@ -125,6 +196,14 @@ class Mapper:
     on_refit: Optional[Callable[[ObjectModel], None]] = None
     expired: int = 0
     """Tentative models dropped because they were not observed again in time."""
+    background: bool = False
+    """Run the refits of :class:`ReconstructionFitter` models in a worker thread (Alg. 5.3 overlaps
+    the next frame's segmentation); their results are installed, in the order they were started,
+    by the next :meth:`apply_pending` — at points of the input, not of timing, so the map stays
+    deterministic. Until then the model keeps its previous fit (and, before its first fit, the
+    boxes of the observations it consumed for Alg. 5.1)."""
+    _pending: list[_Pending] = field(default_factory=list, init=False, repr=False)
+    _executor: Optional[ThreadPoolExecutor] = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.amap.attribute_names:
@@ -137,6 +216,12 @@ class Mapper:
             self.fitters[class_name] = f
         return f
 
+    def _job(self, obj: ObjectModel) -> Optional[_Pending]:
+        for job in self._pending:
+            if job.obj is obj:
+                return job
+        return None
+
     def _intersects(self, obj: ObjectModel, obs: Observation) -> bool:
         match = self.matchers.get(obs.class_name)
         if match is not None:
@@ -145,7 +230,10 @@ class Mapper:
             return False
         if obj.modeled and obj.model.box is not None:
             return obj.model.box.intersects(obs.box)
-        return any(o.box is not None and o.box.intersects(obs.box) for o in obj.observations)
+        if any(o.box is not None and o.box.intersects(obs.box) for o in obj.observations):
+            return True
+        job = self._job(obj) if self._pending else None
+        return job is not None and any(b.intersects(obs.box) for b in job.boxes)
 
     def add(self, obs: Observation) -> ObjectModel:
         """Assign an observation (Alg. 5.1), refit when the period is reached; returns its model."""
@@ -169,13 +257,16 @@ class Mapper:
 
         A false-positive detection starts a model that never reaches the k observations of a
         first fit; without expiry it would hold its queued points for the whole run. Returns
-        how many were dropped (counted in :attr:`expired`).
+        how many were dropped (counted in :attr:`expired`). A model whose first fit is running
+        in the worker thread is not tentative.
         """
         timeout = self.cfg.mapping.tentative_timeout
         if timeout <= 0 or now != now:
             return 0
+        busy = {id(j.obj) for j in self._pending}
         keep = [o for o in self.amap.objects
-                if o.modeled or not (o.last_observation == o.last_observation and now - o.last_observation > timeout)]
+                if o.modeled or id(o) in busy
+                or not (o.last_observation == o.last_observation and now - o.last_observation > timeout)]
         gone = len(self.amap.objects) - len(keep)
         if gone:
             self.amap.objects[:] = keep
@@ -183,24 +274,85 @@ class Mapper:
         return gone
 
     def refit(self, obj: ObjectModel, time: float = float("nan")) -> None:
-        """Refit one model, purge its queue, then merge intersecting models (Alg. 5.2)."""
-        self.fitter_for(obj.class_name).fit(obj, self.cfg)
+        """Refit one model, purge its queue, then merge intersecting models (Alg. 5.2).
+
+        With :attr:`background` a :class:`ReconstructionFitter` refit is started in the worker
+        thread and finished by :meth:`apply_pending`.
+        """
+        fitter = self.fitter_for(obj.class_name)
+        if self.background and isinstance(fitter, ReconstructionFitter) and not obj.parametric:
+            if self._job(obj) is not None:   # a second period within one frame: finish the first
+                self.apply_pending()
+            if self._executor is None:
+                self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="aom-refit")
+            backend = self.cfg.reconstruction.knn_backend
+            if backend == "auto" and fitter.device == "cpu":
+                backend = "scipy"   # Open3D's k-NN holds the GIL; SciPy's lets the next frame run
+            snap = fitter.snapshot(obj, self.cfg)
+            boxes = [o.box for o in obj.observations if o.box is not None]
+            obj.observations = []
+            self._pending.append(_Pending(obj, fitter, self._executor.submit(fitter.compute, snap, self.cfg, backend),
+                                          time, boxes))
+            return
+        fitter.fit(obj, self.cfg)
         obj.observations = []
+        self._finish_refit(obj, time)
+
+    def _finish_refit(self, obj: ObjectModel, time: float) -> None:
         obj.modeled = True
         self.merge_intersecting(time)
         if self.on_refit is not None:
             self.on_refit(obj)
 
+    def apply_pending(self) -> int:
+        """Install the refits running in the worker thread (waiting for them), in the order they
+        were started, each followed by its merges (Alg. 5.2); returns how many."""
+        n = 0
+        while self._pending:
+            job = self._pending[0]
+            try:
+                result = job.future.result()
+            finally:
+                del self._pending[0]
+            job.fitter.apply(job.obj, result)
+            n += 1
+            if any(o is job.obj for o in self.amap.objects):
+                self._finish_refit(job.obj, job.time)
+        return n
+
+    def close(self, apply: bool = True) -> None:
+        """Finish the pending refits (``apply`` False: drop them) and stop the worker thread."""
+        try:
+            if apply:
+                self.apply_pending()
+            else:
+                self._pending.clear()
+        finally:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True)
+                self._executor = None
+
     def finish(self) -> None:
         """Refit every model that has queued observations and has been (or can be) modeled."""
-        for obj in list(self.amap.objects):
-            if obj in self.amap.objects and obj.observations and (
-                    obj.modeled or len(obj.observations) >= self.cfg.mapping.modeling_period):
-                self.refit(obj)
+        self.apply_pending()
+        background, self.background = self.background, False
+        try:
+            for obj in list(self.amap.objects):
+                if obj in self.amap.objects and obj.observations and (
+                        obj.modeled or len(obj.observations) >= self.cfg.mapping.modeling_period):
+                    self.refit(obj)
+        finally:
+            self.background = background
+            self.close()
 
     def merge_intersecting(self, time: float = float("nan")) -> None:
-        """Alg. 5.2: merge every pair of modeled same-class models whose boxes intersect."""
+        """Alg. 5.2: merge every pair of modeled same-class models whose boxes intersect.
+
+        Models whose refit is still running in the worker thread wait for it (their merges run
+        when it is installed).
+        """
         objs = self.amap.objects
+        busy = {id(j.obj) for j in self._pending}
         j = 0
         while j < len(objs):
             a = objs[j]
@@ -208,7 +360,8 @@ class Mapper:
             while k < len(objs):
                 b = objs[k]
                 if (a.modeled and b.modeled and a.class_name == b.class_name and a.model.box is not None
-                        and b.model.box is not None and a.model.box.intersects(b.model.box)):
+                        and b.model.box is not None and id(a) not in busy and id(b) not in busy
+                        and a.model.box.intersects(b.model.box)):
                     merge_models(a, b)
                     self.merges.append(MergeRecord(a.id, b.id, time))
                     del objs[k]

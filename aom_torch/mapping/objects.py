@@ -175,21 +175,53 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     seen = np.zeros(len(pts), dtype=np.int32)
     inside = np.zeros(len(pts), dtype=np.int32)
+    cams = []
     for v in views:
-        R, t = v.T_cam_world[:3, :3], v.T_cam_world[:3, 3]
-        c = pts @ R.T + t
-        z = c[:, 2]
-        front = z > min_depth
-        zs = np.where(front, z, 1.0)
-        u = v.K[0, 0] * c[:, 0] / zs + v.K[0, 2]
-        w = v.K[1, 1] * c[:, 1] / zs + v.K[1, 2]
-        img = front & (u >= 0) & (u < v.width) & (w >= 0) & (w < v.height)
         x0, y0, x1, y1 = v.box2d
         mx, my = margin * (x1 - x0) + 2, margin * (y1 - y0) + 2
-        box = img & (u >= x0 - mx) & (u < x1 + mx) & (w >= y0 - my) & (w < y1 + my)
-        seen += img
-        inside += box
+        # the box test within the image: the image bounds clip the grown box
+        cams.append((np.ascontiguousarray(v.T_cam_world[:3, :3].T), v.T_cam_world[:3, 3], v.K[0, 0], v.K[0, 2],
+                     v.K[1, 1], v.K[1, 2], float(v.width), float(v.height),
+                     max(x0 - mx, 0.0), min(x1 + mx, float(v.width)), max(y0 - my, 0.0), min(y1 + my, float(v.height))))
+    # blocks of points small enough for the temporaries to stay in cache, reused for every view
+    for s in range(0, len(pts), _BLOCK):
+        p = pts[s:s + _BLOCK]
+        c = np.empty_like(p)
+        zs = np.empty(len(p))
+        u = np.empty(len(p))
+        w = np.empty(len(p))
+        front = np.empty(len(p), dtype=bool)
+        tmp = np.empty(len(p), dtype=bool)
+        sb, ib = seen[s:s + _BLOCK], inside[s:s + _BLOCK]
+        for Rt, t, fx, cx, fy, cy, width, height, bx0, bx1, by0, by1 in cams:
+            np.matmul(p, Rt, out=c)
+            c += t
+            z = c[:, 2]
+            np.greater(z, min_depth, out=front)
+            np.copyto(zs, 1.0)
+            np.copyto(zs, z, where=front)
+            np.multiply(c[:, 0], fx, out=u)
+            u /= zs
+            u += cx
+            np.multiply(c[:, 1], fy, out=w)
+            w /= zs
+            w += cy
+            # in the image: in front, 0 <= u < width, 0 <= w < height
+            img = front
+            img &= np.greater_equal(u, 0, out=tmp)
+            img &= np.less(u, width, out=tmp)
+            img &= np.greater_equal(w, 0, out=tmp)
+            img &= np.less(w, height, out=tmp)
+            sb += img
+            img &= np.greater_equal(u, bx0, out=tmp)
+            img &= np.less(u, bx1, out=tmp)
+            img &= np.greater_equal(w, by0, out=tmp)
+            img &= np.less(w, by1, out=tmp)
+            ib += img
     return seen, inside
+
+
+_BLOCK = 32768
 
 
 @dataclass

@@ -15,6 +15,7 @@ import numpy as np
 
 from aom_torch.config import Config
 from aom_torch.core.geometry import backproject, invert_rigid, transform_points
+from aom_torch.core.memory import release_free_memory
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import Observation, ViewGeometry
@@ -227,9 +228,12 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     (``mapping.min_valid_depth``) or a black / saturated RGB image (``mapping.min_rgb_std``) still
     feeds stairway detection (depth) but maps no detections. NaN, inf and negative depth are
     invalid pixels (:class:`~aom_torch.core.types.Frame`).
-    """
-    from tqdm import tqdm
 
+    With ``mapping.refit_in_background`` the refits run in the mapper's worker thread while the
+    next frame is segmented, scored and lifted, and go into the map before that frame's
+    observations (:meth:`~aom_torch.mapping.mapper.Mapper.apply_pending`; the map is the same
+    on every run). The ``refit wait`` stage is the time the frame loop waited for them.
+    """
     mapper = mapper or Mapper(cfg)
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
@@ -273,14 +277,44 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
         timer.add("store", time.perf_counter() - t)
 
     m = cfg.mapping
+    mapper.background = m.refit_in_background
     gate = PoseGate(m.max_camera_speed, m.max_camera_turn_deg, m.pose_jump_reset)
-    last_t = -np.inf
     flog = FrameLog(frame_log, mapper) if frame_log is not None else None
+    try:
+        _frame_loop(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
+                    flog, gate, hook, classes, store, pending, commit)
+    except BaseException:
+        mapper.close(apply=False)
+        raise
+    if flog is not None:
+        flog.close()
+    t = time.perf_counter()
+    mapper.finish()
+    timer.add("mapper", time.perf_counter() - t)
+    commit()
+    if store is not None:
+        store.set_map_info(frame=mapper.amap.frame, attribute_names=mapper.amap.attribute_names)
+    if stats.faults():
+        log.warning("%s (of %d frames)", stats.faults(), stats.frames + stats.bad_frames)
+    return mapper, stats
+
+
+def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
+                stats: RunStats, timer: StageTimer, strict: bool, flog, gate: PoseGate, hook, classes, store,
+                pending: list, commit: Callable[[], None]) -> None:
+    """The per-frame part of :func:`build_map`."""
+    from tqdm import tqdm
+
+    m = cfg.mapping
+    last_t = -np.inf
+    trim_every = cfg.general.release_memory_every
     for frame in tqdm(iter_readable(frames, stats, strict), total=total, desc="mapping", unit="frame",
                       disable=not progress, leave=False):
         if flog is not None:
             flog.tick(frame)
         stats.frames += 1
+        if trim_every and stats.frames % trim_every == 0:
+            release_free_memory()
         if frame.T_world_cam is None:
             stats.frames_without_pose += 1
             continue
@@ -316,33 +350,27 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
         t2 = time.perf_counter()
         if scorer is not None:
             timer.add("attributes", t2 - t1)
-        for i, (det, mask) in enumerate(zip(dets, masks)):
-            t3 = time.perf_counter()
-            obs = lift_observation(frame, det, mask, cfg.mapping.min_points,
-                                   None if probs is None else probs[i], cfg)
-            t4 = time.perf_counter()
-            timer.add("lifting", t4 - t3)
+        t3 = time.perf_counter()
+        lifted = [lift_observation(frame, det, mask, cfg.mapping.min_points, None if probs is None else probs[i], cfg)
+                  for i, (det, mask) in enumerate(zip(dets, masks))]
+        t4 = time.perf_counter()
+        timer.add("lifting", t4 - t3)
+        # the refits started by the previous frame ran in the worker thread while this frame was
+        # segmented, scored and lifted: install them (in order) before its observations go in
+        mapper.apply_pending()
+        t5 = time.perf_counter()
+        timer.add("refit wait", t5 - t4)
+        for det, obs in zip(dets, lifted):
             if obs is None:
                 stats.dropped_small += 1
                 continue
             obj = mapper.add(obs)
-            timer.add("mapper", time.perf_counter() - t4)
             if store is not None:
                 pending.append((obs, obj))
             stats.observations += 1
             stats.by_class[det.class_name] = stats.by_class.get(det.class_name, 0) + 1
+        timer.add("mapper", time.perf_counter() - t5)
         commit()
-    if flog is not None:
-        flog.close()
-    t = time.perf_counter()
-    mapper.finish()
-    timer.add("mapper", time.perf_counter() - t)
-    commit()
-    if store is not None:
-        store.set_map_info(frame=mapper.amap.frame, attribute_names=mapper.amap.attribute_names)
-    if stats.faults():
-        log.warning("%s (of %d frames)", stats.faults(), stats.frames + stats.bad_frames)
-    return mapper, stats
 
 
 def format_map_table(mapper: Mapper, top: int = 3) -> str:

@@ -250,9 +250,11 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         weights: ``(N,)`` per-point weights of the statistics (Alg. 5.3).
         method, convention, two_sided, bins: see :func:`select_inliers`.
         cell_size: first grid cell of the k-NN (speed only).
-        backend: ``"torch"`` (the tensor k-NN of :mod:`.knn`, CPU or CUDA) or ``"open3d"``
-            (Open3D's ``core.nns`` k-NN search for the distances, CPU; the statistics and the
-            selection stay the same). Both give the same mean distances up to rounding.
+        backend: ``"torch"`` (the tensor k-NN of :mod:`.knn`, CPU or CUDA), ``"open3d"``
+            (Open3D's ``core.nns`` k-NN search for the distances, CPU) or ``"scipy"`` (SciPy's
+            ``cKDTree``, CPU; unlike Open3D's search it releases the GIL, so it overlaps with
+            other Python threads); the statistics and the selection stay the same. All give
+            the same mean distances up to rounding.
     """
     _check(std_ratio, method, convention)
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
@@ -266,8 +268,10 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         _weights(points[:, 0], weights)
     if backend == "open3d" and points.device.type == "cpu":
         m = _mean_open3d(points, k, convention == "open3d")
-    elif backend not in ("torch", "open3d"):
-        raise InputError(f"k-NN backend must be 'torch' or 'open3d', got {backend!r}")
+    elif backend == "scipy" and points.device.type == "cpu":
+        m = _mean_scipy(points, k, convention == "open3d")
+    elif backend not in ("torch", "open3d", "scipy"):
+        raise InputError(f"k-NN backend must be 'torch', 'open3d' or 'scipy', got {backend!r}")
     else:
         flat, _, _ = _flatten(points, None)
         cell = None if cell_size is None else torch.tensor(float(cell_size), dtype=torch.float64)
@@ -288,6 +292,22 @@ def _mean_open3d(points: Tensor, k: int, include_self: bool) -> Tensor:
     nns.knn_index()
     _, d2 = nns.knn_search(p, kk)
     d = np.sqrt(np.maximum(d2.numpy(), 0.0))
+    if not include_self:
+        d = d[:, 1:]
+    m = d.mean(1) if d.shape[1] else np.zeros(n)
+    return torch.from_numpy(m).to(points.device)
+
+
+def _mean_scipy(points: Tensor, k: int, include_self: bool) -> Tensor:
+    """Mean k-NN distance by SciPy's ``cKDTree`` (CPU, float64; the query runs on every core and releases the GIL)."""
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    p = np.ascontiguousarray(points.detach().cpu().numpy(), dtype=np.float64)
+    n = len(p)
+    kk = min(n, k + (0 if include_self else 1))
+    d, _ = cKDTree(p).query(p, kk, workers=-1)   # queries are independent: the same result on any number of threads
+    d = d.reshape(n, kk)
     if not include_self:
         d = d[:, 1:]
     m = d.mean(1) if d.shape[1] else np.zeros(n)

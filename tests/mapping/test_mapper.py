@@ -101,3 +101,90 @@ def test_tentative_models_not_seen_again_expire_and_modeled_ones_stay():
     assert [o.class_name for o in m.amap.objects] == ["chair"] and m.expired == 1
     m.add(chair(100.0))                         # a modeled object never expires
     assert len(m.amap.objects) == 1 and m.amap.objects[0].modeled
+
+
+def _frames_of_two_chairs(rng, frames=9):
+    """Per frame, the observations of two chairs 3 m apart (and a sparse stray cluster beside one)."""
+    out = []
+    for t in range(frames):
+        a = np.concatenate([rng.uniform([-0.25, -0.25, 0.05], [0.25, 0.25, 0.9], size=(1500, 3)),
+                            rng.uniform([0.9, 0.9, 0.5], [1.0, 1.0, 0.6], size=(3, 3))])
+        b = rng.uniform([2.75, -0.25, 0.05], [3.25, 0.25, 0.9], size=(1500, 3))
+        out.append([Observation("chair", float(t), t, (0, 0, 10, 10), a),
+                    Observation("chair", t + 0.5, t, (0, 0, 10, 10), b)])
+    return out
+
+
+def _run(frames, background, **mapping):
+    from aom_torch.config import Config
+
+    cfg = Config()
+    cfg.mapping.modeling_period = 3
+    for k, v in mapping.items():
+        setattr(cfg.mapping, k, v)
+    m = Mapper(cfg, background=background)
+    for obs in frames:
+        m.apply_pending()               # what build_map does before each frame's observations
+        for o in obs:
+            m.add(o)
+    m.finish()
+    return m
+
+
+def test_background_refits_give_the_map_of_refits_in_the_loop():
+    """Refits in the worker thread (SciPy k-NN) against refits in the loop (Open3D k-NN), where a
+    one-frame delay of the fit cannot change an assignment (two chairs 3 m apart)."""
+    frames = _frames_of_two_chairs(np.random.default_rng(3))
+    sync, bg = _run(frames, False), _run(frames, True)
+    assert bg._executor is None, "finish() must stop the worker thread"
+    assert [(o.id, o.number_of_observations, o.modeled) for o in bg.amap.objects] == \
+        [(o.id, o.number_of_observations, o.modeled) for o in sync.amap.objects] == [(0, 9, True), (1, 9, True)]
+    for a, b in zip(sync.amap.objects, bg.amap.objects):
+        np.testing.assert_allclose(b.model.points, a.model.points)
+        np.testing.assert_allclose(b.model.weights, a.model.weights)
+    # the stray cluster 1 m off the first chair is an outlier of Alg. 5.3 in both
+    assert sync.amap.objects[0].model.box.max[0] < 0.3
+
+
+def test_a_model_whose_first_fit_is_running_still_takes_its_observations():
+    """Until the worker's first fit is installed, Alg. 5.1 matches the boxes it consumed: no duplicate."""
+    from aom_torch.config import Config
+
+    cfg = Config()
+    cfg.mapping.modeling_period = 2
+    m = Mapper(cfg, background=True)
+    rng = np.random.default_rng(4)
+    for t in range(3):                   # no apply_pending in between: the first fit stays pending
+        m.add(_obs("chair", [0, 0, 0.5], float(t), rng))
+    assert len(m.amap.objects) == 1 and len(m._pending) == 1
+    assert m.expire_tentative(1000.0) == 0, "a model being fitted is not tentative"
+    assert m.apply_pending() == 1 and m.amap.objects[0].modeled
+    assert len(m.amap.objects[0].observations) == 1
+    m.close()
+    assert m._executor is None
+
+
+def test_background_maps_are_deterministic():
+    frames = _frames_of_two_chairs(np.random.default_rng(5), frames=12)
+    a, b = _run(frames, True), _run(frames, True)
+    for x, y in zip(a.amap.objects, b.amap.objects):
+        assert np.array_equal(x.model.points, y.model.points) and np.array_equal(x.model.weights, y.model.weights)
+
+
+def test_coarse_refit_statistics_drop_the_stray_cluster_and_keep_the_chair():
+    frames = _frames_of_two_chairs(np.random.default_rng(6))
+    m = _run(frames, False, refit_stats_voxel=0.02)
+    chair = m.amap.objects[0]
+    assert chair.model.box.max[0] < 0.3 and chair.model.box.size[2] > 0.8
+    # the chair's volume is 5 mm voxels of the kept 2 cm cells, not the cells themselves
+    assert np.unique(np.floor(chair.model.points / 0.005), axis=0).shape[0] == len(chair.model.points)
+
+
+def test_refit_stats_voxel_is_validated():
+    import pytest
+
+    from aom_torch.core.errors import ConfigError
+
+    for bad in (-0.01, float("inf"), float("nan")):
+        with pytest.raises(ConfigError, match="mapping.refit_stats_voxel"):
+            config_from_dict({"mapping": {"refit_stats_voxel": bad}})

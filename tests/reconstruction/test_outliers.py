@@ -177,3 +177,17 @@ def test_open3d_backend_selects_the_same_inliers_as_the_torch_knn(method):
     a = statistical_outlier_removal(t, 20, 1.0, w, method=method, backend="torch")
     b = statistical_outlier_removal(t, 20, 1.0, w, method=method, backend="open3d")
     assert torch.equal(a, b) and 0 < len(a) < len(pts)
+
+
+@pytest.mark.parametrize("convention", ["open3d", "pcl"])
+def test_scipy_backend_keeps_open3ds_and_pcls_inliers(convention):
+    """The cKDTree backend (it releases the GIL, for refits in a worker thread) against the references."""
+    rng = np.random.default_rng(4)
+    cases = ((60, 30, 1.0), (5000, 30, 1.0), (3000, 1, 1.0)) + (((400, 500, 1.0),) if convention == "open3d" else ())
+    for n, k, s in cases:   # (pcl_inliers above has no rule for k >= n)
+        pts = _scene(rng, n)
+        ref = open3d_inliers(pts, k, s) if convention == "open3d" else pcl_inliers(pts, k, s)
+        ours = statistical_outlier_removal(torch.from_numpy(pts), k, s, convention=convention, backend="scipy")
+        np.testing.assert_array_equal(ours.numpy(), ref, err_msg=f"n={n} k={k} s={s}")
+    with pytest.raises(InputError, match="'torch', 'open3d' or 'scipy'"):
+        statistical_outlier_removal(torch.from_numpy(pts), 5, 1.0, backend="flann")
