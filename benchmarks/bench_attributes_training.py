@@ -23,7 +23,12 @@ rendered with masks, depth and poses (``RenderSettings(save_masks=True)``, defau
 model, mask head, mask head with the class one-hot) and alpha chosen by validation on the last
 quarter of the training seeds; ``--baseline-only`` prints the held-out table of the shipped model;
 ``--held-out-masks hcs`` takes the held-out masks from the chapter-2 segmenter instead of the
-simulator; ``--save`` writes the box model and ``mask_head.*`` into one folder.
+simulator; ``--train-masks true hcs`` trains the head on the training boxes with both the
+simulator's masks and the segmenter's (every ``--train-mask-step``-th frame, cached in
+``feat_<segmenter>_s<step>``), ``--val-masks hcs`` validates on the segmenter's masks of the
+validation seeds, ``--fit-masks true`` fits (and refits) on the simulator's masks only (the shipped
+head: fitted on true masks, chosen per attribute on HCS masks); ``--save`` writes the box model and
+``mask_head.*`` into one folder.
 """
 
 from __future__ import annotations
@@ -330,7 +335,22 @@ def mask_study(argv=None) -> int:
                          "attributes the head does not take) and add only the mask head")
     ap.add_argument("--classes", action="store_true",
                     help="also a candidate with the detection's class one-hot in the mask head (class-conditional)")
+    ap.add_argument("--train-masks", nargs="+", default=["true"],
+                    help="masks of the training boxes: 'true' and/or segmenters of `aom map` (hcs, ...) run on the "
+                         "boxes as detections; several = the boxes once with each")
+    ap.add_argument("--train-mask-step", type=int, default=1,
+                    help="every n-th frame of the training sequences for the segmenters' masks")
+    ap.add_argument("--val-masks", nargs="+", default=None,
+                    help="mask sources of the validation rows (default: all of --train-masks)")
+    ap.add_argument("--fit-masks", nargs="+", default=None,
+                    help="mask sources of the rows the models are fitted (and refitted) on (default: all of "
+                         "--train-masks); e.g. fit on 'true', validate on 'hcs'")
     args = ap.parse_args(argv)
+    args.val_masks = args.val_masks or args.train_masks
+    args.fit_masks = args.fit_masks or args.train_masks
+    for opt, got in (("--val-masks", args.val_masks), ("--fit-masks", args.fit_masks)):
+        if not set(got) <= set(args.train_masks):
+            raise SystemExit(f"{opt} {got} must be among --train-masks {args.train_masks}")
     torch.set_num_threads(args.threads)
 
     from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities
@@ -407,13 +427,34 @@ def mask_study(argv=None) -> int:
               f"{float(a_box[ok].mean()):.3f}; scorer (hues: HSV on the {args.held_out_masks} mask) "
               f"{float(a_hsv[ok].mean()):.3f}")
         return 0
-    train = load(TRAIN_SCENES, train_seeds, args.train_frames, args.frame_step)
-    if extra:
-        more = load(TRAIN_SCENES, extra, args.extra_frames, args.frame_step)
-        train = type(train)(torch.cat([train.features, more.features]), torch.cat([train.labels, more.labels]),
-                            torch.cat([train.known, more.known]), torch.cat([train.groups, more.groups]), names)
+    def cat(sets):
+        return type(sets[0])(torch.cat([t.features for t in sets]), torch.cat([t.labels for t in sets]),
+                             torch.cat([t.known for t in sets]), torch.cat([t.groups for t in sets]), names)
+
+    def load_train(source, seeds, frames):
+        if source == "true":
+            return load(TRAIN_SCENES, seeds, frames, args.frame_step)
+        from aom_torch.mapping.pipeline import make_segmenter
+
+        step = args.train_mask_step
+        return load(TRAIN_SCENES, seeds, frames, step, f"feat_{source}_s{step}", make_segmenter(source, Config()))
+
+    parts, source_of = [], []
+    for k, source in enumerate(args.train_masks):
+        t = load_train(source, train_seeds, args.train_frames)
+        if extra:
+            t = cat([t, load_train(source, extra, args.extra_frames)])
+        parts.append(t)
+        source_of.append(torch.full((len(t),), k))
+        print(f"training masks {source}: {len(t)} boxes")
+    train, source_of = cat(parts), torch.cat(source_of)
+    val_source = torch.tensor([k for k, s in enumerate(args.train_masks) if s in args.val_masks])
+    fit_source = torch.tensor([k for k, s in enumerate(args.train_masks) if s in args.fit_masks])
+    full = train                                       # every source: the validation rows come from it
+    train = full.subset(torch.isin(source_of, fit_source).nonzero()[:, 0])       # what the models are fitted on
+    fit_of_full = torch.isin(source_of, fit_source)
     print(f"data: {len(train)} training boxes ({len(torch.unique(train.groups))} objects, seeds {args.train_seeds}"
-          f"{' + ' + args.extra_seeds if extra else ''}), {len(test)} held-out boxes "
+          f"{' + ' + args.extra_seeds if extra else ''}; masks {args.train_masks}), {len(test)} held-out boxes "
           f"({len(torch.unique(test.groups))} objects, seeds {args.held_out_seeds}); {fb} box + "
           f"{train.features.shape[1] - fb} mask features")
 
@@ -434,13 +475,15 @@ def mask_study(argv=None) -> int:
     a_ship[hue] = a_hsv[hue]
 
     # ---- per-attribute model and alpha by validation on training seeds ---------------------------
-    seeds = train.groups // 10 ** 6
     all_seeds = sorted(set(train_seeds + extra))
     cut = all_seeds[-max(1, len(all_seeds) // 4)]
-    fit_i, val_i = (seeds < cut).nonzero()[:, 0], (seeds >= cut).nonzero()[:, 0]
-    fit, val = train.subset(fit_i), train.subset(val_i)
+    full_seeds = full.groups // 10 ** 6
+    fit_i = ((full_seeds < cut) & fit_of_full).nonzero()[:, 0]
+    val_i = ((full_seeds >= cut) & torch.isin(source_of, val_source)).nonzero()[:, 0]
+    fit, val = full.subset(fit_i), full.subset(val_i)
     print(f"validation: fit on training seeds < {cut} ({len(fit)} boxes), validate on {cut}-{all_seeds[-1]} "
-          f"({len(val)} boxes); the held-out seeds take no part")
+          f"({len(val)} boxes, masks {args.val_masks}); fitted on masks {args.fit_masks}; "
+          "the held-out seeds take no part")
     fc = len(CLASSES) if args.classes else 0
     fm = train.features.shape[1] - fb - fc
     cands = [("box", slice(0, fb)), ("mask", slice(0, fb + fm))] + ([("class", slice(None))] if fc else [])
@@ -559,6 +602,8 @@ def mask_study(argv=None) -> int:
         meta = {"training": {"source": {"kind": "simulator", "scenes": list(TRAIN_SCENES), "train_seeds": args.train_seeds,
                                         "extra_seeds": args.extra_seeds, "frames_per_sequence": args.train_frames,
                                         "extra_frames": args.extra_frames, "frame_step": args.frame_step,
+                                        "masks": list(args.train_masks), "segmenter_frame_step": args.train_mask_step,
+                                        "validation_masks": list(args.val_masks), "fit_masks": list(args.fit_masks),
                                         "held_out_seeds": args.held_out_seeds, "boxes": len(train),
                                         "objects": int(len(torch.unique(train.groups))), "command": cmd},
                              "l1_strength": {n: best_box[j][1] for j, n in enumerate(names)},

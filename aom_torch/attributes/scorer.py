@@ -15,8 +15,9 @@ attributes the head lists in ``use`` from logistic regressions on the box featur
 features pooled over the mask (its colour / texton / HOG histograms, colour statistics and, with
 depth and pose, 3D shape statistics; the shipped head also takes the detection's class as a
 one-hot); the other attributes, and detections without a mask, keep the box model's. The
-features of both come from one pass of the descriptors and one quantisation. Held-out figures:
-``docs/attributes/RESULTS.md``.
+features of both come from one pass of the descriptors and one quantisation
+(``mask_head="off"``, config ``attributes.mask_head: 'off'``, keeps the box model for all).
+Held-out figures: ``docs/attributes/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 import torch
 
 from aom_torch.attributes.model import AttributeModel, load_attribute_model
-from aom_torch.core.errors import ModelFileError, PathLike
+from aom_torch.core.errors import ConfigError, ModelFileError, PathLike
 from aom_torch.core.types import Detection, Frame
 
 
@@ -40,8 +41,8 @@ class AttributeScorer:
             the model.
         device: torch device of the stage.
         hue_attributes: ``hsv`` (the six hues from the mask's HSV histogram) or ``learned``.
-        mask_head: ``"auto"`` (the head in the model folder, if any), None (box model only) or a
-            :class:`~aom_torch.attributes.pooling.MaskAttributeHead`.
+        mask_head: ``"auto"`` (the head in the model folder, if any), ``"off"`` or None (box model
+            only) or a :class:`~aom_torch.attributes.pooling.MaskAttributeHead`.
     """
 
     def __init__(self, model: AttributeModel | PathLike | None = None, names: Optional[Sequence[str]] = None,
@@ -62,12 +63,17 @@ class AttributeScorer:
         self.hue_attributes = hue_attributes
         # (output column, column of hsv_colour_probabilities) of the hue attributes in the output
         self._hue_cols = [(i, COLOUR_NAMES.index(n)) for i, n in enumerate(self.names) if n in COLOUR_NAMES[:6]]
+        if isinstance(mask_head, str) and mask_head not in ("auto", "off"):
+            raise ConfigError(f"mask_head: must be 'auto' or 'off', got {mask_head!r}")
+        if isinstance(mask_head, str) and mask_head == "off":
+            mask_head = None
         if isinstance(mask_head, str) and mask_head == "auto":
             # the head beside a model folder (none for a model object given in memory)
             folder = None if isinstance(model, AttributeModel) else (default_model_dir() if model is None else model)
             mask_head = None if folder is None else MaskAttributeHead.load(folder, self.model.features)
         if mask_head is not None and not isinstance(mask_head, MaskAttributeHead):
-            raise ModelFileError(f"mask_head must be 'auto', None or a MaskAttributeHead, got {type(mask_head).__name__}")
+            raise ModelFileError(f"mask_head must be 'auto', 'off', None or a MaskAttributeHead, "
+                                 f"got {type(mask_head).__name__}")
         self.head = mask_head
         # (output column, column of the head's output) of the attributes the head decides
         self._head_cols = [] if mask_head is None else [
@@ -75,9 +81,11 @@ class AttributeScorer:
 
     @classmethod
     def from_config(cls, cfg) -> "AttributeScorer":
-        """From a :class:`~aom_torch.config.Config` (``attributes.model``, ``attributes.device``)."""
+        """From a :class:`~aom_torch.config.Config` (``attributes.model``, ``attributes.device``,
+        ``attributes.hue_attributes``, ``attributes.mask_head``)."""
+        cfg.attributes.validate("attributes")
         return cls(cfg.attributes.model, cfg.general.attributes, cfg.attributes.device,
-                   cfg.attributes.hue_attributes)
+                   cfg.attributes.hue_attributes, mask_head=cfg.attributes.mask_head)
 
     def __call__(self, frame: Frame, detections: Sequence[Detection],
                  masks: Optional[Sequence[np.ndarray]] = None) -> Optional[np.ndarray]:

@@ -225,3 +225,48 @@ def test_the_shipped_model_has_a_mask_head_for_its_configured_attributes():
     others = [i for i, n in enumerate(names) if n not in s.head.use]
     np.testing.assert_allclose(a[:, others], b[:, others], rtol=1e-5, atol=1e-7)
     assert not np.allclose(a[:, [names.index(n) for n in s.head.use]], b[:, [names.index(n) for n in s.head.use]])
+
+
+def test_config_mask_head_off_gives_the_box_model_and_bad_values_are_one_line_errors(tmp_path):
+    from aom_torch.attributes.scorer import AttributeScorer
+    from aom_torch.config import Config, config_from_dict, load_config
+    from aom_torch.core.errors import ConfigError
+
+    model = random_model(names=("metal", "wood", "red"))
+    model.save(tmp_path)
+    head = _head_for(model, ["wood"])
+    head.save(tmp_path)
+    img = random_image(96, 128, seed=9)
+    dets = [Detection("chair", (10, 10, 80, 70))]
+    mask = np.zeros((96, 128), bool)
+    mask[20:60, 20:70] = True
+    xb, xm = P.pooled_features(model.features, img, [dets[0].box], [mask], np.full((96, 128), 1.5),
+                               (525 * 128 / 640, 525 * 96 / 480, 63.75, 47.75), np.eye(4))
+    with_head = torch.sigmoid(torch.cat([xb, xm], 1) @ head.weight.t() + head.bias).numpy()[0, 1]
+    box_only = torch.sigmoid(xb @ model.weight.t() + model.bias).numpy()[0, 1]
+    assert abs(with_head - box_only) > 1e-3                      # the two paths are distinguishable
+    base = {"general": {"attributes": ["metal", "wood", "red"]},
+            "attributes": {"model": str(tmp_path), "hue_attributes": "learned"}}
+    for value, want in (("auto", with_head), ("off", box_only)):
+        cfg = config_from_dict({**base, "attributes": {**base["attributes"], "mask_head": value}})
+        s = AttributeScorer.from_config(cfg)
+        assert (s.head is None) == (value == "off")
+        np.testing.assert_allclose(s(_frame(img), dets, [mask])[0, 1], want, rtol=1e-4, atol=1e-6)
+    assert Config().attributes.mask_head == "auto"
+    p = tmp_path / "c.yaml"
+    for text, match in (("attributes:\n  mask_head: on_if_you_can\n", "attributes.mask_head"),
+                        ("attributes:\n  mask_head: off\n", "attributes.mask_head"),     # YAML reads false
+                        ("attributes:\n  mask_head: 1\n", "attributes.mask_head")):
+        p.write_text(text, encoding="utf-8")
+        with pytest.raises(ConfigError, match=match) as e:
+            load_config(p)
+        assert "\n" not in str(e.value)
+    p.write_text("attributes:\n  mask_head: 'off'\n", encoding="utf-8")
+    assert load_config(p).attributes.mask_head == "off"
+    cfg = Config()
+    cfg.attributes.mask_head = False                           # set in code, not read from YAML
+    with pytest.raises(ConfigError, match="quotes") as e:
+        AttributeScorer.from_config(cfg)
+    assert "\n" not in str(e.value)
+    with pytest.raises(ConfigError, match="mask_head"):
+        AttributeScorer(tmp_path, mask_head="sometimes")

@@ -183,9 +183,7 @@ mask_head:
   - metal
   - plastic
   - cloth
-  - glass
   - wood
-  - leather
   - 2d_boxy
   - round
   - vertical_cylinder
@@ -197,7 +195,6 @@ mask_head:
   - screen
   - black
   - gray
-  - light
   - bright
   box_feature_size: 9688
   mask_feature_size: 1439
@@ -210,19 +207,17 @@ mask_head:
   - diningtable
   - tvmonitor
   - stairway
-  nonzero_weights: 871
+  nonzero_weights: 624
   training:
     l1_strength:
       metal: 0.0003
-      plastic: 0.0001
+      plastic: 0.0003
       cloth: 0.0003
-      glass: 0.0001
       wood: 0.0003
-      leather: 0.0001
       2d_boxy: 0.0001
       round: 0.0001
       vertical_cylinder: 0.0001
-      clear: 0.0003
+      clear: 0.0001
       furniture_arm: 0.0003
       furniture_leg: 0.0003
       furniture_back: 0.0003
@@ -230,15 +225,12 @@ mask_head:
       screen: 0.0003
       black: 0.0003
       gray: 0.0001
-      light: 0.0003
-      bright: 0.0001
+      bright: 0.0003
     features:
       metal: class
-      plastic: mask
+      plastic: class
       cloth: class
-      glass: mask
       wood: mask
-      leather: class
       2d_boxy: class
       round: class
       vertical_cylinder: class
@@ -250,27 +242,27 @@ mask_head:
       screen: class
       black: class
       gray: class
-      light: mask
       bright: class
     command: python benchmarks/bench_attributes_training.py --masks --no-render --train-seeds
-      100-111 --sweep 3e-4 1e-4 --classes --keep-box-model --max-steps 3000 --also-held-out-masks
-      hcs --base-model /tmp/aom_attr_h4/old_shipped --save /tmp/aom_attr_h4/ship --plot
-      /tmp/aom_attr_h4/oad_ship.png
+      100-111 --sweep 3e-4 1e-4 --classes --keep-box-model --max-steps 3000 --train-masks
+      true hcs --fit-masks true --val-masks hcs --also-held-out-masks hcs --base-model
+      /tmp/aom_attr_h4/old_shipped --save /tmp/aom_attr_h5/ship_truefit --threads
+      1
   metrics:
     held_out_auc_scorer:
       metal: 0.7495
-      plastic: 0.7501
+      plastic: 0.7313
       cloth: 0.8126
-      glass: 0.8117
+      glass: 0.8643
       wood: 0.9964
       wool: null
-      leather: 0.8873
+      leather: 0.7134
       2d_boxy: 0.9812
       3d_boxy: 0.8776
       round: 0.9966
       vertical_cylinder: 1.0
       horizontal_cylinder: null
-      clear: 0.9583
+      clear: 0.9646
       shiny: 0.659
       text: 0.9487
       furniture_arm: 0.8063
@@ -286,7 +278,7 @@ mask_head:
       magenta: 1.0
       black: 0.9801
       gray: 0.8821
-      light: 0.7815
-      bright: 0.8515
-    held_out_mean_auc_scorer: 0.9159
-    held_out_mean_auc_scorer_hcs_masks: 0.8907
+      light: 0.6127
+      bright: 0.8439
+    held_out_mean_auc_scorer: 0.9044
+    held_out_mean_auc_scorer_hcs_masks: 0.8969
