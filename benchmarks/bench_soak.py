@@ -112,37 +112,48 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="default")
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--work", default="/tmp/aom_soak", help="folder for the looped sequence and the map")
-    ap.add_argument("--window", type=int, default=200, help="frames per latency window")
+    ap.add_argument("--window", type=int, default=0,
+                    help="frames per RSS/latency window (default: one back-and-forth of the base sequence, "
+                         "2 x --base-frames, so that both windows see the whole path and not two different parts of it)")
+    ap.add_argument("--from-log", action="store_true",
+                    help="do not run aom map: recompute the figures and the plot from WORK/frames.csv of an earlier run")
     ap.add_argument("--docs", default=str(ROOT / "docs" / "hardening"), help="where the plot and table go")
     ap.add_argument("--map-args", default="", help="extra arguments for aom map")
     args = ap.parse_args(argv)
 
     work = Path(args.work)
-    base = base_sequence(args.scene, args.base_frames, args.width, args.height, args.seed)
-    seq = looped(base, work / "seq", args.frames)
     out = work / "out"
-    if out.exists():
-        shutil.rmtree(out)
     log = work / "frames.csv"
-    cmd = [sys.executable, "-m", "aom_torch.cli.main", "map", str(seq), "--out", str(out), "--quiet",
-           "--frame-log", str(log), *args.map_args.split()]
-    print(" ".join(cmd), flush=True)
-    t0 = time.time()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    sizes = []
-    while proc.poll() is None:
-        time.sleep(2.0)
-        sizes.append((time.time() - t0, dir_size(out)))
-    so, se = proc.communicate()
-    wall = time.time() - t0
-    if proc.returncode != 0:
-        print(se[-3000:])
-        return 1
+    sizes: list = []
+    se = ""
+    if args.from_log:
+        if not log.is_file():
+            print(f"bench_soak: {log}: no frame log of an earlier run", file=sys.stderr)
+            return 2
+        wall = float("nan")
+    else:
+        base = base_sequence(args.scene, args.base_frames, args.width, args.height, args.seed)
+        seq = looped(base, work / "seq", args.frames)
+        if out.exists():
+            shutil.rmtree(out)
+        cmd = [sys.executable, "-m", "aom_torch.cli.main", "map", str(seq), "--out", str(out), "--quiet",
+               "--frame-log", str(log), *args.map_args.split()]
+        print(" ".join(cmd), flush=True)
+        t0 = time.time()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while proc.poll() is None:
+            time.sleep(2.0)
+            sizes.append((time.time() - t0, dir_size(out)))
+        so, se = proc.communicate()
+        wall = time.time() - t0
+        if proc.returncode != 0:
+            print(se[-3000:])
+            return 1
     rows = list(csv.DictReader(open(log)))
     n = len(rows)
-    w = args.window
+    w = min(args.window or 2 * args.base_frames, n // 2)
     k1 = min(1000, n) - w // 2
-    res = {"frames": n, "wall_s": round(wall, 1), "base_frames": args.base_frames,
+    res = {"frames": n, "wall_s": None if wall != wall else round(wall, 1), "base_frames": args.base_frames,
            "size": f"{args.width}x{args.height}", "scene": args.scene}
     for name, lo in (("1k", max(k1, 0)), ("end", n - w)):
         lat = window(rows, lo, lo + w, "latency_ms")
@@ -152,7 +163,8 @@ def main(argv=None) -> int:
                      "p99_ms": round(float(np.percentile(lat, 99)), 1),
                      "objects": int(rows[lo + w - 1]["objects"]), "model_points": int(rows[lo + w - 1]["model_points"])}
     res["rss_change_pct"] = round(100 * (res["end"]["rss_mb"] / res["1k"]["rss_mb"] - 1), 2)
-    res["map_bytes_end"] = dir_size(out)
+    res["window"] = w
+    res["map_bytes_end"] = dir_size(out) if out.exists() else None
     res["peak_rss_mb"] = round(max(float(r["rss_mb"]) for r in rows), 1)
     print(json.dumps(res, indent=1))
     print(se.strip().splitlines()[-1] if se.strip() else "")

@@ -14,7 +14,7 @@ general:
   depth_scale: 5000.0
   # Largest time difference, seconds, for associating rgb, depth, poses and detections.
   max_dt: 0.02
-  # Torch CPU threads of the tensor stages (0 = torch's default, one per core); 1 is faster when other processes share the cores.
+  # Torch CPU threads of the tensor stages (0 = one per core, less one for the refit worker when mapping.refit_in_background); 1 is faster when other processes share the cores.
   threads: 0
   # Frames between returns of freed heap memory to the system in the mapping loop (glibc malloc_trim; keeps RSS flat over long runs, aom_torch.core.memory; 0 = never).
   release_memory_every: 500

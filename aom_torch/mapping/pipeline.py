@@ -237,10 +237,18 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     mapper = mapper or Mapper(cfg)
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
-    if cfg.general.threads > 0:
+    threads = cfg.general.threads
+    if threads == 0 and cfg.mapping.refit_in_background:
+        # the refit worker keeps one core busy: torch's OpenMP team on every core would then wait
+        # for a descheduled thread in each parallel region (measured on 2 cores: 453 -> 319 ms a frame)
+        import os
+
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        threads = max(1, cores - 1)
+    if threads > 0:
         import torch
 
-        torch.set_num_threads(cfg.general.threads)
+        torch.set_num_threads(threads)
     classes = set(cfg.general.classes)
     hook = None
     if stairs and "stairway" in classes:
