@@ -249,17 +249,9 @@ def main(argv=None) -> int:
     return 0
 
 
-def plot_oad(model, work: Path, out: Path) -> None:
-    """Fig. 4.2: the OAD of one held-out object, accumulated over all its views."""
+def most_seen_held_out_chair(work: Path):
+    """(sequence folder, annotations, object id) of the held-out chair seen in most frames, or None."""
     import json
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from aom_torch.attributes.oad import ObjectAttributeDescriptor
-    from aom_torch.io.images import read_rgb
 
     best = None
     for folder in sorted((work / "sim").glob("*_900*")):
@@ -273,9 +265,25 @@ def plot_oad(model, work: Path, out: Path) -> None:
         for o, n in counts.items():
             if meta["objects"][str(o)]["class"] == "chair" and (best is None or n > best[2]):
                 best = (folder, meta, n, o)
+    return None if best is None else (best[0], best[1], best[3])
+
+
+def plot_oad(model, work: Path, out: Path) -> None:
+    """Fig. 4.2: the OAD of one held-out object, accumulated over all its views."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from aom_torch.attributes.oad import ObjectAttributeDescriptor
+    from aom_torch.io.images import read_rgb
+
+    best = most_seen_held_out_chair(work)
     if best is None:
         return
-    folder, meta, _, oid = best
+    folder, meta, oid = best
     oad = ObjectAttributeDescriptor(model.names)
     crop = None
     for fr in meta["frames"]:
@@ -657,21 +665,10 @@ def plot_oad_scorer(model_dir: Path, work: Path, out: Path) -> None:
     from aom_torch.core.types import CameraIntrinsics, Detection, Frame
     from aom_torch.io.images import read_depth, read_rgb
 
-    best = None
-    for folder in sorted((work / "sim").glob("*_900*")):
-        if not (folder / "annotations.json").is_file():
-            continue
-        meta = json.loads((folder / "annotations.json").read_text())
-        counts: dict[int, int] = {}
-        for fr in meta["frames"]:
-            for o in fr["objects"]:
-                counts[o] = counts.get(o, 0) + 1
-        for o, n in counts.items():
-            if meta["objects"][str(o)]["class"] == "chair" and (best is None or n > best[2]):
-                best = (folder, meta, n, o)
+    best = most_seen_held_out_chair(work)
     if best is None:
         return
-    folder, meta, _, oid = best
+    folder, meta, oid = best
     scorer = AttributeScorer(model_dir)
     oad = ObjectAttributeDescriptor(scorer.names)
     crop = None
