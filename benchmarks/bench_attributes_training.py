@@ -249,6 +249,31 @@ def main(argv=None) -> int:
     return 0
 
 
+def _draw_oad(meta: dict, oid: int, folder: Path, crop, oad, names, out: Path) -> None:
+    """The Fig. 4.2 picture: the object's first crop and its OAD bars (green: true attributes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    truth = meta["objects"][str(oid)]["attributes"]
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 3.2]})
+    a0.imshow(crop)
+    a0.set_axis_off()
+    a0.set_title(f"{meta['objects'][str(oid)]['class']} ({folder.name}, object {oid})")
+    colours = ["tab:green" if truth.get(n) else "tab:gray" for n in names]
+    a1.bar(range(len(names)), oad.values, color=colours)
+    a1.set_xticks(range(len(names)))
+    a1.set_xticklabels(names, rotation=70, ha="right", fontsize=8)
+    a1.set_ylim(0, 1)
+    a1.set_ylabel("attribute probability (OAD)")
+    a1.set_title(f"Object Attribute Descriptor after {oad.count} observations (green: true attributes)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
 def most_seen_held_out_chair(work: Path):
     """(sequence folder, annotations, object id) of the held-out chair seen in most frames, or None."""
     import json
@@ -270,13 +295,6 @@ def most_seen_held_out_chair(work: Path):
 
 def plot_oad(model, work: Path, out: Path) -> None:
     """Fig. 4.2: the OAD of one held-out object, accumulated over all its views."""
-    import json
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from aom_torch.attributes.oad import ObjectAttributeDescriptor
     from aom_torch.io.images import read_rgb
 
@@ -294,21 +312,7 @@ def plot_oad(model, work: Path, out: Path) -> None:
             if crop is None:
                 x0, y0, x1, y1 = (int(round(v)) for v in box)
                 crop = img[y0:y1, x0:x1]
-    truth = meta["objects"][str(oid)]["attributes"]
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 3.2]})
-    a0.imshow(crop)
-    a0.set_axis_off()
-    a0.set_title(f"{meta['objects'][str(oid)]['class']} ({folder.name}, object {oid})")
-    colours = ["tab:green" if truth.get(n) else "tab:gray" for n in model.names]
-    a1.bar(range(len(model.names)), oad.values, color=colours)
-    a1.set_xticks(range(len(model.names)))
-    a1.set_xticklabels(model.names, rotation=70, ha="right", fontsize=8)
-    a1.set_ylim(0, 1)
-    a1.set_ylabel("attribute probability (OAD)")
-    a1.set_title(f"Object Attribute Descriptor after {oad.count} observations (green: true attributes)")
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    _draw_oad(meta, oid, folder, crop, oad, model.names, out)
     print(f"OAD plot: {out}")
 
 
@@ -655,10 +659,6 @@ def plot_oad_scorer(model_dir: Path, work: Path, out: Path) -> None:
     """Fig. 4.2 with the scorer as ``aom map`` uses it (true masks, depth and pose of the held-out
     sequence): the OAD of the most-seen held-out chair."""
     import cv2
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     from aom_torch.attributes.oad import ObjectAttributeDescriptor
     from aom_torch.attributes.scorer import AttributeScorer
@@ -685,21 +685,7 @@ def plot_oad_scorer(model_dir: Path, work: Path, out: Path) -> None:
         if crop is None:
             x0, y0, x1, y1 = (int(round(v)) for v in box)
             crop = img[y0:y1, x0:x1]
-    truth = meta["objects"][str(oid)]["attributes"]
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 3.2]})
-    a0.imshow(crop)
-    a0.set_axis_off()
-    a0.set_title(f"{meta['objects'][str(oid)]['class']} ({folder.name}, object {oid})")
-    colours = ["tab:green" if truth.get(n) else "tab:gray" for n in scorer.names]
-    a1.bar(range(len(scorer.names)), oad.values, color=colours)
-    a1.set_xticks(range(len(scorer.names)))
-    a1.set_xticklabels(scorer.names, rotation=70, ha="right", fontsize=8)
-    a1.set_ylim(0, 1)
-    a1.set_ylabel("attribute probability (OAD)")
-    a1.set_title(f"Object Attribute Descriptor after {oad.count} observations (green: true attributes)")
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    _draw_oad(meta, oid, folder, crop, oad, scorer.names, out)
     print(f"OAD plot: {out}; " + ", ".join(f"{n} {v:.2f}" for n, v in zip(scorer.names, oad.values)))
 
 
