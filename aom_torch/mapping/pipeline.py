@@ -15,7 +15,7 @@ import numpy as np
 
 from aom_torch.config import Config
 from aom_torch.core.geometry import backproject, invert_rigid, transform_points
-from aom_torch.core.memory import release_free_memory
+from aom_torch.core.memory import release_free_memory, rss_mb
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import Observation, ViewGeometry
@@ -78,19 +78,6 @@ def iter_readable(frames: Iterable[Frame], stats: RunStats, strict: bool = False
             log.warning("skipping frame %d: %s", i, exc)
             continue
         yield frame
-
-
-def rss_mb() -> float:
-    """Resident set size of this process in MB (Linux ``/proc``; peak RSS elsewhere)."""
-    try:
-        with open("/proc/self/statm") as f:
-            import os
-
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
-    except OSError:  # pragma: no cover - not Linux
-        import resource
-
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 class FrameLog:
