@@ -220,6 +220,10 @@ class ReconstructionConfig:
 class MappingConfig:
     modeling_period: int = 10
     """k: observations accumulated between refits (§5.1.3); a model is 'modeled' after k."""
+    refit_growth: float = 1.0
+    """After its first fit a model refits when its queue holds max(k, refit_growth x the observations already fused into it) observations, at most refit_max_period (0 = every k, as the text; the default 1 doubles the period with each refit up to the cap, so a long run's refit cost stops growing)."""
+    refit_max_period: int = 40
+    """Largest period of refit_growth, in observations (a mature model still takes new views in this often)."""
     stair_join_distance: float = 2.0
     """Stair observations join a model within this distance of its centroid, metres (§3.2.3)."""
     min_points: int = 50
@@ -240,6 +244,8 @@ class MappingConfig:
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
     refit_in_background: bool = True
     """Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop)."""
+    prefetch_attributes: bool = True
+    """Compute the next frame's attribute descriptors, codes and box features in a worker thread while this frame is segmented and mapped (the mask-pooled part waits for the masks; the same probabilities as without; false = all in the frame loop)."""
     refit_stats_voxel: float = 0.0
     """Edge of a coarser grid on which refits judge their model voxels: the k-NN outlier statistics and the multi-view box vote run once per cell and hold for the model voxels inside it (metres; faster, but 0.01 lowered the precision of the demo's table; 0 = judge every model voxel, reconstruction.voxel_size)."""
     floor_clearance: float = 0.015
@@ -285,6 +291,10 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_component_voxel", self.view_component_voxel)
         _positive(f"{prefix}.view_component_min_points", self.view_component_min_points)
         _positive(f"{prefix}.modeling_period", self.modeling_period)
+        _non_negative(f"{prefix}.refit_growth", self.refit_growth)
+        if not self.refit_growth < float("inf"):
+            raise ConfigError(f"{prefix}.refit_growth: must be finite, got {self.refit_growth}")
+        _positive(f"{prefix}.refit_max_period", self.refit_max_period)
         _positive(f"{prefix}.stair_join_distance", self.stair_join_distance)
         _non_negative(f"{prefix}.min_points", self.min_points)
 

@@ -114,6 +114,10 @@ reconstruction:
 mapping:
   # k: observations accumulated between refits (§5.1.3); a model is 'modeled' after k.
   modeling_period: 10
+  # After its first fit a model refits when its queue holds max(k, refit_growth x the observations already fused into it) observations, at most refit_max_period (0 = every k, as the text; the default 1 doubles the period with each refit up to the cap, so a long run's refit cost stops growing).
+  refit_growth: 1.0
+  # Largest period of refit_growth, in observations (a mature model still takes new views in this often).
+  refit_max_period: 40
   # Stair observations join a model within this distance of its centroid, metres (§3.2.3).
   stair_join_distance: 2.0
   # Observations with fewer 3D points are dropped.
@@ -134,6 +138,8 @@ mapping:
   view_consistency_margin: 0.05
   # Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop).
   refit_in_background: true
+  # Compute the next frame's attribute descriptors, codes and box features in a worker thread while this frame is segmented and mapped (the mask-pooled part waits for the masks; the same probabilities as without; false = all in the frame loop).
+  prefetch_attributes: true
   # Edge of a coarser grid on which refits judge their model voxels: the k-NN outlier statistics and the multi-view box vote run once per cell and hold for the model voxels inside it (metres; faster, but 0.01 lowered the precision of the demo's table; 0 = judge every model voxel, reconstruction.voxel_size).
   refit_stats_voxel: 0.0
   # Model points closer than this to the floor plane (0 along general.up_axis) are dropped at refits (the floor between legs and under a table is inside every view's box; 0 = off).

@@ -28,6 +28,7 @@ and a zero "has depth" flag.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -36,7 +37,7 @@ import torch
 
 from aom_torch.attributes.colour import colour_fractions
 from aom_torch.core.errors import InputError, PathLike
-from aom_torch.features.extractor import AttributeFeatures, frame_samples
+from aom_torch.features.extractor import AttributeFeatures, FrameSamples, frame_samples
 from aom_torch.features.histograms import region_histograms
 from aom_torch.features.quantize import nearest_centre
 
@@ -246,20 +247,23 @@ def _mask_tensor(masks: Optional[Sequence[Optional[np.ndarray]]], boxes: torch.T
     return out
 
 
-def pooled_features(features: AttributeFeatures, image, boxes, masks: Optional[Sequence[Optional[np.ndarray]]] = None,
-                    depth: Optional[np.ndarray] = None, intrinsics: Optional[Sequence[float]] = None,
-                    T_world_cam: Optional[np.ndarray] = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Box features (§4.2.1, equal to ``features.extract(image, boxes)``) and mask-pooled
-    features of every detection, from one pass of the descriptors and one quantisation.
+@dataclass
+class BoxStage:
+    """What :func:`box_stage` computes for a frame's detections before their masks are known: the
+    image, the clamped boxes, the descriptors, their codes and the box features (§4.2.1)."""
 
-    Args:
-        features: extractor with codebooks.
-        image, boxes: as :meth:`AttributeFeatures.extract` (boxes are clamped as there).
-        masks: per detection an ``(H, W)`` mask or None (pooled over its box); None = no masks.
-        depth, intrinsics, T_world_cam: for :func:`shape_statistics` (optional).
-    Returns:
-        ``(D, features.feature_size)`` and ``(D, mask_feature_size(features))`` float32 (CPU).
-    """
+    rgb: torch.Tensor
+    boxes: torch.Tensor
+    samples: Optional[FrameSamples]
+    codes: tuple
+    box: torch.Tensor
+    """``(D, features.feature_size)`` float32 box features (CPU)."""
+
+
+def box_stage(features: AttributeFeatures, image, boxes) -> BoxStage:
+    """The mask-free part of :func:`pooled_features`: one pass of the descriptors, one
+    quantisation and the box histograms. It reads neither masks nor depth, so a frame loop can
+    run it in a worker thread while the frame is segmented (:mod:`aom_torch.mapping.pipeline`)."""
     from aom_torch.features._checks import as_boxes, as_image
 
     dev = features.colour_centres.device
@@ -268,7 +272,7 @@ def pooled_features(features: AttributeFeatures, image, boxes, masks: Optional[S
     b = as_boxes(boxes, w, h, device=dev)
     d = b.shape[0]
     if d == 0:
-        return torch.zeros(0, features.feature_size), torch.zeros(0, mask_feature_size(features))
+        return BoxStage(rgb, b, None, (), torch.zeros(0, features.feature_size))
     kc, kt, kh = features.sizes
     with torch.no_grad():
         s = frame_samples(rgb, b, features.settings)
@@ -279,7 +283,22 @@ def pooled_features(features: AttributeFeatures, image, boxes, masks: Optional[S
         box = torch.cat([region_histograms(codes[0], s.pixel_xy, bf, kc).reshape(d, -1),
                          region_histograms(codes[1], s.pixel_xy, bf, kt).reshape(d, -1),
                          region_histograms(codes[2], s.hog_xy, bf, kh).reshape(d, -1)], 1)
-        mt = _mask_tensor(masks, b.cpu(), h, w).to(dev)
+    return BoxStage(rgb, b, s, codes, box.cpu().float())
+
+
+def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequence[Optional[np.ndarray]]] = None,
+               depth: Optional[np.ndarray] = None, intrinsics: Optional[Sequence[float]] = None,
+               T_world_cam: Optional[np.ndarray] = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The rest of :func:`pooled_features` once the masks are known: ``(box, pooled)`` features."""
+    b, rgb = st.boxes, st.rgb
+    d = b.shape[0]
+    if d == 0:
+        return st.box, torch.zeros(0, mask_feature_size(features))
+    h, w = int(rgb.shape[-2]), int(rgb.shape[-1])
+    kc, kt, kh = features.sizes
+    s, codes = st.samples, st.codes
+    with torch.no_grad():
+        mt = _mask_tensor(masks, b.cpu(), h, w).to(b.device)
         px = mask_membership(s.pixel_xy, mt)
         hb = mask_membership(s.hog_xy, mt)
         pooled = torch.cat([mask_histograms(codes[0], px, kc), mask_histograms(codes[1], px, kt),
@@ -290,7 +309,25 @@ def pooled_features(features: AttributeFeatures, image, boxes, masks: Optional[S
     app = appearance_statistics(img, ml, bl)
     shp = shape_statistics(depth, ml, bl, intrinsics, T_world_cam)
     extra = torch.from_numpy(np.concatenate([app, shp], 1)).float()
-    return box.cpu().float(), torch.cat([pooled, extra], 1)
+    return st.box, torch.cat([pooled, extra], 1)
+
+
+def pooled_features(features: AttributeFeatures, image, boxes, masks: Optional[Sequence[Optional[np.ndarray]]] = None,
+                    depth: Optional[np.ndarray] = None, intrinsics: Optional[Sequence[float]] = None,
+                    T_world_cam: Optional[np.ndarray] = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Box features (§4.2.1, equal to ``features.extract(image, boxes)``) and mask-pooled
+    features of every detection, from one pass of the descriptors and one quantisation
+    (:func:`box_stage`, then :func:`mask_stage`).
+
+    Args:
+        features: extractor with codebooks.
+        image, boxes: as :meth:`AttributeFeatures.extract` (boxes are clamped as there).
+        masks: per detection an ``(H, W)`` mask or None (pooled over its box); None = no masks.
+        depth, intrinsics, T_world_cam: for :func:`shape_statistics` (optional).
+    Returns:
+        ``(D, features.feature_size)`` and ``(D, mask_feature_size(features))`` float32 (CPU).
+    """
+    return mask_stage(features, box_stage(features, image, boxes), masks, depth, intrinsics, T_world_cam)
 
 
 HEAD_FORMAT = "aom_torch.attributes.mask_head"

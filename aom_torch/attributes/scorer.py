@@ -89,14 +89,40 @@ class AttributeScorer:
 
     def __call__(self, frame: Frame, detections: Sequence[Detection],
                  masks: Optional[Sequence[np.ndarray]] = None) -> Optional[np.ndarray]:
+        return self.finish(self.prepare(frame, detections), frame, detections, masks)
+
+    def prepare(self, frame: Frame, detections: Sequence[Detection]):
+        """The part of a frame's scoring that needs no masks (descriptors, codes and box features;
+        with no mask head, the box model's probabilities). It reads only ``frame.rgb`` and the
+        boxes, so the frame loop can run it in a worker thread while the frame is segmented;
+        :meth:`finish` completes it. ``scorer(frame, dets, masks)`` is ``finish(prepare(...))``."""
         if not detections:
             return None
         boxes = [d.box for d in detections]
+        if self._head_cols:
+            from aom_torch.attributes.pooling import box_stage
+
+            return box_stage(self.model.features, frame.rgb, boxes)
+        p = self.model.predict(frame.rgb, boxes)
+        return p[:, self._order.to(p.device)].double().cpu().numpy()
+
+    def finish(self, prepared, frame: Frame, detections: Sequence[Detection],
+               masks: Optional[Sequence[np.ndarray]] = None) -> Optional[np.ndarray]:
+        """``(D, K)`` probabilities from :meth:`prepare`'s result and the detections' masks."""
+        if not detections or prepared is None:
+            return None
+        boxes = [d.box for d in detections]
         rows = [i for i, m in enumerate(masks or ()) if m is not None]
-        if self._head_cols and rows:
-            out = self._with_head(frame, detections, boxes, masks, rows)
+        if not self._head_cols:
+            out = prepared.copy()
+        elif rows:
+            out = self._with_head(prepared, frame, detections, boxes, masks, rows)
         else:
-            p = self.model.predict(frame.rgb, boxes)
+            from aom_torch.attributes.model import attribute_probabilities
+
+            dev = self.model.weight.device
+            with torch.no_grad():
+                p = attribute_probabilities(prepared.box.to(dev), self.model.weight, self.model.bias)
             out = p[:, self._order.to(p.device)].double().cpu().numpy()
         if self.hue_attributes == "hsv" and rows and self._hue_cols:  # detections without a mask keep the model's
             from aom_torch.attributes.colour import hsv_colour_probabilities
@@ -106,14 +132,13 @@ class AttributeScorer:
             out[np.ix_(rows, list(cols))] = hsv[:, list(src)]
         return out
 
-    def _with_head(self, frame: Frame, detections, boxes, masks, rows) -> np.ndarray:
+    def _with_head(self, st, frame: Frame, detections, boxes, masks, rows) -> np.ndarray:
         from aom_torch.attributes.model import attribute_probabilities
-        from aom_torch.attributes.pooling import pooled_features
+        from aom_torch.attributes.pooling import mask_stage
 
         masks = list(masks)[:len(boxes)] + [None] * max(0, len(boxes) - len(masks))
         k = frame.intrinsics
-        xb, xm = pooled_features(self.model.features, frame.rgb, boxes, masks, frame.depth,
-                                 (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
+        xb, xm = mask_stage(self.model.features, st, masks, frame.depth, (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
         dev = self.model.weight.device
         with torch.no_grad():
             p = attribute_probabilities(xb.to(dev), self.model.weight, self.model.bias)

@@ -31,8 +31,11 @@ _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 _M_ARENA_MAX = -8
 
-DEFAULT_MMAP_THRESHOLD = 256 * 1024
-"""Blocks of this size and more are mmapped (and unmapped when freed); glibc's start value is 128 kB."""
+DEFAULT_MMAP_THRESHOLD = 4 * 1024 * 1024
+"""Blocks of this size and more are mmapped (and unmapped when freed); glibc's start value is 128 kB.
+At 256 kB every mid-sized temporary of a frame was a fresh mmap whose pages fault in zeroed: the
+demo sequence spent 30 s of 103 s CPU in the kernel and took 252 ms a frame; at 4 MB, 10 s and
+189 ms (the frame-sized images and potentials are still mmapped and go back when freed)."""
 DEFAULT_ARENA_MAX = 2
 """Allocation arenas (glibc's default is 8 per core)."""
 
@@ -75,7 +78,7 @@ def tune_allocator(mmap_threshold: int = DEFAULT_MMAP_THRESHOLD, arena_max: int 
         arena_max: most allocation arenas (0 leaves glibc's default).
 
     Returns:
-        what was set, e.g. ``{"mmap_threshold": 262144, "arena_max": 2}``; empty without glibc.
+        what was set, e.g. ``{"mmap_threshold": 4194304, "arena_max": 2}``; empty without glibc.
     """
     global _tuned
     if _tuned is not None:

@@ -248,9 +248,21 @@ class Mapper:
         self.expire_tentative(obs.timestamp)
         if obs.attributes is not None and target.model.oad is not None:
             target.model.oad.update(obs.attributes)
-        if len(target.observations) >= self.cfg.mapping.modeling_period:
+        if len(target.observations) >= self.refit_period(target):
             self.refit(target, obs.timestamp)
         return target
+
+    def refit_period(self, obj: ObjectModel) -> int:
+        """Queued observations that start ``obj``'s next refit: ``mapping.modeling_period`` (k), or
+        with ``mapping.refit_growth`` g > 0, once the model is fitted, ``max(k, ceil(g * fused))``
+        capped at ``mapping.refit_max_period`` (``fused``: observations already in the model).
+        Parametric models (stairways) keep k."""
+        m = self.cfg.mapping
+        k = m.modeling_period
+        if m.refit_growth <= 0 or not obj.modeled or obj.parametric:
+            return k
+        fused = obj.number_of_observations - len(obj.observations)
+        return max(k, min(m.refit_max_period, int(np.ceil(m.refit_growth * fused))))
 
     def expire_tentative(self, now: float) -> int:
         """Drop tentative models (never modeled) not observed for ``mapping.tentative_timeout`` s.

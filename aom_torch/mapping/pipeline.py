@@ -225,13 +225,14 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
     threads = cfg.general.threads
-    if threads == 0 and cfg.mapping.refit_in_background:
-        # the refit worker keeps one core busy: torch's OpenMP team on every core would then wait
+    workers = int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer))
+    if threads == 0 and workers:
+        # each worker thread keeps a core busy: torch's OpenMP team on every core would then wait
         # for a descheduled thread in each parallel region (measured on 2 cores: 453 -> 319 ms a frame)
         import os
 
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        threads = max(1, cores - 1)
+        threads = max(1, cores - workers)
     if threads > 0:
         import torch
 
@@ -294,17 +295,53 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     return mapper, stats
 
 
+def _prefetches(cfg: Config, scorer) -> bool:
+    return scorer is not None and hasattr(scorer, "prepare") and hasattr(scorer, "finish") and cfg.mapping.prefetch_attributes
+
+
+def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, executor) -> Iterator[tuple]:
+    """``(frame, detections, prepared)`` with one frame of look-ahead: when frame t is handed out,
+    frame t+1 has been read and its :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare`
+    submitted to ``executor`` (None: no prefetch; ``prepared`` is then None), so the worker thread
+    computes its descriptors while frame t is segmented and mapped."""
+    waiting: Optional[tuple] = None
+    for frame in frames:
+        dets = [] if frame.T_world_cam is None else [
+            d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
+        fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and dets else None
+        if waiting is not None:
+            yield waiting
+        waiting = (frame, dets, fut)
+    if waiting is not None:
+        yield waiting
+
+
 def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
                 stats: RunStats, timer: StageTimer, strict: bool, flog, gate: PoseGate, hook, classes, store,
                 pending: list, commit: Callable[[], None]) -> None:
     """The per-frame part of :func:`build_map`."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    executor = ThreadPoolExecutor(1, thread_name_prefix="aom-attributes") if _prefetches(cfg, scorer) else None
+    try:
+        _frames(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
+                flog, gate, hook, classes, store, pending, commit, executor)
+    finally:
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
+            stats: RunStats, timer: StageTimer, strict: bool, flog, gate: PoseGate, hook, classes, store,
+            pending: list, commit: Callable[[], None], executor) -> None:
     from tqdm import tqdm
 
     m = cfg.mapping
     last_t = -np.inf
     trim_every = cfg.general.release_memory_every
-    for frame in tqdm(iter_readable(frames, stats, strict), total=total, desc="mapping", unit="frame",
-                      disable=not progress, leave=False):
+    source = _with_detections(iter_readable(frames, stats, strict), detections_for, classes, scorer, executor)
+    for frame, dets, prepared in tqdm(source, total=total, desc="mapping", unit="frame",
+                                      disable=not progress, leave=False):
         if flog is not None:
             flog.tick(frame)
         stats.frames += 1
@@ -327,7 +364,6 @@ def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, 
             if model is not None:
                 stats.stair_observations += 1
                 commit()
-        dets = [d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         if not dets:
             continue
         if m.min_valid_depth > 0 and np.count_nonzero(frame.depth) < m.min_valid_depth * frame.depth.size:
@@ -341,7 +377,10 @@ def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, 
         masks = segmenter.segment(frame, dets)
         t1 = time.perf_counter()
         timer.add("segmentation", t1 - t)
-        probs = scorer(frame, dets, masks) if scorer is not None else None
+        if prepared is not None:
+            probs = scorer.finish(prepared.result(), frame, dets, masks)
+        else:
+            probs = scorer(frame, dets, masks) if scorer is not None else None
         t2 = time.perf_counter()
         if scorer is not None:
             timer.add("attributes", t2 - t1)

@@ -270,3 +270,26 @@ def test_config_mask_head_off_gives_the_box_model_and_bad_values_are_one_line_er
     assert "\n" not in str(e.value)
     with pytest.raises(ConfigError, match="mask_head"):
         AttributeScorer(tmp_path, mask_head="sometimes")
+
+
+def test_prepare_in_a_worker_thread_then_finish_equals_one_call(tmp_path):
+    """The frame loop runs ``prepare`` (descriptors, codes, box features) in a worker thread while
+    the frame is segmented: ``finish`` of that must be what one call gives, bit for bit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from aom_torch.attributes.scorer import AttributeScorer
+
+    model = random_model(names=("metal", "wood", "red"))
+    model.save(tmp_path)
+    _head_for(model, ["wood", "metal"]).save(tmp_path)
+    img = random_image(96, 128, seed=8)
+    dets = [Detection("chair", (5, 8, 70, 66)), Detection("sofa", (40, 30, 126, 95))]
+    mask = np.zeros((96, 128), bool)
+    mask[15:60, 10:60] = True
+    for s in (AttributeScorer(tmp_path), AttributeScorer(tmp_path, mask_head="off")):
+        frame = _frame(img)
+        with ThreadPoolExecutor(1) as pool:
+            prepared = pool.submit(s.prepare, frame, dets).result()
+        for masks in ([mask, None], None):
+            np.testing.assert_array_equal(s.finish(prepared, frame, dets, masks), s(frame, dets, masks))
+        assert s.prepare(frame, []) is None and s.finish(None, frame, [], None) is None

@@ -188,3 +188,29 @@ def test_refit_stats_voxel_is_validated():
     for bad in (-0.01, float("inf"), float("nan")):
         with pytest.raises(ConfigError, match="mapping.refit_stats_voxel"):
             config_from_dict({"mapping": {"refit_stats_voxel": bad}})
+
+
+def test_refit_growth_schedule_doubles_the_period_up_to_the_cap_and_zero_keeps_every_k():
+    def refits_at(cfg, n=130):
+        m = Mapper(config_from_dict({"mapping": cfg}))
+        seen = []
+        m.on_refit = lambda o: seen.append(o.number_of_observations)
+        rng = np.random.default_rng(3)
+        for t in range(n):
+            m.add(_obs("chair", [0, 0, 0.5], t, rng, n=60))
+        return seen
+
+    assert refits_at({"modeling_period": 10, "refit_growth": 0.0})[:5] == [10, 20, 30, 40, 50]
+    # g = 1: the queue must hold as many observations as the model has fused: 10, 20, 40, 80, then the cap of 40
+    assert refits_at({"modeling_period": 10, "refit_growth": 1.0, "refit_max_period": 40}) == [10, 20, 40, 80, 120]
+    assert refits_at({"modeling_period": 10, "refit_growth": 0.5, "refit_max_period": 40})[:5] == [10, 20, 30, 45, 68]
+
+
+def test_refit_growth_config_errors_name_the_key():
+    import pytest
+
+    from aom_torch.core.errors import ConfigError
+
+    for bad, key in (({"refit_growth": -1.0}, "refit_growth"), ({"refit_max_period": 0}, "refit_max_period")):
+        with pytest.raises(ConfigError, match=f"mapping.{key}"):
+            config_from_dict({"mapping": bad}).validate()
