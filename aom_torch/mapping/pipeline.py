@@ -225,7 +225,7 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
     threads = cfg.general.threads
-    workers = int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer))
+    workers = int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer, stairs and "stairway" in cfg.general.classes))
     if threads == 0 and workers:
         # each worker thread keeps a core busy: torch's OpenMP team on every core would then wait
         # for a descheduled thread in each parallel region (measured on 2 cores: 453 -> 319 ms a frame)
@@ -295,23 +295,29 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     return mapper, stats
 
 
-def _prefetches(cfg: Config, scorer) -> bool:
-    return scorer is not None and hasattr(scorer, "prepare") and hasattr(scorer, "finish") and cfg.mapping.prefetch_attributes
+def _prefetches(cfg: Config, scorer, stairs: bool = False) -> bool:
+    """Whether the frame loop runs a worker thread for the next frame's attribute descriptors and
+    stairway detection (``mapping.prefetch_attributes``)."""
+    scores = scorer is not None and hasattr(scorer, "prepare") and hasattr(scorer, "finish")
+    return cfg.mapping.prefetch_attributes and (scores or stairs)
 
 
-def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, executor) -> Iterator[tuple]:
-    """``(frame, detections, prepared)`` with one frame of look-ahead: when frame t is handed out,
-    frame t+1 has been read and its :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare`
-    submitted to ``executor`` (None: no prefetch; ``prepared`` is then None), so the worker thread
-    computes its descriptors while frame t is segmented and mapped."""
+def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, hook, executor) -> Iterator[tuple]:
+    """``(frame, detections, prepared, stairs)`` with one frame of look-ahead: when frame t is handed
+    out, frame t+1 has been read and its attribute :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare`
+    and stairway detection (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) submitted to
+    ``executor``, so the worker thread runs them while frame t is segmented and mapped. Without an
+    executor both futures are None and the frame loop computes them itself."""
     waiting: Optional[tuple] = None
     for frame in frames:
-        dets = [] if frame.T_world_cam is None else [
+        posed = frame.T_world_cam is not None
+        dets = [] if not posed else [
             d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
-        fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and dets else None
+        fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and scorer is not None and dets else None
+        stairs = executor.submit(hook.detect, frame) if executor is not None and hook is not None and posed else None
         if waiting is not None:
             yield waiting
-        waiting = (frame, dets, fut)
+        waiting = (frame, dets, fut, stairs)
     if waiting is not None:
         yield waiting
 
@@ -322,7 +328,7 @@ def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, 
     """The per-frame part of :func:`build_map`."""
     from concurrent.futures import ThreadPoolExecutor
 
-    executor = ThreadPoolExecutor(1, thread_name_prefix="aom-attributes") if _prefetches(cfg, scorer) else None
+    executor = ThreadPoolExecutor(1, thread_name_prefix="aom-prefetch") if _prefetches(cfg, scorer, hook is not None) else None
     try:
         _frames(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
                 flog, gate, hook, classes, store, pending, commit, executor)
@@ -339,9 +345,14 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
     m = cfg.mapping
     last_t = -np.inf
     trim_every = cfg.general.release_memory_every
-    source = _with_detections(iter_readable(frames, stats, strict), detections_for, classes, scorer, executor)
-    for frame, dets, prepared in tqdm(source, total=total, desc="mapping", unit="frame",
-                                      disable=not progress, leave=False):
+    if scorer is not None and not (hasattr(scorer, "prepare") and hasattr(scorer, "finish")):
+        scorer_prefetch = None     # a plain callable scorer runs in the frame loop
+    else:
+        scorer_prefetch = scorer
+    source = _with_detections(iter_readable(frames, stats, strict), detections_for, classes, scorer_prefetch, hook,
+                              executor)
+    for frame, dets, prepared, stair_det in tqdm(source, total=total, desc="mapping", unit="frame",
+                                                 disable=not progress, leave=False):
         if flog is not None:
             flog.tick(frame)
         stats.frames += 1
@@ -359,7 +370,7 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
             continue
         if hook is not None:
             t = time.perf_counter()
-            model = hook(frame)
+            model = hook(frame) if stair_det is None else hook.add(frame, stair_det.result())
             timer.add("stairs", time.perf_counter() - t)
             if model is not None:
                 stats.stair_observations += 1

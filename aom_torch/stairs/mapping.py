@@ -126,12 +126,16 @@ class StairwayObserver:
         self.last: Optional[StairDetection] = None
 
     def __call__(self, frame: Frame) -> Optional[Observation]:
+        return self.observe(frame, None if frame.T_world_cam is None else self.detector(frame))
+
+    def observe(self, frame: Frame, det: Optional[StairDetection]) -> Optional[Observation]:
+        """Count and turn into an observation what ``self.detector(frame)`` found (``det``; None for
+        a frame without pose). The detector is pure, so a frame loop may run it in a worker thread."""
         self.frames += 1
         if frame.T_world_cam is None:
             self.without_pose += 1
             self.last = None
             return None
-        det = self.detector(frame)
         self.last = det
         if not det.accepted or len(det.points) < self.min_points:
             key = det.reason.split(" (")[0] if not det.accepted else "too few edge points"
@@ -169,5 +173,13 @@ class StairwayHook:
         self.observer = StairwayObserver(mapper.cfg)
 
     def __call__(self, frame: Frame) -> Optional[ObjectModel]:
-        obs = self.observer(frame)
+        return self.add(frame, None if frame.T_world_cam is None else self.detect(frame))
+
+    def detect(self, frame: Frame) -> StairDetection:
+        """Alg. 3.1 on one frame with a pose (pure: it may run in a worker thread)."""
+        return self.observer.detector(frame)
+
+    def add(self, frame: Frame, det: Optional[StairDetection]) -> Optional[ObjectModel]:
+        """Add what :meth:`detect` found in ``frame`` to the map; its model or None."""
+        obs = self.observer.observe(frame, det)
         return None if obs is None else self.mapper.add(obs)

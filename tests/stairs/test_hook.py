@@ -79,3 +79,28 @@ def test_the_hook_models_the_default_scenes_stairway():
     # ground truth of this scene (groundtruth.json of `aom sim --seed 0`): 15.7 cm, 28.9 cm, 28.6 deg
     assert abs(p["step_height"] - 0.157) < 0.01 and abs(p["step_depth"] - 0.289) < 0.015
     assert abs(p["pitch_deg"] - 28.6) < 2.0
+
+
+def test_detect_in_a_worker_thread_then_add_equals_the_hook_call():
+    """The frame loop runs ``hook.detect`` for the next frame in its prefetch thread and
+    ``hook.add`` in the loop: the stairway model must be the one ``hook(frame)`` builds."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    sim_seq = pytest.importorskip("aom_torch.sim.sequence")
+    sim = sim_seq.Simulator("default", seed=0, width=320, height=240)
+    frames = []
+    for i in range(126, 146, 2):
+        f = sim.frame(i)
+        frames.append(Frame(f.rgb, f.depth, sim.K, f.T_world_cam, f.timestamp, i))
+    cfg = config_from_dict({"mapping": {"modeling_period": 4}})
+    plain, split = StairwayHook(Mapper(cfg)), StairwayHook(Mapper(cfg))
+    for f in frames:
+        plain(f)
+    with ThreadPoolExecutor(1) as pool:
+        futures = [pool.submit(split.detect, f) for f in frames]
+        for f, fut in zip(frames, futures):
+            split.add(f, fut.result())
+    a, b = ([o for o in h.mapper.amap.objects if o.modeled] for h in (plain, split))
+    assert len(a) == len(b) == 1
+    assert a[0].model.parameters == b[0].model.parameters
+    assert (plain.observer.frames, plain.observer.detections) == (split.observer.frames, split.observer.detections)
