@@ -173,6 +173,10 @@ class AttributesConfig:
     """The six hue attributes (red ... magenta): appendix A's HSV histogram thresholds on the segmentation mask (hsv), or the learned box classifiers (learned); black/gray/light/bright stay learned (shading)."""
     mask_head: Literal["auto", "off"] = "auto"
     """Mask head of the attribute model (features pooled over the segmentation mask): auto = used for detections with a mask when the model folder has one; off = box model only (quote 'off' in YAML)."""
+    backend: Literal["torch", "onnxruntime"] = "torch"
+    """Runtime of the attribute stage: torch, or onnxruntime + numpy (no torch; needs the graph of attributes.onnx, same probabilities)."""
+    onnx: Optional[str] = None
+    """Box-stage ONNX graph of the model for backend onnxruntime (written by `aom export attributes`); None = attributes_box_stage.onnx in the model folder."""
 
     def validate(self, prefix: str) -> None:
         if self.hue_attributes not in ("hsv", "learned"):
@@ -180,6 +184,13 @@ class AttributesConfig:
         if not (isinstance(self.mask_head, str) and self.mask_head in ("auto", "off")):
             hint = " (in YAML write 'off' in quotes: unquoted off reads as false)" if self.mask_head is False else ""
             raise ConfigError(f"{prefix}.mask_head: must be 'auto' or 'off', got {self.mask_head!r}{hint}")
+        if self.backend not in ("torch", "onnxruntime"):
+            raise ConfigError(f"{prefix}.backend: must be 'torch' or 'onnxruntime', got {self.backend!r}")
+        if self.backend == "onnxruntime" and self.device != "cpu":
+            raise ConfigError(f"{prefix}.device: the onnxruntime backend runs on the CPU, got {self.device!r}; "
+                              f"set {prefix}.device: cpu or {prefix}.backend: torch")
+        if self.onnx is not None and not isinstance(self.onnx, str):
+            raise ConfigError(f"{prefix}.onnx: must be a path or null, got {self.onnx!r}")
         for name in ("colour_centres", "texton_centres", "hog_centres", "hog_cell", "hog_step",
                      "hog_scales_per_octave", "hog_octaves"):
             _positive(f"{prefix}.{name}", getattr(self, name))
@@ -220,8 +231,8 @@ class ReconstructionConfig:
 class MappingConfig:
     modeling_period: int = 10
     """k: observations accumulated between refits (§5.1.3); a model is 'modeled' after k."""
-    refit_growth: float = 1.0
-    """After its first fit a model refits when its queue holds max(k, refit_growth x the observations already fused into it) observations, at most refit_max_period (0 = every k, as the text; the default 1 doubles the period with each refit up to the cap, so a long run's refit cost stops growing)."""
+    refit_growth: float = 0.5
+    """After its first fit a model refits when its queue holds max(k, refit_growth x the observations already fused into it) observations, at most refit_max_period (0 = every k, as the text; with 0.5 the period grows by half with each refit up to the cap, so a long run's refit cost stops growing; 1 kept less of the iterated outlier removal: demo table precision 0.945 -> 0.743)."""
     refit_max_period: int = 40
     """Largest period of refit_growth, in observations (a mature model still takes new views in this often)."""
     stair_join_distance: float = 2.0

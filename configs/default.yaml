@@ -94,6 +94,10 @@ attributes:
   hue_attributes: hsv
   # Mask head of the attribute model (features pooled over the segmentation mask): auto = used for detections with a mask when the model folder has one; off = box model only (quote 'off' in YAML).
   mask_head: auto
+  # Runtime of the attribute stage: torch, or onnxruntime + numpy (no torch; needs the graph of attributes.onnx, same probabilities).
+  backend: torch
+  # Box-stage ONNX graph of the model for backend onnxruntime (written by `aom export attributes`); None = attributes_box_stage.onnx in the model folder.
+  onnx: null
 
 reconstruction:
   # Voxel grid size during model fitting, metres (0.5 cm, §5.2).
@@ -114,8 +118,8 @@ reconstruction:
 mapping:
   # k: observations accumulated between refits (§5.1.3); a model is 'modeled' after k.
   modeling_period: 10
-  # After its first fit a model refits when its queue holds max(k, refit_growth x the observations already fused into it) observations, at most refit_max_period (0 = every k, as the text; the default 1 doubles the period with each refit up to the cap, so a long run's refit cost stops growing).
-  refit_growth: 1.0
+  # After its first fit a model refits when its queue holds max(k, refit_growth x the observations already fused into it) observations, at most refit_max_period (0 = every k, as the text; with 0.5 the period grows by half with each refit up to the cap, so a long run's refit cost stops growing; 1 kept less of the iterated outlier removal: demo table precision 0.945 -> 0.743).
+  refit_growth: 0.5
   # Largest period of refit_growth, in observations (a mature model still takes new views in this often).
   refit_max_period: 40
   # Stair observations join a model within this distance of its centroid, metres (§3.2.3).
