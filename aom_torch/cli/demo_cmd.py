@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
 
     print(format_map_table(mapper))
     print()
-    print(compare_with_ground_truth(mapper.amap, gt))
+    print(compare_with_ground_truth(mapper.amap, gt, cfg.mapping.modeling_period))
     print()
     stages = ["simulator", "TUM reader", "detections",
               "segmentation (" + ("ground-truth masks" if args.segmentation == "gt" else args.segmentation.upper()) + ")",
@@ -144,23 +144,11 @@ class GroundTruthSegmenter:
         return out
 
 
-def compare_with_ground_truth(amap, gt: dict) -> str:
-    """Per ground-truth object: the nearest modeled object of its class and the centre error."""
-    import numpy as np
+def compare_with_ground_truth(amap, gt: dict, min_detections: int = 10) -> str:
+    """Per ground-truth object: its true detections and the modeled object matched to it (one to
+    one, same class, intersecting boxes) with the centre error; then the counts, where objects
+    detected fewer than ``min_detections`` (``mapping.modeling_period``) times are not expected
+    (see :mod:`aom_torch.mapping.evaluation`)."""
+    from aom_torch.mapping.evaluation import evaluate_map
 
-    lines = ["ground truth       matched  centre error (m)"]
-    modeled = [o for o in amap.objects if o.modeled and o.current_box() is not None]
-    for g in gt["objects"]:
-        cls = g["class"]
-        centre = np.asarray(g["box"]["center"], dtype=float)
-        cands = [o for o in modeled if o.class_name == cls]
-        if not cands:
-            lines.append(f"{cls:<12} #{g['id']:<4} -        -")
-            continue
-        errs = [float(np.linalg.norm(o.current_box().center - centre)) for o in cands]
-        j = int(np.argmin(errs))
-        lines.append(f"{cls:<12} #{g['id']:<4} id {cands[j].id:<4} {errs[j]:.3f}")
-    n_gt = len(gt["objects"])
-    n_map = len(modeled)
-    lines.append(f"{n_map} modeled objects for {n_gt} ground-truth objects")
-    return "\n".join(lines)
+    return evaluate_map(amap.objects, gt, min_detections).format()
