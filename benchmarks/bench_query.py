@@ -14,7 +14,11 @@ Protocol (docs/apps/query.md):
        query gets one or two random attributes of ``t``. Words are drawn from the synonyms
        (``wooden``, ``non-metal``, ``without arms``...), so the parser is exercised too.
     4. The query ranks every object of the map (:func:`aom_torch.apps.query.search`); a hit is a
-       top-ranked object associated with ``t``.
+       top-ranked object associated with ``t``. Objects tied at the top score (equal joint
+       probability, e.g. an attribute whose OAD is the same for all of them) are not told apart
+       by the query: the library's order among them (more observations first) is arbitrary for
+       this purpose, so a query whose top is a tie of ``k`` objects, ``j`` of them associated
+       with ``t``, counts ``j / k`` of a hit (the expected top-1 under a random tie-break).
     Rows: map OADs; ground-truth OADs in place of the associated objects' (upper bound);
     class only (a uniform draw among the objects of the class); random ranking (chance).
 
@@ -135,6 +139,15 @@ def gt_map(amap, targets, assoc, names):
     return g
 
 
+def top1_credit(matches, assoc, gt_id, tol: float = 1e-12) -> tuple[float, int]:
+    """(share of the objects tied at the top score that are associated with ``gt_id``, how many tie)."""
+    if not matches:
+        return 0.0, 0
+    best = matches[0].log_score
+    tied = [m for m in matches if abs(m.log_score - best) <= tol * max(1.0, abs(best))]
+    return sum(1 for m in tied if assoc.get(m.object_id) == gt_id) / len(tied), len(tied)
+
+
 def rank_of(matches, assoc, gt_id):
     for m in matches:
         if assoc.get(m.object_id) == gt_id:
@@ -232,8 +245,10 @@ def main(argv=None) -> int:
         mg = score_objects(gmap, q, **kw)
         n_t = sum(1 for g in assoc.values() if g == t.gt_id)
         n_cls = sum(1 for o in amap.objects if o.class_name == t.cls)
+        hit, n_tied = top1_credit(m, assoc, t.gt_id)
+        hit_gt, _ = top1_credit(mg, assoc, t.gt_id)
         rows.append(dict(map=mp.parent.name, text=text, gt=t.gt_id, cls=t.cls, rank=rank_of(m, assoc, t.gt_id),
-                         rank_gt=rank_of(mg, assoc, t.gt_id), score=m[0].score,
+                         rank_gt=rank_of(mg, assoc, t.gt_id), hit=hit, hit_gt=hit_gt, tied=n_tied, score=m[0].score,
                          chance=n_t / len(amap.objects), class_only=min(1.0, n_t / n_cls),
                          colour=any(a in COLOURS for a, _ in terms), competitors=len(comp) > 0))
     n = len(rows)
@@ -241,14 +256,17 @@ def main(argv=None) -> int:
         print("\n| # | map | query | target (gt id) | rank, map OAD | rank, gt OAD |")
         print("|---|---|---|---|---|---|")
         for i, r in enumerate(rows, 1):
-            print(f"| {i} | {r['map']} | {r['text']} | {r['cls']} {r['gt']} | {r['rank']} | {r['rank_gt']} |")
-    top1 = np.mean([r["rank"] == 1 for r in rows])
+            tie = f" (tie of {r['tied']} at the top: {r['hit']:.2f} of a hit)" if r["tied"] > 1 else ""
+            print(f"| {i} | {r['map']} | {r['text']} | {r['cls']} {r['gt']} | {r['rank']}{tie} | {r['rank_gt']} |")
+    top1 = np.mean([r["hit"] for r in rows])
     top3 = np.mean([r["rank"] is not None and r["rank"] <= 3 for r in rows])
     mrr = np.mean([1.0 / r["rank"] if r["rank"] else 0.0 for r in rows])
-    g1 = np.mean([r["rank_gt"] == 1 for r in rows])
+    g1 = np.mean([r["hit_gt"] for r in rows])
     g3 = np.mean([r["rank_gt"] is not None and r["rank_gt"] <= 3 for r in rows])
     gm = np.mean([1.0 / r["rank_gt"] if r["rank_gt"] else 0.0 for r in rows])
-    print(f"\n{n} queries on {len(loaded)} maps (seed {args.seed})\n")
+    n_ties = sum(1 for r in rows if r["tied"] > 1)
+    print(f"\n{n} queries on {len(loaded)} maps (seed {args.seed}); {n_ties} with a tie at the top "
+          f"(top-1 counts j/k of a hit there; top-3 and MRR use the library's order)\n")
     print("| ranking | top-1 | top-3 | MRR |")
     print("|---|---|---|---|")
     print(f"| map OADs (aom query) | {100 * top1:.0f} % | {100 * top3:.0f} % | {mrr:.3f} |")
@@ -263,8 +281,8 @@ def main(argv=None) -> int:
                        ("query without colour attributes", lambda r: not r["colour"])):
         sub = [r for r in rows if sel(r)]
         if sub:
-            print(f"| {label} | {len(sub)} | {100 * np.mean([r['rank'] == 1 for r in sub]):.0f} % | "
-                  f"{100 * np.mean([r['rank_gt'] == 1 for r in sub]):.0f} % |")
+            print(f"| {label} | {len(sub)} | {100 * np.mean([r['hit'] for r in sub]):.0f} % | "
+                  f"{100 * np.mean([r['hit_gt'] for r in sub]):.0f} % |")
     goal = top1 >= 0.9
     print(f"\ngoal: target first in >= 90 % of queries: {'met' if goal else 'NOT met'} ({100 * top1:.0f} %)")
     return 0

@@ -25,9 +25,13 @@ Stages:
        class swaps the two); with no class named the term is left out (uniform). The default
        ``class_eps = 0.001`` lets an object of another class outrank the named class only when
        the attribute evidence against every object of that class is overwhelming (two terms at
-       the clip, 0.01 each, against two at 0.99 for the other object). Every ``q_a``
-       is clipped to ``[eps, 1 - eps]`` so one confident attribute never rules an object out
-       entirely. Objects without an OAD (stairways) get ``q_a = 0.5``.
+       the floor, 0.01 each, against two at 0.99 for the other object). The OAD is read
+       through a symmetric noise channel: with probability ``1 - 2 eps`` it tells the truth and
+       otherwise it is uninformative (1/2), so ``q_a <- eps + (1 - 2 eps) q_a`` lies in
+       ``[eps, 1 - eps]``: one confident attribute never rules an object out entirely, and,
+       unlike a clip, the score stays strictly increasing in every OAD value (two objects at
+       0.002 and 0.004 for ``green`` are not tied). Objects without an OAD (stairways) get
+       ``q_a = 0.5``.
     3. **Rank** by the joint log probability (ties: more observations first, then lower id).
        ``score`` is the per-term geometric mean ``exp(log P / n_terms)`` in [0, 1] (it does not
        change the order, and stays readable for long queries); ``joint`` is ``P`` itself.
@@ -298,7 +302,8 @@ def _object_terms(obj: ObjectModel, query: Query, eps: float, class_eps: float) 
     for t in query.terms:
         p = values.get(t.attribute)
         q = 0.5 if p is None else (1.0 - p if t.negated else p)
-        out.append((t.label, float(min(max(q, eps), 1.0 - eps))))
+        q = min(max(float(q), 0.0), 1.0)                 # an OAD is a mean of probabilities; guard anyway
+        out.append((t.label, eps + (1.0 - 2.0 * eps) * q))
     return out
 
 
@@ -307,7 +312,8 @@ def score_objects(amap: AttributedObjectMap, query: Query, eps: float = 0.01, cl
     """Rank the objects of ``amap`` for ``query`` (see the module docstring for the model).
 
     Args:
-        eps: clip of every attribute probability to ``[eps, 1 - eps]``.
+        eps: OAD noise: every attribute probability ``q`` becomes ``eps + (1 - 2 eps) q``,
+            in ``[eps, 1 - eps]`` and strictly increasing in ``q`` (no ties at a clip).
         class_eps: probability that an object of another class is the named class.
         top: keep only the best ``top`` matches (None: all).
     Returns:

@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, default=10, metavar="N", help="show the best N objects (default 10; 0 = all)")
     p.add_argument("--lenient", action="store_true", help="ignore unknown words (with a warning) instead of failing")
     p.add_argument("--eps", type=float, default=0.01,
-                   help="clip every attribute probability to [eps, 1 - eps] (default 0.01)")
+                   help="OAD noise: an attribute probability q counts as eps + (1 - 2 eps) q, within "
+                        "[eps, 1 - eps] (default 0.01)")
     p.add_argument("--class-eps", type=float, default=0.001,
                    help="probability that an object of another class is the named one (default 0.001)")
     p.add_argument("--vocabulary", action="store_true", help="list the accepted words of this map and exit")

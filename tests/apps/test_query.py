@@ -18,6 +18,11 @@ from aom_torch.mapping.objects import AttributedObjectMap, Box3D
 NAMES = tuple(ATTRIBUTES_TABLE_1_1 + COLOUR_ATTRIBUTES)
 
 
+def _q(p: float, eps: float = 0.01) -> float:
+    """The probability an OAD value ``p`` contributes: the noise channel of the module docstring."""
+    return eps + (1 - 2 * eps) * p
+
+
 def _map(specs) -> AttributedObjectMap:
     """``specs``: (class, centre, {attribute: value}) -> a map whose other OAD values are 0.2."""
     amap = AttributedObjectMap(attribute_names=NAMES)
@@ -104,37 +109,55 @@ def test_the_clear_shiny_bottle_ranks_first_with_the_product_of_its_probabilitie
     q = parse_query("shiny clear bottle", NAMES)
     m = score_objects(bottles, q)
     assert [x.object_id for x in m[:3]] == [0, 2, 1]     # 0.8*0.9 > 0.3*0.3 > 0.7*0.1
-    # by hand: P(class) = 1 - 0.001, shiny 0.8, clear 0.9
-    assert m[0].joint == pytest.approx(0.999 * 0.8 * 0.9)
-    assert m[0].score == pytest.approx((0.999 * 0.8 * 0.9) ** (1 / 3))
-    assert m[1].joint == pytest.approx(0.999 * 0.3 * 0.3)
-    assert m[2].joint == pytest.approx(0.999 * 0.7 * 0.1)
-    # the chair is clearer and shinier but not a bottle: 0.001 * 0.99 * 0.99
+    # by hand: P(class) = 1 - 0.001, shiny 0.8, clear 0.9 (each through the noise channel)
+    assert m[0].joint == pytest.approx(0.999 * _q(0.8) * _q(0.9))
+    assert m[0].score == pytest.approx((0.999 * _q(0.8) * _q(0.9)) ** (1 / 3))
+    assert m[1].joint == pytest.approx(0.999 * _q(0.3) * _q(0.3))
+    assert m[2].joint == pytest.approx(0.999 * _q(0.7) * _q(0.1))
+    # the chair is clearer and shinier but not a bottle: 0.001 * q(0.99) * q(0.99)
     chair = next(x for x in m if x.object_id == 3)
-    assert chair.joint == pytest.approx(0.001 * 0.99 * 0.99)
-    assert dict(m[0].evidence) == pytest.approx({"bottle": 0.999, "shiny": 0.8, "clear": 0.9})
+    assert chair.joint == pytest.approx(0.001 * _q(0.99) * _q(0.99))
+    assert dict(m[0].evidence) == pytest.approx({"bottle": 0.999, "shiny": _q(0.8), "clear": _q(0.9)})
     assert m[0].evidence[0][0] == "shiny"    # worst term first
 
 
 def test_negation_uses_one_minus_the_oad_value(bottles):
     m = score_objects(bottles, parse_query("shiny bottle, not metal", NAMES))
     assert m[0].object_id == 0
-    assert dict(m[0].evidence)["not metal"] == pytest.approx(0.9)
-    assert dict(next(x for x in m if x.object_id == 1).evidence)["not metal"] == pytest.approx(0.1)
+    assert dict(m[0].evidence)["not metal"] == pytest.approx(_q(0.9))
+    assert dict(next(x for x in m if x.object_id == 1).evidence)["not metal"] == pytest.approx(_q(0.1))
 
 
-def test_probabilities_are_clipped_and_objects_without_oad_get_one_half(bottles):
+def test_probabilities_stay_within_eps_and_objects_without_oad_get_one_half(bottles):
     bottles.objects[2].model.oad.values[:] = 0.0
-    m = {x.object_id: x for x in score_objects(bottles, parse_query("red bottle", NAMES), eps=0.05)}
+    bottles.objects[1].model.oad.values[:] = 1.0
+    q = parse_query("red bottle", NAMES)
+    m = {x.object_id: x for x in score_objects(bottles, q, eps=0.05)}
     assert dict(m[2].evidence)["red"] == pytest.approx(0.05)
+    assert dict(m[1].evidence)["red"] == pytest.approx(0.95)
     assert dict(m[4].evidence)["red"] == pytest.approx(0.5)
     assert m[4].joint == pytest.approx(0.001 * 0.5)
+    neg = {x.object_id: x for x in score_objects(bottles, parse_query("bottle, not red", NAMES), eps=0.05)}
+    assert dict(neg[2].evidence)["not red"] == pytest.approx(0.95)
+    assert dict(neg[4].evidence)["not red"] == pytest.approx(0.5)
+
+
+def test_small_oad_differences_are_not_lost_at_the_floor():
+    # Both OAD values are far below eps: a clip would tie them and the tie-break (more
+    # observations) would put the object with less evidence for the attribute first.
+    amap = _map([("bottle", [0, 0, 0.8], {"green": 0.002}), ("bottle", [1, 0, 0.8], {"green": 0.004})])
+    amap.objects[0].number_of_observations = 50
+    m = score_objects(amap, parse_query("green bottle", NAMES))
+    assert [x.object_id for x in m] == [1, 0]
+    assert m[0].joint / m[1].joint == pytest.approx(_q(0.004) / _q(0.002))
+    neg = score_objects(amap, parse_query("bottle, not green", NAMES))
+    assert [x.object_id for x in neg] == [0, 1]
 
 
 def test_attribute_only_queries_rank_across_classes(bottles):
     m = score_objects(bottles, parse_query("wooden", NAMES))
     assert m[0].object_id == 3 and m[0].class_name == "chair"
-    assert m[0].score == pytest.approx(0.9)
+    assert m[0].score == pytest.approx(_q(0.9))
 
 
 def test_ranks_are_dense_and_top_keeps_the_best(bottles):
@@ -160,7 +183,7 @@ def test_scores_agree_with_a_loop_over_random_maps():
             logp = math.log(0.999 if cls == "chair" else 0.001)
             for a, n in zip(attrs, neg):
                 q = 1 - vals[a] if n else vals[a]
-                logp += math.log(min(max(q, 0.01), 0.99))
+                logp += math.log(0.01 + 0.98 * q)
             assert x.log_score == pytest.approx(logp)
 
 
@@ -208,8 +231,8 @@ def test_cli_prints_a_ranked_table(stored, capsys):
     assert out[0] == "query: bottle & shiny & clear"
     assert out[1].split()[:4] == ["rank", "id", "class", "score"]
     first = out[2].split()
-    assert first[:4] == ["1", "0", "bottle", f"{(0.999 * 0.8 * 0.9) ** (1 / 3):.3f}"]
-    assert "clear 0.90" in out[2] and len(out) == 5
+    assert first[:4] == ["1", "0", "bottle", f"{(0.999 * _q(0.8) * _q(0.9)) ** (1 / 3):.3f}"]
+    assert f"clear {_q(0.9):.2f}" in out[2] and len(out) == 5
 
 
 def test_cli_json_is_machine_readable(stored, capsys):
@@ -218,7 +241,7 @@ def test_cli_json_is_machine_readable(stored, capsys):
     assert doc["class"] == "bottle" and doc["terms"] == [{"attribute": "metal", "negated": True, "words": "metal"}]
     assert [r["id"] for r in doc["results"]][:2] == [0, 2] and len(doc["results"]) == 5
     assert doc["results"][0]["box"]["center"] == [0.0, 0.0, 0.8]
-    assert doc["results"][0]["evidence"]["not metal"] == pytest.approx(0.9)
+    assert doc["results"][0]["evidence"]["not metal"] == pytest.approx(_q(0.9), abs=1e-4)
 
 
 def test_cli_unknown_word_is_one_line_and_exit_2_or_a_warning_with_lenient(stored, capsys):
@@ -235,3 +258,37 @@ def test_cli_vocabulary_lists_the_synonyms(stored, capsys):
     lines = dict(line.split(": ", 1) for line in capsys.readouterr().out.splitlines())
     assert "wooden" in lines["wood"].split(", ") and "transparent" in lines["clear"].split(", ")
     assert "couch" in lines["sofa"].split(", ")
+
+
+# ------------------------------------------------------------------------------ benchmark
+def _bench():
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_query.py"
+    spec = importlib.util.spec_from_file_location("bench_query_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod                     # its dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_bench_query_counts_a_tie_at_the_top_as_a_share_of_a_hit():
+    bench = _bench()
+    # four chairs with the same OAD for the queried attribute: a four-way tie
+    amap = _map([("chair", [i, 0, 0.4], {"wool": 0.0001}) for i in range(4)] + [("bottle", [9, 0, 0.8], {})])
+    amap.objects[0].number_of_observations = 80        # first in the library's order
+    m = score_objects(amap, parse_query("woollen chair", NAMES))
+    assert m[0].object_id == 0
+    assoc = {0: 10, 1: 11, 2: 12, 3: 12, 4: 13}         # objects 2 and 3: duplicates of target 12
+    assert bench.top1_credit(m, assoc, 11) == (pytest.approx(1 / 4), 4)
+    assert bench.top1_credit(m, assoc, 12) == (pytest.approx(2 / 4), 4)
+    assert bench.top1_credit(m, assoc, 10) == (pytest.approx(1 / 4), 4)
+    assert bench.top1_credit(m, assoc, 13) == (0.0, 4)
+    # no tie: all or nothing
+    amap.objects[1].model.oad = ObjectAttributeDescriptor.from_dict({**{n: 0.2 for n in NAMES}, "wool": 0.3}, 12, NAMES)
+    m = score_objects(amap, parse_query("woollen chair", NAMES))
+    assert bench.top1_credit(m, assoc, 11) == (1.0, 1)
+    assert bench.top1_credit(m, assoc, 10) == (0.0, 1)
+    assert bench.top1_credit([], assoc, 10) == (0.0, 0)
