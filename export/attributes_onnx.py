@@ -1,6 +1,12 @@
-"""ONNX export of the attribute stage: one graph from (RGB image, boxes) to attribute probabilities.
+"""ONNX export of the attribute stage: (RGB image, boxes) to attribute probabilities, or to the box stage.
 
-Graph (opset 17, exported with the TorchScript tracer; dynamic image size and box count):
+Two graphs. :func:`export_attributes_onnx` (``aom export onnx``, run by :class:`OnnxAttributeRunner`)
+gives the box model's probabilities. :func:`export_box_stage_onnx` (``aom export attributes``)
+gives, besides them, the box features and the samples' codes and centres
+(:class:`BoxStageGraph`): what the mask head needs, for the torch-free scorer
+:class:`aom_torch.attributes.onnx_scorer.OnnxAttributeScorer`.
+
+Probability graph (opset 17, exported with the TorchScript tracer; dynamic image size and box count):
 
     inputs   rgb    (H, W, 3) uint8          the camera image
              boxes  (D, 4)    float32        [x0, y0, x1, y1] pixels, integer-valued, half-open,
@@ -34,11 +40,17 @@ import torch
 from torch import nn
 
 from aom_torch.attributes.model import AttributeModel
+from aom_torch.attributes.onnx_scorer import as_uint8_image as _as_uint8_hwc
+from aom_torch.attributes.onnx_scorer import clamp_boxes as _clamp_boxes
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 
 OPSET = 17
 INPUT_NAMES = ("rgb", "boxes")
 OUTPUT_NAMES = ("probabilities",)
+BOX_STAGE_OUTPUTS = ("box_features", "box_probabilities", "colour_codes", "texton_codes", "hog_codes", "pixel_xy",
+                     "hog_xy")
+"""Outputs of the box-stage graph (:class:`BoxStageGraph`); the names live in
+:data:`aom_torch.attributes.onnx_scorer.BOX_STAGE_OUTPUTS` too (a test checks that they agree)."""
 
 
 class AttributeGraph(nn.Module):
@@ -53,6 +65,72 @@ class AttributeGraph(nn.Module):
         return self.model(x, boxes)
 
 
+class BoxStageGraph(nn.Module):
+    """The box stage (:func:`aom_torch.attributes.pooling.box_stage`) as a graph, for the onnxruntime
+    scorer (:class:`aom_torch.attributes.onnx_scorer.OnnxAttributeScorer`).
+
+    uint8 ``(H, W, 3)`` image + ``(D, 4)`` clamped boxes ->
+
+    * ``box_features (D, F)`` float32: the 7-region histograms (§4.2.1);
+    * ``box_probabilities (D, K)`` float32: the box model's ``sigmoid(X W^T + b)`` (eq. 4.7);
+    * ``colour_codes (N,)``, ``texton_codes (N,)``, ``hog_codes (M,)`` int64: the samples' codewords;
+    * ``pixel_xy (N, 2)``, ``hog_xy (M, 2)`` float32: the centres of the pixel and HOG samples,
+
+    everything :func:`~aom_torch.attributes.pooling.mask_stage` needs besides the masks.
+    """
+
+    def __init__(self, model: AttributeModel) -> None:
+        super().__init__()
+        self.model = model.eval()
+
+    def forward(self, rgb: torch.Tensor, boxes: torch.Tensor):
+        from aom_torch.attributes.model import attribute_probabilities
+        from aom_torch.features.extractor import frame_samples
+        from aom_torch.features.histograms import region_histograms
+        from aom_torch.features.quantize import nearest_centre
+
+        f = self.model.features
+        x = rgb.permute(2, 0, 1)[None].to(torch.float32) / 255.0
+        s = frame_samples(x, boxes, f.settings)
+        codes = (nearest_centre(s.lab.float(), f.colour_centres, None),
+                 nearest_centre(s.texton.float(), f.texton_centres, None),
+                 nearest_centre(s.hog.float(), f.hog_centres, None))
+        kc, kt, kh = f.sizes
+        d = boxes.shape[0]
+        box = torch.cat([region_histograms(codes[0], s.pixel_xy, boxes, kc).reshape(d, -1),
+                         region_histograms(codes[1], s.pixel_xy, boxes, kt).reshape(d, -1),
+                         region_histograms(codes[2], s.hog_xy, boxes, kh).reshape(d, -1)], 1)
+        probs = attribute_probabilities(box, self.model.weight, self.model.bias)
+        return box, probs, codes[0], codes[1], codes[2], s.pixel_xy, s.hog_xy
+
+
+def export_box_stage_onnx(model: AttributeModel, path: PathLike, example_size: tuple[int, int] = (480, 640),
+                          opset: int = OPSET) -> Path:
+    """Trace :class:`BoxStageGraph` of ``model`` on an example frame and write it to ``path`` (atomically).
+
+    The graph's metadata name the attributes, the codebook sizes and the model's fingerprint
+    (:func:`aom_torch.attributes.onnx_scorer.model_fingerprint`), so the onnxruntime scorer can tell a
+    graph of another model from the one in its folder.
+
+    Args:
+        model: a CPU :class:`AttributeModel` (as saved: export the model loaded from its folder).
+        path: output ``.onnx`` file.
+        example_size: ``(H, W)`` of the tracing example (the camera's size; see :func:`export_attributes_onnx`).
+    """
+    from aom_torch.attributes.onnx_scorer import BOX_STAGE_GRAPH, model_fingerprint
+
+    f = model.features
+    fp = model_fingerprint(f.colour_centres.detach().cpu().numpy(), f.texton_centres.detach().cpu().numpy(),
+                           f.hog_centres.detach().cpu().numpy(), model.weight.detach().cpu().numpy(),
+                           model.bias.detach().cpu().numpy())
+    dyn = {"rgb": {0: "height", 1: "width"}, "boxes": {0: "boxes"}, "box_features": {0: "boxes"},
+           "box_probabilities": {0: "boxes"}, "colour_codes": {0: "pixels"}, "texton_codes": {0: "pixels"},
+           "hog_codes": {0: "blocks"}, "pixel_xy": {0: "pixels"}, "hog_xy": {0: "blocks"}}
+    meta = {"aom_torch.graph": BOX_STAGE_GRAPH, "aom_torch.codebook_sizes": ",".join(str(k) for k in f.sizes),
+            "aom_torch.feature_size": str(f.feature_size), "aom_torch.model_fingerprint": fp}
+    return _export(BoxStageGraph(model.cpu()), model, path, example_size, opset, BOX_STAGE_OUTPUTS, dyn, meta)
+
+
 def export_attributes_onnx(model: AttributeModel, path: PathLike, example_size: tuple[int, int] = (480, 640),
                            opset: int = OPSET) -> Path:
     """Trace ``model`` on an example frame and write the ONNX graph to ``path`` (atomically).
@@ -63,12 +141,17 @@ def export_attributes_onnx(model: AttributeModel, path: PathLike, example_size: 
         example_size: ``(H, W)`` of the tracing example; HOG pyramid levels are kept when the
             example has room for one block in them, so export at the camera's size.
     """
+    return _export(AttributeGraph(model.cpu()), model, path, example_size, opset, OUTPUT_NAMES,
+                   {"rgb": {0: "height", 1: "width"}, "boxes": {0: "boxes"}, "probabilities": {0: "boxes"}}, {})
+
+
+def _export(graph: nn.Module, model: AttributeModel, path: PathLike, example_size: tuple[int, int], opset: int,
+            outputs: Sequence[str], dynamic_axes: dict, meta: dict) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     h, w = example_size
     if h < 16 or w < 16:
         raise InputError(f"example_size must be at least 16x16, got {h}x{w}")
-    graph = AttributeGraph(model.cpu())
     g = torch.Generator().manual_seed(0)
     rgb = torch.randint(0, 256, (h, w, 3), dtype=torch.uint8, generator=g)
     boxes = torch.tensor([[0.0, 0.0, float(w // 2), float(h // 2)], [w / 4, h / 4, float(w), float(h)]]).floor()
@@ -76,14 +159,12 @@ def export_attributes_onnx(model: AttributeModel, path: PathLike, example_size: 
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")     # tracer warnings about shape-dependent Python ints
         torch.onnx.export(graph, (rgb, boxes), str(tmp), dynamo=False, opset_version=opset,
-                          input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES),
-                          dynamic_axes={"rgb": {0: "height", 1: "width"}, "boxes": {0: "boxes"},
-                                        "probabilities": {0: "boxes"}})
+                          input_names=list(INPUT_NAMES), output_names=list(outputs), dynamic_axes=dynamic_axes)
     import onnx
 
     m = onnx.load(str(tmp))
     meta = {"aom_torch.attributes": ",".join(model.names),
-            "aom_torch.min_size": "16", "aom_torch.export_size": f"{h}x{w}"}
+            "aom_torch.min_size": "16", "aom_torch.export_size": f"{h}x{w}", **meta}
     for k, v in meta.items():
         entry = m.metadata_props.add()
         entry.key, entry.value = k, v
@@ -119,6 +200,9 @@ class OnnxAttributeRunner:
         names = meta.get("aom_torch.attributes")
         if names is None:
             raise ModelFileError("not an aom_torch attribute graph (no aom_torch.attributes metadata)", p)
+        if meta.get("aom_torch.graph") is not None:
+            raise ModelFileError(f"a {meta['aom_torch.graph']} graph, not the probability graph of `aom export onnx` "
+                                 "(run it with aom_torch.attributes.onnx_scorer.OnnxAttributeScorer)", p)
         self.names = tuple(names.split(","))
         self.min_size = int(meta.get("aom_torch.min_size", "16"))
 
@@ -132,47 +216,3 @@ class OnnxAttributeRunner:
         if len(b) == 0:
             return np.zeros((0, len(self.names)), np.float32)
         return self.session.run(list(OUTPUT_NAMES), {"rgb": img, "boxes": b})[0]
-
-
-def _as_uint8_hwc(image) -> np.ndarray:
-    if isinstance(image, torch.Tensor):
-        raise InputError("image: the ONNX runner takes a numpy (H, W, 3) uint8 array")
-    a = np.asarray(image)
-    if a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 1):
-        raise InputError("image: expected an RGB image (H, W, 3), got a grayscale image; replicate the channel "
-                         "to RGB if that is what you mean")
-    if a.ndim == 3 and a.shape[2] == 4:
-        raise InputError("image: expected an RGB image (H, W, 3), got an RGBA image; drop the alpha channel "
-                         "(image[..., :3])")
-    if a.ndim != 3 or a.shape[2] != 3:
-        raise InputError(f"image: expected an RGB array of shape (H, W, 3), got {a.shape}")
-    if a.dtype == np.uint8:
-        return np.ascontiguousarray(a)
-    if a.dtype in (np.float32, np.float64):
-        if a.size and (a.min() < 0 or a.max() > 1):
-            raise InputError(f"image: float pixels must lie in [0, 1], got [{a.min():g}, {a.max():g}]")
-        return np.ascontiguousarray(np.round(a * 255.0).astype(np.uint8))
-    raise InputError(f"image: expected uint8 or float pixels, got dtype {a.dtype}")
-
-
-def _clamp_boxes(boxes, width: int, height: int) -> np.ndarray:
-    try:
-        b = np.asarray(boxes, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError("boxes: expected numbers [[x0, y0, x1, y1], ...]") from None
-    if b.size == 0:
-        return np.zeros((0, 4), np.float32)
-    if b.ndim == 1 and b.shape[0] == 4:
-        b = b[None]
-    if b.ndim != 2 or b.shape[1] != 4:
-        raise InputError(f"boxes: expected shape (D, 4) [x0, y0, x1, y1], got {b.shape}")
-    if not np.isfinite(b).all():
-        i = int(np.flatnonzero(~np.isfinite(b).all(1))[0])
-        raise InputError(f"boxes[{i}]: box values must be finite, got {b[i].tolist()}")
-    lo = np.stack([np.clip(np.floor(b[:, 0]), 0, width), np.clip(np.floor(b[:, 1]), 0, height)], 1)
-    hi = np.stack([np.clip(np.ceil(b[:, 2]), 0, width), np.clip(np.ceil(b[:, 3]), 0, height)], 1)
-    empty = (hi <= lo).any(1)
-    if empty.any():
-        i = int(np.flatnonzero(empty)[0])
-        raise InputError(f"boxes[{i}]: box {b[i].tolist()} is empty after clamping to the {width}x{height} image")
-    return np.concatenate([lo, hi], 1).astype(np.float32)

@@ -31,15 +31,11 @@ import torch
 import yaml
 from torch import nn
 
+from aom_torch.attributes.files import META_FILE, MODEL_FORMAT, MODEL_VERSION, TENSORS_FILE, default_model_dir  # noqa: F401
 from aom_torch.core.errors import ModelFileError, PathLike
 from aom_torch.features._checks import BoxesLike, ImageLike, check_shape
 from aom_torch.features.extractor import AttributeFeatures, FeatureSettings
 from aom_torch.features.histograms import NUM_REGIONS
-
-MODEL_FORMAT = "aom_torch.attributes"
-MODEL_VERSION = 1
-TENSORS_FILE = "attributes.safetensors"
-META_FILE = "attributes.yaml"
 
 
 def attribute_probabilities(features: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
@@ -232,11 +228,6 @@ class AttributeModel(nn.Module):
         extra = {key: meta[key] for key in ("training", "metrics") if key in meta}
         model = cls(features, weight.view(k, f), t["bias"].float(), names, meta.get("trained"), extra)
         return model.to(device)
-
-
-def default_model_dir() -> Path:
-    """The simulator-trained model shipped inside the package."""
-    return Path(__file__).resolve().parent.parent / "models" / "attributes_sim"
 
 
 def load_attribute_model(folder: Optional[PathLike] = None, device: str | torch.device = "cpu") -> AttributeModel:

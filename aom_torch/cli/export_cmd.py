@@ -2,7 +2,13 @@
 
 ``aom export onnx --out attributes.onnx [--model MODEL_DIR] [--size 480x640]`` writes one graph
 from (uint8 RGB image, boxes) to attribute probabilities, then checks it with onnxruntime
-against PyTorch on a synthetic frame. The export code lives in the source checkout's
+against PyTorch on a synthetic frame.
+
+``aom export attributes [--model MODEL_DIR] [--out FILE] [--size 480x640]`` writes the box-stage
+graph of the model for ``attributes.backend: onnxruntime`` (the torch-free scorer
+:class:`aom_torch.attributes.onnx_scorer.OnnxAttributeScorer`; default ``--out``: ``attributes.onnx``
+of the configuration, else ``attributes_box_stage.onnx`` in the model folder), then checks the
+onnxruntime scorer against the torch scorer on a synthetic frame with masks. The export code lives in the source checkout's
 ``export/`` folder and needs the ``onnx`` extra (``pip install aom-torch[onnx]``).
 
 ``aom export markers --map DIR --out objects_bag [--frame-id map] [--storage mcap|sqlite3]`` writes
@@ -25,6 +31,9 @@ from aom_torch.cli.common import NotBuiltError, add_config_arg
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="export tensor stages to ONNX, a map to rviz2 markers or a scene graph",
                        description="formats:\n"
+                                   "  attributes   the attribute box stage as an ONNX graph for\n"
+                                   "               attributes.backend: onnxruntime (torch-free scoring), checked\n"
+                                   "               against the torch scorer\n"
                                    "  onnx         the attribute stage (features -> attribute probabilities) as one\n"
                                    "               ONNX graph, checked against PyTorch with onnxruntime\n"
                                    "  markers      a map (--map DIR) as visualization_msgs/MarkerArray (a box, a\n"
@@ -33,13 +42,16 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                    "               for `ros2 bag play` + rviz2 (docs/ros.md)\n"
                                    "  scene-graph  a map's scene graph (objects, stairways, rooms; on / near / in\n"
                                    "               relations) as networkx node-link JSON",
-                       epilog="examples:\n  aom export onnx --out attributes.onnx\n"
+                       epilog="examples:\n  aom export attributes --out box_stage.onnx\n"
+                              "  aom export onnx --out attributes.onnx\n"
                               "  aom export markers --map out_map --out objects_bag --frame-id map\n"
                               "  aom export scene-graph --map out_map --out graph.json",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("format", choices=["onnx", "markers", "scene-graph"], help="export format")
-    p.add_argument("--out", required=True, metavar="FILE",
-                   help="output: .onnx file (onnx), new ROS 2 bag folder (markers), .json file (scene-graph)")
+    p.add_argument("format", choices=["attributes", "onnx", "markers", "scene-graph"], help="export format")
+    p.add_argument("--out", metavar="FILE",
+                   help="output: .onnx file (attributes, onnx), new ROS 2 bag folder (markers), .json file "
+                        "(scene-graph); attributes: default attributes.onnx of the config, else "
+                        "attributes_box_stage.onnx in the model folder")
     g = p.add_argument_group("markers and scene-graph")
     g.add_argument("--map", metavar="DIR", help="map folder of `aom map` (its map.json, else map.db), or the file")
     g.add_argument("--all", action="store_true", help="also export tentative (not yet modeled) objects")
@@ -160,6 +172,12 @@ def _run_scene_graph(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.out is None and args.format != "attributes":
+        from aom_torch.core.errors import InputError
+
+        raise InputError(f"--out FILE is required for format {args.format}")
+    if args.format == "attributes":
+        return _run_attributes(args)
     if args.format == "markers":
         return _run_markers(args)
     if args.format == "scene-graph":
@@ -196,4 +214,44 @@ def _run_onnx(args: argparse.Namespace) -> int:
         ref = model.predict(img, boxes).numpy()
         diff = float(np.abs(got - ref).max())
         print(f"onnxruntime vs PyTorch on a {h}x{w} test frame: max |difference| {diff:.2e}")
+    return 0
+
+
+def _run_attributes(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from aom_torch.attributes.files import ONNX_FILE, default_model_dir
+    from aom_torch.attributes.model import load_attribute_model
+    from aom_torch.config import load_config
+    from aom_torch.core.errors import InputError
+
+    cfg = load_config(args.config)
+    size = _parse_size(args.size)
+    folder = Path(args.model or cfg.attributes.model or default_model_dir())
+    out = Path(args.out or (cfg.attributes.onnx if not args.model and cfg.attributes.onnx else folder / ONNX_FILE))
+    if out.is_dir():
+        raise InputError("--out must be a file, not a folder", out)
+    model = load_attribute_model(folder)
+    _import_export()
+    from export.attributes_onnx import export_box_stage_onnx
+
+    export_box_stage_onnx(model, out, size)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB, box stage of {folder}, {len(model.names)} attributes, "
+          f"traced at {size[0]}x{size[1]}); use it with attributes.backend: onnxruntime, attributes.onnx: {out}")
+    if not args.no_check:
+        from aom_torch.attributes.onnx_scorer import OnnxAttributeScorer
+        from aom_torch.attributes.scorer import AttributeScorer
+        from aom_torch.attributes.testing import random_image
+        from aom_torch.core.types import CameraIntrinsics, Detection, Frame
+
+        h, w = size
+        img = random_image(h, w, seed=1)
+        frame = Frame(img, np.full((h, w), 1.5, np.float32), CameraIntrinsics.kinect_default(w, h), np.eye(4), 0.0)
+        dets = [Detection("chair", (0, 0, w // 2, h // 2)), Detection("bottle", (w // 4, h // 4, w, h))]
+        mask = np.zeros((h, w), bool)
+        mask[h // 3:2 * h // 3, w // 3:2 * w // 3] = True
+        got = OnnxAttributeScorer(folder, out)(frame, dets, [mask, None])
+        ref = AttributeScorer(folder)(frame, dets, [mask, None])
+        print(f"onnxruntime scorer vs torch scorer on a {h}x{w} test frame: max |difference| "
+              f"{float(np.abs(got - ref).max()):.2e}")
     return 0

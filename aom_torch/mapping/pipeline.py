@@ -473,8 +473,7 @@ def load_scorer(cfg: Config, required: bool = False):
     Without a model file (and ``required`` False) the map is built without attributes and a
     warning says so; a model file that does not load is always an error.
     """
-    from aom_torch.attributes.model import default_model_dir
-    from aom_torch.attributes.scorer import AttributeScorer
+    from aom_torch.attributes.files import default_model_dir
     from aom_torch.core.errors import ModelFileError
 
     if not cfg.attributes.model and not default_model_dir().is_dir():
@@ -483,4 +482,10 @@ def load_scorer(cfg: Config, required: bool = False):
                                  "attributes.model", default_model_dir())
         log.warning("no attribute model shipped (%s): objects get no attributes", default_model_dir())
         return None
+    if cfg.attributes.backend == "onnxruntime":         # attributes.onnx: the graph of `aom export attributes`
+        from aom_torch.attributes.onnx_scorer import OnnxAttributeScorer
+
+        return OnnxAttributeScorer.from_config(cfg)
+    from aom_torch.attributes.scorer import AttributeScorer
+
     return AttributeScorer.from_config(cfg)

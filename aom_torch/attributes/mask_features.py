@@ -1,0 +1,317 @@
+"""The numpy half of the mask features (:mod:`aom_torch.attributes.pooling`): statistics of a mask's
+pixels and 3D points, sample membership and code histograms, and the mask head's file reader.
+
+Nothing here needs torch, so the onnxruntime scorer (:mod:`aom_torch.attributes.onnx_scorer`)
+computes the mask stage with numpy alone; the torch path (:func:`~aom_torch.attributes.pooling.mask_stage`)
+uses the same statistics and a test checks that the numpy membership and histograms equal its
+tensor ones.
+
+>>> import numpy as np
+>>> appearance_statistics(np.full((4, 4, 3), 200, np.uint8), [np.ones((4, 4), bool)], [[0, 0, 4, 4]]).shape
+(1, 40)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple, Optional, Sequence
+
+import numpy as np
+
+from aom_torch.attributes.colour import colour_fractions
+from aom_torch.attributes.files import META_FILE, TENSORS_FILE
+from aom_torch.core.errors import InputError, ModelFileError, PathLike
+
+VALUE_BINS = 8
+SATURATION_BINS = 4
+RELATIVE_BINS = 8
+RELATIVE_MAX = 2.0
+"""Relative value histogram: ``V / median(V of the frame)`` in ``RELATIVE_BINS`` bins over [0, 2)."""
+APPEARANCE_SIZE = 10 + VALUE_BINS + SATURATION_BINS + RELATIVE_BINS + 2 + 8
+SHAPE_SIZE = 15
+MAX_POINTS = 3000
+"""Shape statistics use at most this many of a mask's 3D points (evenly strided)."""
+EXTENT_SCALE = 2.0
+"""Metres mapped to 1 in the extent features (clipped)."""
+
+
+def _box_slices(box, width: int, height: int) -> tuple[slice, slice]:
+    x0, y0 = int(np.clip(np.floor(box[0]), 0, width)), int(np.clip(np.floor(box[1]), 0, height))
+    x1, y1 = int(np.clip(np.ceil(box[2]), 0, width)), int(np.clip(np.ceil(box[3]), 0, height))
+    return slice(y0, max(y1, y0)), slice(x0, max(x1, x0))
+
+
+def _hist(v: np.ndarray, bins: int, hi: float) -> np.ndarray:
+    if len(v) == 0:
+        return np.zeros(bins)
+    i = np.clip((v * (bins / hi)).astype(np.int64), 0, bins - 1)
+    return np.bincount(i, minlength=bins)[:bins] / len(v)
+
+
+def appearance_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]],
+                          boxes: Sequence[Sequence[float]]) -> np.ndarray:
+    """``(D, APPEARANCE_SIZE)`` colour statistics of each mask's pixels (the box's if the mask is
+    None or empty inside the box), all in [0, 1].
+
+    Columns: 10 HSV fractions (:data:`~aom_torch.attributes.colour.COLOUR_NAMES` order),
+    ``VALUE_BINS`` value and ``SATURATION_BINS`` saturation fractions, ``RELATIVE_BINS``
+    fractions of value relative to the frame's median value, the highlight fraction (value
+    >= 0.9, saturation < 0.2), the fill fraction of the box, and 8 fractions of the
+    mask's pixels per octant of the LAB-like opponent plane (hue in coarse octants, any
+    saturation above 0.08)."""
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputError(f"rgb: expected (H, W, 3), got {img.shape}")
+    h, w = img.shape[:2]
+    f = img.astype(np.float32) / (255.0 if img.dtype == np.uint8 else 1.0)
+    vmed = float(np.median(f[::4, ::4].max(axis=2))) if h and w else 0.0
+    out = np.zeros((len(boxes), APPEARANCE_SIZE))
+    for i, box in enumerate(boxes):
+        ys, xs = _box_slices(box, w, h)
+        crop = f[ys, xs]
+        m = masks[i] if i < len(masks) else None
+        mm = np.asarray(m, dtype=bool)[ys, xs] if m is not None else None
+        px = crop[mm] if mm is not None and mm.any() else crop.reshape(-1, 3)
+        area = max(crop.shape[0] * crop.shape[1], 1)
+        fill = float(mm.sum()) / area if mm is not None else 1.0
+        if len(px) == 0:
+            out[i, -9] = fill
+            continue
+        mx, mn = px.max(axis=1), px.min(axis=1)
+        sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-6), 0.0)
+        rel = mx / max(vmed, 1e-3)
+        r, g, b = px[:, 0], px[:, 1], px[:, 2]
+        ang = np.arctan2(np.sqrt(3.0) * (g - b), 2.0 * r - g - b)
+        octant = (np.floor((ang + np.pi) / (np.pi / 4)).astype(np.int64)) % 8
+        chroma = sat >= 0.08
+        oct_hist = np.bincount(octant[chroma], minlength=8)[:8] / len(px)
+        k = 0
+        for block in (colour_fractions(px), _hist(mx, VALUE_BINS, 1.0), _hist(sat, SATURATION_BINS, 1.0),
+                      _hist(rel, RELATIVE_BINS, RELATIVE_MAX), [float(((mx >= 0.9) & (sat < 0.2)).mean())],
+                      [fill], oct_hist):
+            block = np.asarray(block, dtype=np.float64)
+            out[i, k:k + len(block)] = block
+            k += len(block)
+    return np.clip(out, 0.0, 1.0)
+
+
+def _fit_residuals(xy: np.ndarray) -> tuple[float, float]:
+    """RMS residuals of a least-squares line and circle (Kasa) through 2D points, relative to
+    the points' spread (1 = no better than the spread, 0 = exact)."""
+    c = xy - xy.mean(0)
+    spread = float(np.sqrt((c ** 2).sum(1).mean()))
+    if spread < 1e-6 or len(xy) < 5:
+        return 0.0, 0.0
+    ev = np.linalg.eigvalsh(c.T @ c / len(c))
+    line = float(np.sqrt(max(ev[0], 0.0))) / spread
+    a = np.c_[2 * c, np.ones(len(c))]
+    sol, *_ = np.linalg.lstsq(a, (c ** 2).sum(1), rcond=None)
+    rad = float(np.sqrt(max(sol[2] + sol[0] ** 2 + sol[1] ** 2, 0.0)))
+    if rad <= 0:
+        return min(line, 1.0), 1.0
+    res = np.abs(np.sqrt(((c - sol[:2]) ** 2).sum(1)) - rad)
+    return min(line, 1.0), min(float(np.sqrt((res ** 2).mean())) / spread, 1.0)
+
+
+def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.ndarray]],
+                     boxes: Sequence[Sequence[float]], intrinsics: Optional[Sequence[float]] = None,
+                     T_world_cam: Optional[np.ndarray] = None) -> np.ndarray:
+    """``(D, SHAPE_SIZE)`` shape statistics of each mask's 3D points, in [0, 1].
+
+    Args:
+        depth: ``(H, W)`` metres (0 = invalid) or None (all zeros).
+        masks, boxes: per detection (a None mask uses its box).
+        intrinsics: ``(fx, fy, cx, cy)``.
+        T_world_cam: ``(4, 4)`` camera-to-world (world z up); None = camera axes (y down).
+
+    Columns: has-depth flag, the three principal extents (2-sigma, / :data:`EXTENT_SCALE`),
+    their ratios s2/s1, s3/s1, s3/s2, the absolute up-component of the first and last
+    principal axes, the vertical extent and the horizontal footprint's two extents
+    (/ :data:`EXTENT_SCALE`), the line and circle residuals of the footprint, and the
+    fraction of the mask with valid depth.
+    """
+    out = np.zeros((len(boxes), SHAPE_SIZE))
+    if depth is None or intrinsics is None:
+        return out
+    d = np.asarray(depth, dtype=np.float32)
+    h, w = d.shape[:2]
+    fx, fy, cx, cy = (float(v) for v in intrinsics)
+    if T_world_cam is not None:
+        T = np.asarray(T_world_cam, dtype=np.float64).reshape(4, 4)
+        rot, up = T[:3, :3], np.array([0.0, 0.0, 1.0])
+    else:
+        rot, up = np.eye(3), np.array([0.0, -1.0, 0.0])
+    for i, box in enumerate(boxes):
+        ys, xs = _box_slices(box, w, h)
+        m = masks[i] if i < len(masks) else None
+        if m is not None:
+            sel = np.asarray(m, dtype=bool)[ys, xs]
+        else:
+            sel = np.ones((ys.stop - ys.start, xs.stop - xs.start), bool)
+        if not sel.any():
+            continue
+        dd = d[ys, xs]
+        ok = sel & (dd > 0) & np.isfinite(dd)
+        r, c = np.nonzero(ok)
+        if len(r) < 10:
+            continue
+        step = max(1, len(r) // MAX_POINTS)
+        r, c = r[::step], c[::step]
+        z = dd[r, c].astype(np.float64)
+        u, v = c + xs.start + 0.5, r + ys.start + 0.5
+        p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], 1) @ rot.T
+        q = p - np.median(p, 0)
+        keep = np.linalg.norm(q, axis=1) < 5 * np.median(np.linalg.norm(q, axis=1)) + 1e-6   # flying pixels
+        q = q[keep] - q[keep].mean(0)
+        ev, vec = np.linalg.eigh(q.T @ q / max(len(q), 1))
+        s = 2 * np.sqrt(np.clip(ev[::-1], 0, None))                    # s1 >= s2 >= s3
+        vec = vec[:, ::-1]
+        hz = q @ up
+        horiz = q - np.outer(hz, up)
+        basis = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]
+        xy = horiz @ basis
+        hev = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(xy.T) if len(xy) > 2 else np.zeros((2, 2))), 0, None))[::-1]
+        line, circ = _fit_residuals(xy)
+        vz = np.percentile(hz, 95) - np.percentile(hz, 5)
+        out[i] = [1.0, *(s / EXTENT_SCALE), s[1] / max(s[0], 1e-9), s[2] / max(s[0], 1e-9),
+                  s[2] / max(s[1], 1e-9), abs(vec[:, 0] @ up), abs(vec[:, 2] @ up), vz / EXTENT_SCALE,
+                  *(4 * hev / EXTENT_SCALE), line, circ, float(ok.sum()) / float(sel.sum())]
+    return np.clip(out, 0.0, 1.0)
+
+
+def check_masks(masks: Optional[Sequence[Optional[np.ndarray]]], count: int, height: int, width: int) -> None:
+    """Raise :class:`InputError` naming the first mask that is not ``(height, width)``."""
+    if masks is not None and len(masks) != count:
+        raise InputError(f"masks: {len(masks)} masks for {count} boxes")
+    for i, m in enumerate(masks or ()):
+        if m is not None and np.shape(m) != (height, width):
+            raise InputError(f"masks[{i}]: expected shape ({height}, {width}) like the image, got {np.shape(m)}")
+
+
+def box_mask_membership(points: np.ndarray, boxes: np.ndarray, masks: Sequence[Optional[np.ndarray]],
+                        height: int, width: int) -> np.ndarray:
+    """``(D, N)`` bool: the pixel under sample centre ``points[n] = (x, y)`` lies in box ``d`` and in
+    its mask (the whole box where the mask is None); :func:`~aom_torch.attributes.pooling.mask_membership`
+    of the masks cut to their boxes, without the ``(D, H, W)`` array.
+
+    Args:
+        points: ``(N, 2)`` sample centres, continuous pixel coordinates.
+        boxes: ``(D, 4)`` clamped integer-valued boxes.
+        masks: ``D`` masks ``(height, width)`` (non-zero = inside) or None.
+    """
+    pts = np.asarray(points)
+    xi = np.clip(np.floor(pts[:, 0]).astype(np.int64), 0, width - 1)
+    yi = np.clip(np.floor(pts[:, 1]).astype(np.int64), 0, height - 1)
+    out = np.zeros((len(boxes), len(pts)), bool)
+    for i, (x0, y0, x1, y1) in enumerate(np.round(np.asarray(boxes, np.float64)).astype(np.int64).tolist()):
+        inside = np.flatnonzero((xi >= x0) & (xi < x1) & (yi >= y0) & (yi < y1))
+        m = masks[i]
+        out[i, inside] = True if m is None else np.asarray(m)[yi[inside], xi[inside]] != 0
+    return out
+
+
+def code_histograms(codes: np.ndarray, member: np.ndarray, num_codes: int) -> np.ndarray:
+    """``(D, K)`` float32 histograms of ``codes (N,)`` over the samples with ``member[d]``, normalised
+    to sum 1 (an empty mask gives zeros): :func:`~aom_torch.attributes.pooling.mask_histograms` in numpy."""
+    c = np.asarray(codes, np.int64)
+    out = np.zeros((len(member), num_codes), np.float32)
+    for d, m in enumerate(member):
+        n = np.bincount(c[m], minlength=num_codes)[:num_codes].astype(np.float32)
+        out[d] = n / np.float32(max(float(n.sum()), 1.0))
+    return out
+
+
+HEAD_FORMAT = "aom_torch.attributes.mask_head"
+HEAD_VERSION = 1
+HEAD_KEY = "mask_head"
+"""The head lives in the box model's two files: tensors ``mask_head.*`` in ``attributes.safetensors``
+and a ``mask_head`` mapping in ``attributes.yaml`` (the box model's loader ignores both)."""
+HEAD_TENSOR_NAMES = ("mask_head.weight_index", "mask_head.weight_value", "mask_head.bias")
+
+
+class HeadArrays(NamedTuple):
+    """The mask head as stored: sparse weights of a ``(K, F)`` matrix, ``F = box_size + mask_size +
+    len(classes)`` (see :class:`~aom_torch.attributes.pooling.MaskAttributeHead`)."""
+
+    index: np.ndarray
+    """``(nnz,)`` int64 flat indices into the weight matrix."""
+    value: np.ndarray
+    """``(nnz,)`` float32."""
+    bias: np.ndarray
+    """``(K,)`` float32."""
+    names: tuple
+    use: tuple
+    classes: tuple
+    box_size: int
+    mask_size: int
+    meta: dict
+
+    @property
+    def num_features(self) -> int:
+        return self.box_size + self.mask_size + len(self.classes)
+
+    def dense(self) -> np.ndarray:
+        """``(K, F)`` float32 weight matrix."""
+        w = np.zeros(len(self.names) * self.num_features, np.float32)
+        w[self.index] = self.value
+        return w.reshape(len(self.names), self.num_features)
+
+
+def read_mask_head(folder: PathLike, box_size: int, mask_size: int) -> Optional[HeadArrays]:
+    """The mask head stored in model ``folder`` (numpy arrays), None if the folder has none.
+
+    Args:
+        folder: model folder (its ``attributes.yaml`` and ``attributes.safetensors``).
+        box_size, mask_size: the feature sizes the head must take (of the codebooks and this
+            version's pooling).
+    Raises:
+        ModelFileError: an inconsistent head, naming the file (one line).
+    """
+    import yaml
+    from safetensors import safe_open
+
+    root = Path(folder)
+    tfile, mfile = root / TENSORS_FILE, root / META_FILE
+    try:
+        meta = yaml.safe_load(mfile.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return None                      # the box model's loader reports its own files' problems
+    if not isinstance(meta, dict) or HEAD_KEY not in meta:
+        return None
+    try:
+        head = meta[HEAD_KEY]
+        if not isinstance(head, dict) or head.get("format") != HEAD_FORMAT:
+            raise ModelFileError(f"mask_head: not a mask head (format "
+                                 f"{head.get('format') if isinstance(head, dict) else None!r})", mfile)
+        if int(head.get("version", -1)) > HEAD_VERSION:
+            raise ModelFileError(f"mask_head: version {head.get('version')} is newer than this aom_torch reads", mfile)
+        sizes = (int(head["box_feature_size"]), int(head["mask_feature_size"]), int(head["appearance_size"]),
+                 int(head["shape_size"]))
+        want = (int(box_size), int(mask_size), APPEARANCE_SIZE, SHAPE_SIZE)
+        if sizes != want:
+            raise ModelFileError(f"mask_head: feature sizes {sizes} do not fit the codebooks and this version's "
+                                 f"pooling {want}", mfile)
+        with safe_open(str(tfile), framework="np") as f:
+            missing = [k for k in HEAD_TENSOR_NAMES if k not in f.keys()]
+            if missing:
+                raise ModelFileError(f"mask head tensors {missing} are missing", tfile)
+            idx, val, bias = (f.get_tensor(k) for k in HEAD_TENSOR_NAMES)
+        names = tuple(str(n) for n in head["attributes"])
+        classes = tuple(str(c) for c in (head.get("classes") or []))
+        k, nf = len(names), sizes[0] + sizes[1] + len(classes)
+        idx, val = np.asarray(idx).astype(np.int64), np.asarray(val).astype(np.float32)
+        if idx.shape != val.shape or idx.ndim != 1 or (idx.size and (int(idx.min()) < 0 or int(idx.max()) >= k * nf)):
+            raise ModelFileError(f"mask_head: weight_index/weight_value do not fit a ({k}, {nf}) weight matrix", tfile)
+        bias = np.asarray(bias).astype(np.float32)
+        if bias.shape != (k,):
+            raise ModelFileError(f"mask_head: bias has shape {bias.shape}, expected ({k},)", tfile)
+        use = tuple(str(n) for n in head.get("use", names))
+        bad = [n for n in use if n not in names]
+        if bad:
+            raise ModelFileError(f"mask head: use lists {bad}, which it has no weights for", mfile)
+        extra = {key: head[key] for key in ("training", "metrics") if key in head}
+        return HeadArrays(idx, val, bias, names, use, classes, sizes[0], sizes[1], extra)
+    except ModelFileError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any malformed head is one clear error
+        raise ModelFileError(f"malformed mask head ({type(exc).__name__}: {exc})".replace("\n", " "), mfile) from None
