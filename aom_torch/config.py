@@ -255,6 +255,8 @@ class MappingConfig:
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
     refit_in_background: bool = True
     """Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop)."""
+    refit_install_delay: int = 4
+    """Frames a background refit may take before the frame loop waits for it: a refit started at frame t goes into the map before frame t + 1 + this many (deterministic; 0 = before the next frame; the model keeps its previous fit meanwhile)."""
     prefetch_attributes: bool = True
     """Compute the next frame's attribute descriptors, codes and box features in a worker thread while this frame is segmented and mapped (the mask-pooled part waits for the masks; the same probabilities as without; false = all in the frame loop)."""
     refit_stats_voxel: float = 0.0
@@ -306,6 +308,7 @@ class MappingConfig:
         if not self.refit_growth < float("inf"):
             raise ConfigError(f"{prefix}.refit_growth: must be finite, got {self.refit_growth}")
         _positive(f"{prefix}.refit_max_period", self.refit_max_period)
+        _non_negative(f"{prefix}.refit_install_delay", self.refit_install_delay)
         _positive(f"{prefix}.stair_join_distance", self.stair_join_distance)
         _non_negative(f"{prefix}.min_points", self.min_points)
 

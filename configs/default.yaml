@@ -142,6 +142,8 @@ mapping:
   view_consistency_margin: 0.05
   # Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop).
   refit_in_background: true
+  # Frames a background refit may take before the frame loop waits for it: a refit started at frame t goes into the map before frame t + 1 + this many (deterministic; 0 = before the next frame; the model keeps its previous fit meanwhile).
+  refit_install_delay: 4
   # Compute the next frame's attribute descriptors, codes and box features in a worker thread while this frame is segmented and mapped (the mask-pooled part waits for the masks; the same probabilities as without; false = all in the frame loop).
   prefetch_attributes: true
   # Edge of a coarser grid on which refits judge their model voxels: the k-NN outlier statistics and the multi-view box vote run once per cell and hold for the model voxels inside it (metres; faster, but 0.01 lowered the precision of the demo's table; 0 = judge every model voxel, reconstruction.voxel_size).

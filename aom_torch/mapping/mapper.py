@@ -172,6 +172,8 @@ class _Pending:
     time: float
     boxes: list[Box3D]
     """The boxes of the observations it consumed (Alg. 5.1 still matches them while it runs)."""
+    due: int = 0
+    """The :meth:`Mapper.apply_due` tick at which the frame loop installs it."""
 
 
 @dataclass
@@ -202,8 +204,13 @@ class Mapper:
     by the next :meth:`apply_pending` — at points of the input, not of timing, so the map stays
     deterministic. Until then the model keeps its previous fit (and, before its first fit, the
     boxes of the observations it consumed for Alg. 5.1)."""
+    install_delay: int = 0
+    """Frames a background refit may run before the frame loop waits for it: a refit started while
+    frame t is mapped is installed by :meth:`apply_due` before frame t + 1 + ``install_delay``'s
+    observations (``mapping.refit_install_delay``). Fixed by the input, so the map stays deterministic."""
     _pending: list[_Pending] = field(default_factory=list, init=False, repr=False)
     _executor: Optional[ThreadPoolExecutor] = field(default=None, init=False, repr=False)
+    _tick: int = field(default=0, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.amap.attribute_names:
@@ -304,7 +311,7 @@ class Mapper:
             boxes = [o.box for o in obj.observations if o.box is not None]
             obj.observations = []
             self._pending.append(_Pending(obj, fitter, self._executor.submit(fitter.compute, snap, self.cfg, backend),
-                                          time, boxes))
+                                          time, boxes, self._tick + 1 + max(0, int(self.install_delay))))
             return
         fitter.fit(obj, self.cfg)
         obj.observations = []
@@ -316,12 +323,21 @@ class Mapper:
         if self.on_refit is not None:
             self.on_refit(obj)
 
-    def apply_pending(self) -> int:
+    def apply_due(self) -> int:
+        """One frame of the frame loop: install, in the order they were started, the background
+        refits that are due (:attr:`install_delay`), waiting for them; returns how many."""
+        self._tick += 1
+        return self.apply_pending(until=self._tick)
+
+    def apply_pending(self, until: Optional[int] = None) -> int:
         """Install the refits running in the worker thread (waiting for them), in the order they
-        were started, each followed by its merges (Alg. 5.2); returns how many."""
+        were started, each followed by its merges (Alg. 5.2); returns how many. With ``until``
+        only those due by that tick (and none after the first that is not)."""
         n = 0
         while self._pending:
             job = self._pending[0]
+            if until is not None and job.due > until:
+                break
             try:
                 result = job.future.result()
             finally:

@@ -274,6 +274,7 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
 
     m = cfg.mapping
     mapper.background = m.refit_in_background
+    mapper.install_delay = m.refit_install_delay
     gate = PoseGate(m.max_camera_speed, m.max_camera_turn_deg, m.pose_jump_reset)
     flog = FrameLog(frame_log, mapper) if frame_log is not None else None
     try:
@@ -400,9 +401,9 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
                   for i, (det, mask) in enumerate(zip(dets, masks))]
         t4 = time.perf_counter()
         timer.add("lifting", t4 - t3)
-        # the refits started by the previous frame ran in the worker thread while this frame was
-        # segmented, scored and lifted: install them (in order) before its observations go in
-        mapper.apply_pending()
+        # the refits started mapping.refit_install_delay frames with detections ago ran in the worker
+        # thread meanwhile: install them (in order) before this frame's observations go in
+        mapper.apply_due()
         t5 = time.perf_counter()
         timer.add("refit wait", t5 - t4)
         for det, obs in zip(dets, lifted):

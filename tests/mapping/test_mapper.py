@@ -214,3 +214,35 @@ def test_refit_growth_config_errors_name_the_key():
     for bad, key in (({"refit_growth": -1.0}, "refit_growth"), ({"refit_max_period": 0}, "refit_max_period")):
         with pytest.raises(ConfigError, match=f"mapping.{key}"):
             config_from_dict({"mapping": bad}).validate()
+
+
+def test_background_refits_are_installed_after_the_install_delay_and_in_order():
+    cfg = config_from_dict({"mapping": {"modeling_period": 2, "refit_growth": 0.0}})
+    m = Mapper(cfg, background=True, install_delay=2)
+    rng = np.random.default_rng(4)
+    installed = []
+    m.on_refit = lambda o: installed.append((o.id, m._tick))
+    try:
+        for t in range(2):
+            m.add(_obs("chair", [0, 0, 0.5], t, rng))
+            m.add(_obs("sofa", [3, 0, 0.5], t + 0.5, rng))
+        assert installed == [] and len(m._pending) == 2       # started while "frame 0" was mapped
+        for _ in range(2):
+            assert m.apply_due() == 0                         # frames 1 and 2: still running, no wait
+        assert not any(o.modeled for o in m.amap.objects)
+        assert m.apply_due() == 2                             # frame 3 = 0 + 1 + delay: both, in order
+        assert [i for i, _ in installed] == [o.id for o in m.amap.objects] and all(o.modeled for o in m.amap.objects)
+    finally:
+        m.close()
+
+
+def test_install_delay_zero_installs_at_the_next_frame():
+    cfg = config_from_dict({"mapping": {"modeling_period": 2}})
+    m = Mapper(cfg, background=True)
+    rng = np.random.default_rng(5)
+    try:
+        for t in range(2):
+            m.add(_obs("chair", [0, 0, 0.5], t, rng))
+        assert m.apply_due() == 1 and m.amap.objects[0].modeled
+    finally:
+        m.close()
