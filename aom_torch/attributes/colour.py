@@ -42,9 +42,9 @@ def colour_fractions(pixels: np.ndarray) -> np.ndarray:
     out = np.zeros(10, dtype=np.float64)
     if len(c) == 0:
         return out
-    mx, mn = c.max(axis=1), c.min(axis=1)
-    s = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-12), 0.0)
     r, g, b = c[:, 0], c[:, 1], c[:, 2]
+    mx, mn = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)   # = max/min(axis=1), faster
+    s = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-12), 0.0)
     d = np.maximum(mx - mn, 1e-12)
     h = np.where(mx == r, ((g - b) / d) % 6.0, np.where(mx == g, (b - r) / d + 2.0, (r - g) / d + 4.0)) * 60.0
     chromatic = (s >= HUE_MIN_SATURATION) & (mx >= HUE_MIN_VALUE)

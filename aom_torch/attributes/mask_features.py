@@ -77,10 +77,10 @@ def appearance_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]]
         if len(px) == 0:
             out[i, -9] = fill
             continue
-        mx, mn = px.max(axis=1), px.min(axis=1)
+        r, g, b = px[:, 0], px[:, 1], px[:, 2]
+        mx, mn = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)   # = max/min(axis=1), faster
         sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-6), 0.0)
         rel = mx / max(vmed, 1e-3)
-        r, g, b = px[:, 0], px[:, 1], px[:, 2]
         ang = np.arctan2(np.sqrt(3.0) * (g - b), 2.0 * r - g - b)
         octant = (np.floor((ang + np.pi) / (np.pi / 4)).astype(np.int64)) % 8
         chroma = sat >= 0.08

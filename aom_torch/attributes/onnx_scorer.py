@@ -36,7 +36,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from aom_torch.attributes.colour import COLOUR_NAMES, hsv_colour_probabilities
+from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities, hsv_colour_probabilities
 from aom_torch.attributes.files import META_FILE, MODEL_FORMAT, MODEL_VERSION, ONNX_FILE, TENSORS_FILE, default_model_dir
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, SHAPE_SIZE, HeadArrays, appearance_statistics,
                                                 box_mask_membership, check_masks, code_histograms, read_mask_head,
@@ -230,18 +230,32 @@ class OnnxAttributeScorer:
             return None
         rows = [i for i, m in enumerate(masks or ()) if m is not None]
         out = prepared.probabilities[:, self._order].astype(np.float64)
+        fractions = None
         if self._head_cols and rows:
             cols = [i for i, _ in self._head_cols]
-            out[np.ix_(rows, cols)] = self._head(prepared, frame, detections, masks, rows)
+            out[np.ix_(rows, cols)], fractions = self._head(prepared, frame, detections, masks, rows)
         if self.hue_attributes == "hsv" and rows and self._hue_cols:  # detections without a mask keep the model's
             boxes = [d.box for d in detections]
-            hsv = hsv_colour_probabilities(frame.rgb, [masks[i] for i in rows], [boxes[i] for i in rows])
+            sub = [masks[i] for i in rows]
+            if fractions is not None:
+                # the appearance statistics hold the same HSV fractions where a mask lies inside its box
+                inside = np.array([_inside_box(m, b) for m, b in zip(sub, prepared.boxes[rows].tolist())])
+                hsv = np.empty((len(rows), len(COLOUR_NAMES)))
+                if inside.any():
+                    hsv[inside] = fractions_to_probabilities(fractions[inside])
+                outside = np.flatnonzero(~inside).tolist()
+                if outside:
+                    hsv[outside] = hsv_colour_probabilities(frame.rgb, [sub[j] for j in outside],
+                                                            [boxes[rows[j]] for j in outside])
+            else:
+                hsv = hsv_colour_probabilities(frame.rgb, sub, [boxes[i] for i in rows])
             cols, src = zip(*self._hue_cols)
             out[np.ix_(rows, list(cols))] = hsv[:, list(src)]
         return out
 
-    def _head(self, st: BoxStageArrays, frame, detections, masks, rows) -> np.ndarray:
-        """The head's probabilities ``(len(rows), len(head columns))`` of the masked detections."""
+    def _head(self, st: BoxStageArrays, frame, detections, masks, rows) -> tuple[np.ndarray, np.ndarray]:
+        """The head's probabilities ``(len(rows), len(head columns))`` of the masked detections and
+        their HSV fractions ``(len(rows), 10)`` (of the mask's pixels inside the box)."""
         d = len(st.boxes)
         h, w = frame.rgb.shape[:2]
         masks = list(masks)[:d] + [None] * max(0, d - len(masks))
@@ -252,10 +266,10 @@ class OnnxAttributeScorer:
         hb = box_mask_membership(st.hog_xy, boxes, sub, h, w)
         pooled = [code_histograms(st.codes[0], px, kc), code_histograms(st.codes[1], px, kt),
                   code_histograms(st.codes[2], hb, kh)]
-        img = frame.rgb.astype(np.float32) / np.float32(255.0)        # the torch path's float image
         bl = boxes.tolist()
         k = frame.intrinsics
-        app = appearance_statistics(img, sub, bl)
+        # uint8 / 255 in float32 inside, the same values as the torch path's float image
+        app = appearance_statistics(frame.rgb, sub, bl)
         shp = shape_statistics(frame.depth, sub, bl, (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
         parts = [st.box[rows], *pooled, np.concatenate([app, shp], 1).astype(np.float32)]
         if self.head.classes:
@@ -265,7 +279,14 @@ class OnnxAttributeScorer:
                 if c in self.head.classes:
                     onehot[j, self.head.classes.index(c)] = 1.0
             parts.append(onehot)
-        return self._linear(np.concatenate(parts, 1))
+        return self._linear(np.concatenate(parts, 1)), app[:, :len(COLOUR_NAMES)]
+
+
+def _inside_box(mask: np.ndarray, box) -> bool:
+    """Whether ``mask`` has no pixel outside the clamped integer ``box``."""
+    x0, y0, x1, y1 = (int(v) for v in box)
+    m = np.asarray(mask, dtype=bool)
+    return int(np.count_nonzero(m)) == int(np.count_nonzero(m[y0:y1, x0:x1]))
 
 
 class _SparseLogistic:

@@ -105,7 +105,9 @@ def test_onnx_scorer_equals_the_torch_scorer_within_1e_5(folder, hue, head):
         dets = [Detection(c, b) for c, b in zip(("chair", "bottle", "sofa"), boxes)]
         fr = _frame(img)
         masks = _masks(h, w, [[int(v) for v in b] for b in boxes], seed)
-        for m in (masks, [masks[0], None, masks[2]], [None, masks[1]], None, [np.zeros((h, w), bool)] * 3):
+        beyond = np.ones((h, w), bool)                                  # a mask reaching out of its box
+        for m in (masks, [masks[0], None, masks[2]], [None, masks[1]], None, [np.zeros((h, w), bool)] * 3,
+                  [beyond, masks[1], beyond]):
             a, b = ours(fr, dets, m), ref(fr, dets, m)
             assert a.shape == (3, 5) and a.dtype == np.float64
             np.testing.assert_allclose(a, b, atol=1e-5, rtol=0)
