@@ -201,9 +201,14 @@ class OnnxAttributeScorer:
     @classmethod
     def from_config(cls, cfg) -> "OnnxAttributeScorer":
         """From a :class:`~aom_torch.config.Config` (``attributes.model``, ``attributes.onnx``,
-        ``attributes.hue_attributes``, ``attributes.mask_head``; ``general.threads`` as intra-op threads)."""
+        ``attributes.hue_attributes``, ``attributes.mask_head``; ``general.threads`` as intra-op
+        threads, 0 = one per core less one: the frame loop runs the graph in its worker thread
+        beside the segmentation, as it gives torch one thread fewer)."""
+        import os
+
         cfg.attributes.validate("attributes")
-        threads = int(cfg.general.threads) or None
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        threads = int(cfg.general.threads) or max(1, cores - 1)
         return cls(cfg.attributes.model, cfg.attributes.onnx, cfg.general.attributes, cfg.attributes.hue_attributes,
                    cfg.attributes.mask_head, threads=threads)
 
@@ -330,6 +335,8 @@ def _session(path: Path, threads: Optional[int], providers: Optional[Sequence[st
     if threads is not None:
         opts.intra_op_num_threads = int(threads)
         opts.inter_op_num_threads = 1
+    # idle pool threads sleep instead of spinning: the frame loop's other threads need the cores
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
         return ort.InferenceSession(str(path), opts, providers=list(providers or ["CPUExecutionProvider"]))
     except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own exception types
