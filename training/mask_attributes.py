@@ -74,14 +74,18 @@ def sequence_features(folder: PathLike, features: AttributeFeatures, names: Sequ
 def cached_features(folder: PathLike, features: AttributeFeatures, names: Sequence[str], cache: PathLike,
                     frame_step: int = 1, segmenter=None) -> dict:
     """:func:`sequence_features`, read from / written to ``cache/<folder name>.safetensors``
-    (the file of an earlier call is reused whatever its ``frame_step``)."""
+    (the file of an earlier call is reused whatever its ``frame_step``; one whose mask features
+    are of another length, an older pooling version, is recomputed)."""
     from safetensors.torch import load_file, save_file
+
+    from aom_torch.attributes.pooling import mask_feature_size
 
     p = Path(cache) / f"{Path(folder).name}.safetensors"
     if p.is_file():
         t = load_file(str(p))
         t["known"] = t["known"].bool()
-        return t
+        if t["mask"].shape[1] == mask_feature_size(features):
+            return t                     # otherwise the file is of an older pooling version: recomputed
     t = sequence_features(folder, features, names, frame_step, segmenter)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(p.name + ".tmp")

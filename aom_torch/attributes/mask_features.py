@@ -1,5 +1,6 @@
 """The numpy half of the mask features (:mod:`aom_torch.attributes.pooling`): statistics of a mask's
-pixels and 3D points, sample membership and code histograms, and the mask head's file reader.
+pixels and 3D points, material statistics (highlights, texture energy), sample membership and code histograms, and the
+mask head's file reader.
 
 Nothing here needs torch, so the onnxruntime scorer (:mod:`aom_torch.attributes.onnx_scorer`)
 computes the mask stage with numpy alone; the torch path (:func:`~aom_torch.attributes.pooling.mask_stage`)
@@ -29,6 +30,8 @@ RELATIVE_MAX = 2.0
 """Relative value histogram: ``V / median(V of the frame)`` in ``RELATIVE_BINS`` bins over [0, 2)."""
 APPEARANCE_SIZE = 10 + VALUE_BINS + SATURATION_BINS + RELATIVE_BINS + 2 + 8
 SHAPE_SIZE = 15
+MATERIAL_SIZE = 23
+"""Length of :func:`material_statistics` (mask head version 2; version 1 heads had none)."""
 MAX_POINTS = 3000
 """Shape statistics use at most this many of a mask's 3D points (evenly strided)."""
 EXTENT_SCALE = 2.0
@@ -92,6 +95,64 @@ def appearance_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]]
             block = np.asarray(block, dtype=np.float64)
             out[i, k:k + len(block)] = block
             k += len(block)
+    return np.clip(out, 0.0, 1.0)
+
+
+def material_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]],
+                        boxes: Sequence[Sequence[float]]) -> np.ndarray:
+    """``(D, MATERIAL_SIZE)`` statistics of each mask's pixels for the reflectance attributes, in [0, 1]
+    (the box's pixels if the mask is None or empty inside the box; zeros under 4 pixels).
+
+    The simulator (:mod:`aom_torch.sim.materials`, :mod:`aom_torch.sim.render`) renders shiny,
+    metal and plastic surfaces with a Blinn-Phong lobe and a Fresnel mirror term: highlights that
+    stand out from the surface's own median brightness, sharp (high exponent) on chrome, broad on
+    plastic, and tinted by the albedo on metal (white on plastic); cloth and brushed metal carry a
+    fine texture. Columns: value (``max(R, G, B)``) percentiles 5, 25, 50, 75, 95, 99; p99 - p50 and
+    p50 - p5; fractions of pixels brighter than 1.3, 1.6 and 2 times the median; mean saturation of
+    the brightest 5 % and of the darker half and their ratio (/ 2, capped at 1); neighbour
+    differences of value inside the mask: 4 x mean, fractions above 0.03, 0.1, 0.25; 4 x mean
+    gradient at the brightest 5 %; 2 x standard deviation of value and of saturation; median value
+    of the box's pixels outside the mask, and the mask's median over it (/ 2, capped at 1).
+
+    Reads the pixels inside each box only (like :func:`appearance_statistics`), so the torch scorer
+    (masks cut to their boxes) and the onnxruntime scorer (whole masks) give the same values.
+    """
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputError(f"rgb: expected (H, W, 3), got {img.shape}")
+    h, w = img.shape[:2]
+    out = np.zeros((len(boxes), MATERIAL_SIZE))
+    for i, box in enumerate(boxes):
+        ys, xs = _box_slices(box, w, h)
+        crop = img[ys, xs].astype(np.float32) / (255.0 if img.dtype == np.uint8 else 1.0)
+        m = masks[i] if i < len(masks) else None
+        mm = np.asarray(m, dtype=bool)[ys, xs] if m is not None else None
+        if mm is None or not mm.any():
+            mm = np.ones(crop.shape[:2], bool)
+        if mm.sum() < 4:
+            continue
+        r, g, b = crop[..., 0], crop[..., 1], crop[..., 2]
+        val = np.maximum(np.maximum(r, g), b)
+        low = np.minimum(np.minimum(r, g), b)
+        sat = np.where(val > 0, (val - low) / np.maximum(val, 1e-6), 0.0)
+        v, s = val[mm], sat[mm]
+        q = np.percentile(v, [5, 25, 50, 75, 95, 99])
+        med = max(float(q[2]), 1e-3)
+        hi, lo = v >= q[4], v <= q[2]
+        s_hi, s_lo = float(s[hi].mean()), float(s[lo].mean())
+        dx, dy = np.abs(np.diff(val, axis=1)), np.abs(np.diff(val, axis=0))
+        d = np.concatenate([dx[mm[:, 1:] & mm[:, :-1]], dy[mm[1:, :] & mm[:-1, :]]])
+        if len(d) == 0:
+            d = np.zeros(1)
+        grad = np.zeros_like(val)
+        grad[:, 1:] = np.maximum(grad[:, 1:], dx)
+        grad[1:, :] = np.maximum(grad[1:, :], dy)
+        sur = val[~mm]
+        s_med = float(np.median(sur)) if len(sur) >= 4 else med
+        out[i] = [*q, q[5] - q[2], q[2] - q[0], *(float((v > k * med).mean()) for k in (1.3, 1.6, 2.0)),
+                  s_hi, s_lo, min(s_hi / max(s_lo, 0.05), 2.0) / 2.0, min(4 * float(d.mean()), 1.0),
+                  *(float((d > t).mean()) for t in (0.03, 0.1, 0.25)), min(4 * float(grad[mm][hi].mean()), 1.0),
+                  2 * float(v.std()), 2 * float(s.std()), s_med, min(med / max(s_med, 1e-3), 2.0) / 2.0]
     return np.clip(out, 0.0, 1.0)
 
 
@@ -222,7 +283,9 @@ def code_histograms(codes: np.ndarray, member: np.ndarray, num_codes: int) -> np
 
 
 HEAD_FORMAT = "aom_torch.attributes.mask_head"
-HEAD_VERSION = 1
+HEAD_VERSION = 2
+"""2: the mask features end with :func:`material_statistics` (YAML ``material_size``); a version-1
+head (without them) does not fit this pooling and is refused."""
 HEAD_KEY = "mask_head"
 """The head lives in the box model's two files: tensors ``mask_head.*`` in ``attributes.safetensors``
 and a ``mask_head`` mapping in ``attributes.yaml`` (the box model's loader ignores both)."""
@@ -286,11 +349,12 @@ def read_mask_head(folder: PathLike, box_size: int, mask_size: int) -> Optional[
         if int(head.get("version", -1)) > HEAD_VERSION:
             raise ModelFileError(f"mask_head: version {head.get('version')} is newer than this aom_torch reads", mfile)
         sizes = (int(head["box_feature_size"]), int(head["mask_feature_size"]), int(head["appearance_size"]),
-                 int(head["shape_size"]))
-        want = (int(box_size), int(mask_size), APPEARANCE_SIZE, SHAPE_SIZE)
+                 int(head["shape_size"]), int(head.get("material_size", 0)))
+        want = (int(box_size), int(mask_size), APPEARANCE_SIZE, SHAPE_SIZE, MATERIAL_SIZE)
         if sizes != want:
-            raise ModelFileError(f"mask_head: feature sizes {sizes} do not fit the codebooks and this version's "
-                                 f"pooling {want}", mfile)
+            old = " (a version-1 head, without the material statistics: retrain it)" if sizes[4] == 0 else ""
+            raise ModelFileError(f"mask_head: feature sizes {sizes} (box, mask, appearance, shape, material) do not "
+                                 f"fit the codebooks and this version's pooling {want}{old}", mfile)
         with safe_open(str(tfile), framework="np") as f:
             missing = [k for k in HEAD_TENSOR_NAMES if k not in f.keys()]
             if missing:

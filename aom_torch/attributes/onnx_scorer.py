@@ -38,7 +38,8 @@ import numpy as np
 
 from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities, hsv_colour_probabilities
 from aom_torch.attributes.files import META_FILE, MODEL_FORMAT, MODEL_VERSION, ONNX_FILE, TENSORS_FILE, default_model_dir
-from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, SHAPE_SIZE, HeadArrays, appearance_statistics,
+from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, MATERIAL_SIZE, SHAPE_SIZE, HeadArrays,
+                                                appearance_statistics, material_statistics,
                                                 box_mask_membership, check_masks, code_histograms, read_mask_head,
                                                 shape_statistics)
 from aom_torch.core.errors import ConfigError, InputError, ModelFileError, PathLike
@@ -191,7 +192,7 @@ class OnnxAttributeScorer:
         self._order = np.array([info.names.index(n) for n in self.names], np.int64)
         self.hue_attributes = hue_attributes
         self._hue_cols = [(i, COLOUR_NAMES.index(n)) for i, n in enumerate(self.names) if n in COLOUR_NAMES[:6]]
-        mask_size = sum(info.sizes) + APPEARANCE_SIZE + SHAPE_SIZE
+        mask_size = sum(info.sizes) + APPEARANCE_SIZE + SHAPE_SIZE + MATERIAL_SIZE
         self.head: Optional[HeadArrays] = read_mask_head(folder, info.feature_size, mask_size) \
             if mask_head == "auto" else None
         self._head_cols = [] if self.head is None else [
@@ -276,7 +277,8 @@ class OnnxAttributeScorer:
         # uint8 / 255 in float32 inside, the same values as the torch path's float image
         app = appearance_statistics(frame.rgb, sub, bl)
         shp = shape_statistics(frame.depth, sub, bl, (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
-        parts = [st.box[rows], *pooled, np.concatenate([app, shp], 1).astype(np.float32)]
+        mat = material_statistics(frame.rgb, sub, bl)
+        parts = [st.box[rows], *pooled, np.concatenate([app, shp, mat], 1).astype(np.float32)]
         if self.head.classes:
             onehot = np.zeros((len(rows), len(self.head.classes)), np.float32)
             for j, i in enumerate(rows):

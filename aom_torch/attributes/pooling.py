@@ -12,6 +12,10 @@ detection, features of the pixels of its mask only:
   saturation histograms, the value histogram relative to the frame's median brightness (the
   albedo-based truth of black / gray / light / bright is seen through shading), a highlight
   fraction, and the fraction of the box the mask fills;
+* material statistics of the mask's pixels (:func:`material_statistics`): value percentiles,
+  highlights against the surface's own median (how many, how sharp, how saturated against the
+  body: the simulator tints metal highlights by the albedo and leaves plastic ones white), the
+  texture energy of neighbour differences, and the brightness against the box's background;
 * shape statistics of the mask's 3D points (:func:`shape_statistics`, with depth and pose):
   principal extents and their ratios, the verticality of the principal axes and the residuals
   of a line and of a circle fitted to the points' horizontal footprint (boxes have straight
@@ -36,9 +40,10 @@ import numpy as np
 import torch
 
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, EXTENT_SCALE, HEAD_FORMAT, HEAD_KEY,  # noqa: F401
-                                                HEAD_TENSOR_NAMES, HEAD_VERSION, MAX_POINTS, RELATIVE_BINS,
-                                                RELATIVE_MAX, SATURATION_BINS, SHAPE_SIZE, VALUE_BINS,
-                                                appearance_statistics, read_mask_head, shape_statistics)
+                                                HEAD_TENSOR_NAMES, HEAD_VERSION, MATERIAL_SIZE, MAX_POINTS,
+                                                RELATIVE_BINS, RELATIVE_MAX, SATURATION_BINS, SHAPE_SIZE, VALUE_BINS,
+                                                appearance_statistics, material_statistics, read_mask_head,
+                                                shape_statistics)
 from aom_torch.core.errors import InputError, PathLike
 from aom_torch.features.extractor import AttributeFeatures, FrameSamples, frame_samples
 from aom_torch.features.histograms import region_histograms
@@ -73,8 +78,8 @@ def mask_histograms(codes: torch.Tensor, member: torch.Tensor, num_codes: int) -
 
 
 def mask_feature_size(features: AttributeFeatures) -> int:
-    """Length of the mask-pooled vector: ``Kc + Kt + Kh + APPEARANCE_SIZE + SHAPE_SIZE``."""
-    return sum(features.sizes) + APPEARANCE_SIZE + SHAPE_SIZE
+    """Length of the mask-pooled vector: ``Kc + Kt + Kh + APPEARANCE_SIZE + SHAPE_SIZE + MATERIAL_SIZE``."""
+    return sum(features.sizes) + APPEARANCE_SIZE + SHAPE_SIZE + MATERIAL_SIZE
 
 
 def _mask_tensor(masks: Optional[Sequence[Optional[np.ndarray]]], boxes: torch.Tensor, h: int, w: int) -> torch.Tensor:
@@ -156,7 +161,8 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
     ml = [m.numpy() for m in mt.cpu()]
     app = appearance_statistics(img, ml, bl)
     shp = shape_statistics(depth, ml, bl, intrinsics, T_world_cam)
-    extra = torch.from_numpy(np.concatenate([app, shp], 1)).float()
+    mat = material_statistics(img, ml, bl)
+    extra = torch.from_numpy(np.concatenate([app, shp, mat], 1)).float()
     return st.box, torch.cat([pooled, extra], 1)
 
 
@@ -188,7 +194,7 @@ class MaskAttributeHead:
     ``mask_head.weight_index`` (int32 flat indices), ``mask_head.weight_value`` (float32) and
     ``mask_head.bias`` in ``attributes.safetensors``; a ``mask_head`` mapping in ``attributes.yaml``
     (``format``, ``version``, ``attributes``, ``use``, ``box_feature_size``, ``mask_feature_size``,
-    ``appearance_size``, ``shape_size``, ``classes`` (the one-hot's classes; empty: none) and
+    ``appearance_size``, ``shape_size``, ``material_size`` (version 2), ``classes`` (the one-hot's classes; empty: none) and
     free-form ``training`` / ``metrics``). A folder without them has no head.
     """
 
@@ -246,7 +252,8 @@ class MaskAttributeHead:
         meta = yaml.safe_load(mfile.read_text(encoding="utf-8"))
         head = {"format": HEAD_FORMAT, "version": HEAD_VERSION, "attributes": list(self.names), "use": list(self.use),
                 "box_feature_size": self.box_size, "mask_feature_size": self.mask_size,
-                "appearance_size": APPEARANCE_SIZE, "shape_size": SHAPE_SIZE, "classes": list(self.classes),
+                "appearance_size": APPEARANCE_SIZE, "shape_size": SHAPE_SIZE, "material_size": MATERIAL_SIZE,
+                "classes": list(self.classes),
                 "nonzero_weights": int(nz.numel())}
         head.update(self.meta)
         meta[HEAD_KEY] = head

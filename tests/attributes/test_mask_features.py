@@ -39,3 +39,48 @@ def test_head_arrays_read_with_numpy_equal_the_torch_head(tmp_path):
     np.testing.assert_array_equal(arrays.bias, head.bias.numpy())
     assert arrays.use == head.use == ("wood",) and arrays.classes == head.classes == ("chair", "sofa")
     assert M.read_mask_head(tmp_path / "none", fb, fm) is None
+
+
+def test_material_statistics_see_a_specular_highlight_and_no_texture_on_a_flat_patch():
+    img = np.full((40, 50, 3), 100, np.uint8)
+    mask = np.zeros((40, 50), bool)
+    mask[5:35, 5:45] = True
+    flat = M.material_statistics(img, [mask], [[0, 0, 50, 40]])
+    assert flat.shape == (1, M.MATERIAL_SIZE) and flat.min() >= 0 and flat.max() <= 1
+    np.testing.assert_allclose(flat[0, :6], 100 / 255, rtol=1e-6)       # value percentiles
+    assert flat[0, 8:11].sum() == 0 and flat[0, 14:19].sum() == 0        # no highlight, no texture
+    img[15:19, 20:24] = 250                                              # a white highlight (16 px)
+    spot = M.material_statistics(img, [mask], [[0, 0, 50, 40]])[0]
+    np.testing.assert_allclose(spot[10], 16 / (30 * 40))                 # brighter than 2x the median
+    assert spot[5] > spot[2] and spot[18] > 0                            # p99 above p50; sharp edge
+
+
+def test_material_statistics_are_the_same_for_uint8_and_float_images_and_for_masks_cut_to_their_box():
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)
+    masks = [rng.random((30, 40)) < 0.6, None]
+    boxes = [[3, 2, 30, 25], [0, 0, 40, 30]]
+    a = M.material_statistics(img, masks, boxes)
+    cut = np.zeros((30, 40), bool)
+    cut[2:25, 3:30] = masks[0][2:25, 3:30]
+    b = M.material_statistics(img.astype(np.float32) / 255.0, [cut, None], boxes)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_a_version_1_head_without_material_statistics_is_refused_in_one_line(tmp_path):
+    import pytest
+    import yaml
+
+    from aom_torch.core.errors import ModelFileError
+
+    model = random_model(names=("metal", "wood"))
+    model.save(tmp_path)
+    fb, fm = model.features.feature_size, P.mask_feature_size(model.features)
+    P.MaskAttributeHead(torch.zeros(2, fb + fm), torch.zeros(2), model.names, ["wood"], fb, fm).save(tmp_path)
+    meta = yaml.safe_load((tmp_path / "attributes.yaml").read_text())
+    meta["mask_head"].update(version=1, mask_feature_size=fm - M.MATERIAL_SIZE)
+    del meta["mask_head"]["material_size"]
+    (tmp_path / "attributes.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(ModelFileError, match="version-1 head") as e:
+        M.read_mask_head(tmp_path, fb, fm)
+    assert "\n" not in str(e.value)

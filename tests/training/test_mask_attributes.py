@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from aom_torch.attributes.colour import COLOUR_NAMES, colour_fractions
-from aom_torch.attributes.pooling import APPEARANCE_SIZE, SHAPE_SIZE, mask_feature_size
+from aom_torch.attributes.pooling import APPEARANCE_SIZE, MATERIAL_SIZE, SHAPE_SIZE, mask_feature_size
 from aom_torch.attributes.testing import random_model
 from aom_torch.core.errors import InputError
 from aom_torch.io.images import read_depth
@@ -64,10 +64,17 @@ def test_sequence_features_pool_the_true_masks(rendered, tmp_path):
         m[y0:y1, x0:x1] = inst[y0:y1, x0:x1] == oid + 1
         np.testing.assert_allclose(t["mask"][i, off:off + 10].numpy(), colour_fractions(img[m] / 255.0), atol=1e-5)
     assert t["mask"][:, off + APPEARANCE_SIZE].max() == 1.0        # depth was there: the has-depth flag
-    assert t["mask"].shape[1] == off + APPEARANCE_SIZE + SHAPE_SIZE
+    assert t["mask"].shape[1] == off + APPEARANCE_SIZE + SHAPE_SIZE + MATERIAL_SIZE
     again = cached_features(rendered, model.features, NAMES, tmp_path)
     assert torch.equal(cached_features(rendered, model.features, NAMES, tmp_path)["mask"], again["mask"])
     assert torch.equal(again["box"], t["box"])
+    # a cache file of the version-1 pooling (no material statistics) is recomputed, not reused
+    from safetensors.torch import save_file
+
+    old = {k: v.to(torch.uint8) if k == "known" else v.contiguous() for k, v in again.items()}
+    old["mask"] = old["mask"][:, :-MATERIAL_SIZE].contiguous()
+    save_file(old, str(tmp_path / f"{rendered.name}.safetensors"))
+    assert torch.equal(cached_features(rendered, model.features, NAMES, tmp_path)["mask"], t["mask"])
     classes = sequence_classes(rendered)
     assert len(classes) == n
     oh = class_one_hot(classes, ("chair", "tvmonitor", "bottle", "diningtable", "sofa"))

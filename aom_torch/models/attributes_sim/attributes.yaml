@@ -147,7 +147,7 @@ metrics:
   nonzero_fraction: 0.01132
 mask_head:
   format: aom_torch.attributes.mask_head
-  version: 1
+  version: 2
   attributes:
   - metal
   - plastic
@@ -183,11 +183,16 @@ mask_head:
   - metal
   - plastic
   - cloth
+  - glass
   - wood
+  - leather
   - 2d_boxy
+  - 3d_boxy
   - round
   - vertical_cylinder
   - clear
+  - shiny
+  - text
   - furniture_arm
   - furniture_leg
   - furniture_back
@@ -195,11 +200,13 @@ mask_head:
   - screen
   - black
   - gray
+  - light
   - bright
   box_feature_size: 9688
-  mask_feature_size: 1439
+  mask_feature_size: 1462
   appearance_size: 40
   shape_size: 15
+  material_size: 23
   classes:
   - bottle
   - chair
@@ -207,65 +214,102 @@ mask_head:
   - diningtable
   - tvmonitor
   - stairway
-  nonzero_weights: 624
+  nonzero_weights: 1010
   training:
     l1_strength:
-      metal: 0.0003
+      metal: 0.0001
       plastic: 0.0003
-      cloth: 0.0003
+      cloth: 0.0001
+      glass: 0.0001
       wood: 0.0003
-      2d_boxy: 0.0001
-      round: 0.0001
+      leather: 0.0001
+      2d_boxy: 0.0003
+      3d_boxy: 0.0003
+      round: 0.0003
       vertical_cylinder: 0.0001
-      clear: 0.0001
+      clear: 0.0003
+      shiny: 0.0003
+      text: 0.0001
       furniture_arm: 0.0003
       furniture_leg: 0.0003
       furniture_back: 0.0003
       furniture_seat: 0.0003
       screen: 0.0003
-      black: 0.0003
+      black: 0.0001
       gray: 0.0001
+      light: 0.0003
       bright: 0.0003
     features:
       metal: class
-      plastic: class
+      plastic: classmat
       cloth: class
-      wood: mask
+      glass: class
+      wood: classmat
+      leather: class
       2d_boxy: class
+      3d_boxy: class
       round: class
-      vertical_cylinder: class
+      vertical_cylinder: classmat
       clear: class
-      furniture_arm: class
+      shiny: class
+      text: classmat
+      furniture_arm: classmat
       furniture_leg: class
       furniture_back: class
       furniture_seat: class
       screen: class
       black: class
       gray: class
+      light: classmat
       bright: class
-    command: python benchmarks/bench_attributes_training.py --masks --no-render --train-seeds
-      100-111 --sweep 3e-4 1e-4 --classes --keep-box-model --max-steps 3000 --train-masks
-      true hcs --fit-masks true --val-masks hcs --also-held-out-masks hcs --base-model
-      /tmp/aom_attr_h4/old_shipped --save /tmp/aom_attr_h5/ship_truefit --threads
-      1
+    selection: 'per attribute: mean ROC-AUC over 4 folds of the training seeds 100-111
+      (per room type the 12 seeds dealt to the folds), fitted on the simulator''s
+      masks, validated on the HCS segmenter''s masks of the left-out fold; refitted
+      on all training boxes (true masks)'
+    cv_auc:
+      metal: 0.719
+      plastic: 0.8285
+      cloth: 0.8368
+      glass: 0.908
+      wood: 0.9
+      leather: 0.7541
+      2d_boxy: 0.9525
+      3d_boxy: 0.9241
+      round: 0.9267
+      vertical_cylinder: 0.9999
+      clear: 0.99
+      shiny: 0.7082
+      text: 0.9978
+      furniture_arm: 0.8932
+      furniture_leg: 0.999
+      furniture_back: 1.0
+      furniture_seat: 1.0
+      screen: 1.0
+      black: 0.9194
+      gray: 0.8651
+      light: 0.731
+      bright: 0.8496
+    command: python benchmarks/attributes_cv/cv_mask_head.py --mat mat --out <dir>
+      (4 grouped folds over seeds 100-111, fit on true masks, validate on HCS masks);
+      benchmarks/attributes_cv/build_head.py <dir> all <base> <out>
   metrics:
     held_out_auc_scorer:
-      metal: 0.7495
-      plastic: 0.7313
-      cloth: 0.8126
-      glass: 0.8643
-      wood: 0.9964
+      metal: 0.7375
+      plastic: 0.7218
+      cloth: 0.8204
+      glass: 0.9347
+      wood: 0.9999
       wool: null
-      leather: 0.7134
-      2d_boxy: 0.9812
-      3d_boxy: 0.8776
-      round: 0.9966
+      leather: 0.8873
+      2d_boxy: 0.9852
+      3d_boxy: 0.8739
+      round: 0.9973
       vertical_cylinder: 1.0
       horizontal_cylinder: null
-      clear: 0.9646
-      shiny: 0.659
-      text: 0.9487
-      furniture_arm: 0.8063
+      clear: 0.9583
+      shiny: 0.7634
+      text: 0.9854
+      furniture_arm: 0.883
       furniture_leg: 1.0
       furniture_back: 1.0
       furniture_seat: 1.0
@@ -276,9 +320,42 @@ mask_head:
       cyan: null
       blue: 1.0
       magenta: 1.0
-      black: 0.9801
+      black: 0.98
       gray: 0.8821
-      light: 0.6127
+      light: 0.8228
       bright: 0.8439
-    held_out_mean_auc_scorer: 0.9044
-    held_out_mean_auc_scorer_hcs_masks: 0.8969
+    held_out_mean_auc_scorer: 0.9288
+    held_out_mean_auc_scorer_hcs_masks: 0.9102
+    held_out_mean_auc_definition: scorer as aom map uses it (box model, mask head
+      for 22 attributes, HSV hues), 27 attributes with support, seeds 9000-9001
+    held_out_auc_scorer_hcs_masks:
+      metal: 0.7381
+      plastic: 0.7271
+      cloth: 0.8746
+      glass: 0.8384
+      wood: 0.9423
+      wool: null
+      leather: 0.7414
+      2d_boxy: 0.984
+      3d_boxy: 0.8976
+      round: 0.993
+      vertical_cylinder: 1.0
+      horizontal_cylinder: null
+      clear: 0.9298
+      shiny: 0.6939
+      text: 0.9794
+      furniture_arm: 0.8751
+      furniture_leg: 1.0
+      furniture_back: 1.0
+      furniture_seat: 1.0
+      screen: 1.0
+      red: 0.9882
+      yellow: 0.9861
+      green: 0.9854
+      cyan: null
+      blue: 0.9614
+      magenta: 1.0
+      black: 0.9375
+      gray: 0.8855
+      light: 0.7989
+      bright: 0.8167
