@@ -269,6 +269,20 @@ class MappingConfig:
     """Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off)."""
     view_component_min_points: int = 2
     """Points a voxel of that grid needs to count as occupied."""
+    view_depth_jump: float = 0.01
+    """Each view's mask is first split where neighbouring depths differ by more than view_depth_jump + view_depth_jump_z2 * z^2 (metres; occluders, background and flying pixels become separate segments) and its main segment(s) kept; both 0 = off."""
+    view_depth_jump_z2: float = 0.01
+    """Quadratic part of that step, 1/metres (Kinect noise and disparity quantisation grow with z^2: a 1/8 px disparity step is 0.0029 z^2)."""
+    view_floor_clearance: float = 0.03
+    """Pixels of a view less than this above the floor (general.floor_height along general.up_axis) belong to no object and are dropped before that split (the floor joins a chair's legs to the next chair's); only while floor_clearance > 0 (the floor is known; 0 = off)."""
+    view_box_margin: float = 0.1
+    """Band around a view's detection box, as a fraction of its longer side, into which a segment's surface may not run on (see view_box_spill)."""
+    view_box_spill: float = 0.3
+    """A segment whose surface runs on without a depth step into that band over more than this times its own pixels is background or an occluder cut by the box, not the object (0 = off)."""
+    view_depth_spread: float = 1.0
+    """Segments besides a view's main (nearest large) one are kept only within this many times the box's metric size (longer side x depth / focal) of its depth."""
+    view_claim: float = 0.5
+    """A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off)."""
     max_camera_speed: float = 5.0
     """A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check)."""
     max_camera_turn_deg: float = 540.0
@@ -303,6 +317,13 @@ class MappingConfig:
         _non_negative(f"{prefix}.floor_clearance", self.floor_clearance)
         _non_negative(f"{prefix}.view_component_voxel", self.view_component_voxel)
         _positive(f"{prefix}.view_component_min_points", self.view_component_min_points)
+        _non_negative(f"{prefix}.view_depth_jump", self.view_depth_jump)
+        _non_negative(f"{prefix}.view_depth_jump_z2", self.view_depth_jump_z2)
+        _non_negative(f"{prefix}.view_claim", self.view_claim)
+        _non_negative(f"{prefix}.view_floor_clearance", self.view_floor_clearance)
+        _non_negative(f"{prefix}.view_box_margin", self.view_box_margin)
+        _non_negative(f"{prefix}.view_box_spill", self.view_box_spill)
+        _non_negative(f"{prefix}.view_depth_spread", self.view_depth_spread)
         _positive(f"{prefix}.modeling_period", self.modeling_period)
         _non_negative(f"{prefix}.refit_growth", self.refit_growth)
         if not self.refit_growth < float("inf"):

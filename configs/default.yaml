@@ -156,6 +156,20 @@ mapping:
   view_component_voxel: 0.04
   # Points a voxel of that grid needs to count as occupied.
   view_component_min_points: 2
+  # Each view's mask is first split where neighbouring depths differ by more than view_depth_jump + view_depth_jump_z2 * z^2 (metres; occluders, background and flying pixels become separate segments) and its main segment(s) kept; both 0 = off.
+  view_depth_jump: 0.01
+  # Quadratic part of that step, 1/metres (Kinect noise and disparity quantisation grow with z^2: a 1/8 px disparity step is 0.0029 z^2).
+  view_depth_jump_z2: 0.01
+  # Pixels of a view less than this above the floor (general.floor_height along general.up_axis) belong to no object and are dropped before that split (the floor joins a chair's legs to the next chair's); only while floor_clearance > 0 (the floor is known; 0 = off).
+  view_floor_clearance: 0.03
+  # Band around a view's detection box, as a fraction of its longer side, into which a segment's surface may not run on (see view_box_spill).
+  view_box_margin: 0.1
+  # A segment whose surface runs on without a depth step into that band over more than this times its own pixels is background or an occluder cut by the box, not the object (0 = off).
+  view_box_spill: 0.3
+  # Segments besides a view's main (nearest large) one are kept only within this many times the box's metric size (longer side x depth / focal) of its depth.
+  view_depth_spread: 1.0
+  # A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off).
+  view_claim: 0.5
   # A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check).
   max_camera_speed: 5.0
   # Same for rotation, degrees per second (0 = no check).

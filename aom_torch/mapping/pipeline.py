@@ -19,7 +19,7 @@ from aom_torch.core.memory import release_free_memory, rss_mb
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import Observation, ViewGeometry
-from aom_torch.reconstruction.clusters import main_component
+from aom_torch.reconstruction.clusters import SegmentCache, main_component, view_pixels
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 from aom_torch.segmentation.baselines import Segmenter
 
@@ -141,14 +141,30 @@ class PoseGate:
 
 
 def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points: int,
-                     attributes: Optional[np.ndarray] = None, cfg: Optional[Config] = None) -> Optional[Observation]:
+                     attributes: Optional[np.ndarray] = None, cfg: Optional[Config] = None,
+                     others: Sequence[np.ndarray] = ()) -> Optional[Observation]:
     """World points of the masked pixels as an :class:`Observation`; None if too few points.
 
-    With ``cfg``, the view is cleaned and thinned as ``cfg.mapping`` says: only its main
-    connected component is kept (``view_component_voxel``: flying pixels at depth edges and
-    background seen through glass would otherwise stretch its box), then it is voxel-
-    downsampled with weights (``view_voxel``).
+    With ``cfg``, the view is cleaned and thinned as ``cfg.mapping`` says. First in the image
+    (:func:`~aom_torch.reconstruction.clusters.view_pixels`): pixels on the floor
+    (``view_floor_clearance``, when the floor is known) are dropped and the mask is cut where
+    neighbouring depths jump by more than ``view_depth_jump + view_depth_jump_z2 * z^2``;
+    segments that another detection of the frame (``others``: their masks) segments larger are
+    left to it (``view_claim``); the nearest large segment is the object, other large ones are
+    kept within ``view_depth_spread`` box sizes of its depth, and background behind it that runs
+    on beyond the box is dropped (``view_box_margin``, ``view_box_spill``). An occluder, the wall
+    behind or the floor between two chairs would otherwise stretch the view's box into the
+    neighbour's model (Alg. 5.1). Then only the main 3D connected component is kept
+    (``view_component_voxel``), and the points are voxel-downsampled with weights (``view_voxel``).
     """
+    if cfg is not None and (cfg.mapping.view_depth_jump > 0 or cfg.mapping.view_depth_jump_z2 > 0):
+        m = cfg.mapping
+        others = list(others) if m.view_claim < 1 else []
+        cache = _frame_segments(frame, [mask] + others, cfg)
+        mask = view_pixels(frame.depth, mask, others, m.view_depth_jump, m.view_depth_jump_z2,
+                           claim=m.view_claim, exclude=cache.exclude, box=det.box,
+                           focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
+                           depth_spread=m.view_depth_spread, cache=cache)
     pts_cam, _ = backproject(frame.depth, frame.intrinsics.K, mask)
     if len(pts_cam) < max(1, min_points) or frame.T_world_cam is None:
         return None
@@ -166,6 +182,41 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box))
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
+
+
+_SEGMENTS: list = []   # [(frame, masks, SegmentCache)]: the frame whose detections are being lifted
+
+
+def _frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> SegmentCache:
+    """The depth segments of a frame's masks and its floor pixels, shared by the lifts of its
+    detections (``masks``: this detection's and the others'; the same set for each of them)."""
+    if _SEGMENTS:
+        f, known, cache = _SEGMENTS[0]
+        if f is frame and len(known) == len(masks) and all(any(k is mk for k in known) for mk in masks):
+            return cache
+    m = cfg.mapping
+    floor = _floor_pixels(frame, masks, cfg) if frame.T_world_cam is not None else None
+    cache = SegmentCache(frame.depth, m.view_depth_jump, m.view_depth_jump_z2, floor)
+    _SEGMENTS[:] = [(frame, list(masks), cache)]
+    return cache
+
+
+def _floor_pixels(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[np.ndarray]:
+    """``(H, W)`` bool: pixels of ``masks`` less than ``mapping.view_floor_clearance`` above the floor,
+    or None when the floor is not known (``mapping.floor_clearance`` 0, e.g. odometry poses)."""
+    m, g = cfg.mapping, cfg.general
+    if m.floor_clearance <= 0 or m.view_floor_clearance <= 0 or not len(masks):
+        return None
+    union = np.logical_or.reduce([np.asarray(mk, dtype=bool) for mk in masks])
+    pts, idx = backproject(frame.depth, frame.intrinsics.K, union)
+    if not len(idx):
+        return None
+    axis = "xyz".index(g.up_axis[-1])
+    sign = -1.0 if g.up_axis.startswith("-") else 1.0
+    height = sign * transform_points(frame.T_world_cam, pts)[:, axis] - g.floor_height
+    floor = np.zeros(frame.depth.shape, dtype=bool)
+    floor.reshape(-1)[idx[height < m.view_floor_clearance]] = True
+    return floor
 
 
 class StageTimer:
@@ -397,7 +448,8 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
         if scorer is not None:
             timer.add("attributes", t2 - t1)
         t3 = time.perf_counter()
-        lifted = [lift_observation(frame, det, mask, cfg.mapping.min_points, None if probs is None else probs[i], cfg)
+        lifted = [lift_observation(frame, det, mask, cfg.mapping.min_points, None if probs is None else probs[i], cfg,
+                                   others=[mk for k, mk in enumerate(masks) if k != i])
                   for i, (det, mask) in enumerate(zip(dets, masks))]
         t4 = time.perf_counter()
         timer.add("lifting", t4 - t3)

@@ -15,10 +15,12 @@ which Alg. 5.3 still runs on the model at every refit.
 
 from __future__ import annotations
 
+from typing import Optional, Sequence
+
 import numpy as np
 from scipy import ndimage
 
-__all__ = ["main_component"]
+__all__ = ["SegmentCache", "depth_segments", "main_component", "view_pixels"]
 
 _MAX_CELLS = 2_000_000
 
@@ -72,3 +74,196 @@ def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
     # points of sparse voxels (fewer than min_points) are kept when they touch a kept voxel
     near = ndimage.binary_dilation(kept, structure=np.ones((3, 3, 3), dtype=bool)).reshape(-1)[flat]
     return keep_labels[lab] | ((lab == 0) & near)
+
+
+# ---------------------------------------------------------------------- image-space cleaning of a view
+
+def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
+                   jump_z2: float = 0.01) -> tuple[np.ndarray, int]:
+    """Connected components of a mask's valid-depth pixels that do not cross depth discontinuities.
+
+    Two 8-neighbouring pixels of ``mask`` with valid depth ``z1``, ``z2`` are connected when
+    ``|z1 - z2| <= jump + jump_z2 * min(z1, z2)^2``: the quadratic term follows the Kinect's
+    depth noise and disparity quantisation (both grow with z^2: a 1/8-pixel disparity step is
+    2.9 mm at 1 m and 2.6 cm at 3 m for f = 580 px, b = 7.5 cm), the constant term covers
+    surfaces seen obliquely near the camera. An occluder in front of the object, the background
+    behind it and the flying pixels between the two are then separate components even where
+    they touch in 3D (a 26-connected voxel grid joins a chair to the table it stands at).
+
+    Args:
+        depth: ``(H, W)`` metres, 0 = invalid (invalid pixels connect nothing).
+        mask: ``(H, W)`` bool.
+        jump: constant part of the largest depth step between neighbours, metres.
+        jump_z2: quadratic part, 1/metres (times z^2).
+    Returns:
+        ``(H, W)`` int32 labels (-1 outside the mask or without depth) and the number of components.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    depth = np.asarray(depth)
+    valid = np.asarray(mask, dtype=bool) & (depth > 0)
+    labels = np.full(depth.shape, -1, dtype=np.int32)
+    if not valid.any():
+        return labels, 0
+    rows = np.flatnonzero(valid.any(1))
+    cols = np.flatnonzero(valid.any(0))
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    v = valid[y0:y1, x0:x1]
+    z = np.where(v, depth[y0:y1, x0:x1], 0).astype(np.float64)
+    h, w = v.shape
+    ids = np.full((h, w), -1, dtype=np.int64)
+    n = int(v.sum())
+    ids[v] = np.arange(n)
+    src, dst = [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = (slice(0, h - dy), slice(max(0, -dx), w - max(0, dx)))
+        b = (slice(dy, h), slice(max(0, dx), w + min(0, dx)))
+        za, zb = z[a], z[b]
+        zm = np.minimum(za, zb)
+        ok = v[a] & v[b] & (np.abs(za - zb) <= jump + jump_z2 * zm * zm)
+        src.append(ids[a][ok])
+        dst.append(ids[b][ok])
+    s, d = np.concatenate(src), np.concatenate(dst)
+    graph = coo_matrix((np.ones(len(s), dtype=np.int8), (s, d)), shape=(n, n))
+    num, lab = connected_components(graph, directed=False)
+    labels[y0:y1, x0:x1][v] = lab.astype(np.int32)
+    return labels, int(num)
+
+
+class SegmentCache:
+    """:func:`depth_segments` of the masks of one frame, computed once each (masks are looked up
+    by identity: the cache holds them, so their ids stay valid)."""
+
+    def __init__(self, depth: np.ndarray, jump: float, jump_z2: float, exclude: Optional[np.ndarray] = None):
+        self.depth, self.jump, self.jump_z2, self.exclude = depth, jump, jump_z2, exclude
+        self._items: list[tuple[np.ndarray, np.ndarray, int]] = []
+
+    def get(self, mask: np.ndarray) -> tuple[np.ndarray, int]:
+        for m, labels, num in self._items:
+            if m is mask:
+                return labels, num
+        m = np.asarray(mask, dtype=bool)
+        if self.exclude is not None:
+            m = m & ~self.exclude
+        labels, num = depth_segments(self.depth, m, self.jump, self.jump_z2)
+        self._items.append((mask, labels, num))
+        return labels, num
+
+
+def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.01, jump_z2: float = 0.01,
+                keep_fraction: float = 0.25, claim: float = 0.5, exclude: Optional[np.ndarray] = None,
+                box: Optional[Sequence[int]] = None, focal: float = 0.0, margin: float = 0.1,
+                spill: float = 0.3, depth_spread: float = 1.0, cache: Optional[SegmentCache] = None) -> np.ndarray:
+    """The pixels of a detection's mask that belong to its object: its main depth segment(s).
+
+    The mask (less ``exclude``, the floor) is split into :func:`depth_segments`, and segments that
+    are not the object are dropped by four rules, each a fact about one view of a real sensor:
+
+    1. *One surface, one object* (``claim``): a segment more than ``claim`` inside another
+       detection's mask, where that mask's depth segment holding it is larger, is that
+       detection's (the box of a chair half hidden behind another chair holds mostly the near
+       chair, which its own detection segments whole).
+    2. *The object is in front of what is seen around and through it*: the main segment is the
+       nearest (mean depth) of those with at least ``keep_fraction`` of the largest one's pixels
+       (a table's box is half floor and wall seen between its legs, a chair's box half the wall
+       behind it).
+    3. *Background runs on beyond the box* (``box``, ``margin``, ``spill``): a segment behind the
+       main one whose surface runs on, without a depth step, into the band of ``margin`` x the
+       box's longer side around the box, over more than ``spill`` x its own pixels, is background
+       (the wall behind a chair), not a part of the object (those end at the box, up to the
+       detector's jitter).
+    4. *An object is about as deep as it is wide* (``focal``, ``depth_spread``): other segments
+       with at least ``keep_fraction`` of the main one's pixels are kept (an object seen in parts
+       past an occluder) when their mean depth is within ``depth_spread`` x the box's metric
+       size (longer side x depth / focal) of the main segment's (an undetected occluder cut by
+       the box, the background seen through a table).
+
+    Args:
+        depth: ``(H, W)`` metres, 0 = invalid.
+        mask: ``(H, W)`` bool, this detection's segmentation.
+        others: the masks of the frame's other detections (``(H, W)`` bool each).
+        jump, jump_z2: the depth-step threshold of :func:`depth_segments`.
+        keep_fraction: see rules 2 and 4.
+        claim: rule 1 (>= 1: off).
+        exclude: ``(H, W)`` bool, pixels of no object (the floor), removed from every mask first:
+            the floor joins the legs of a chair to the next chair's without any depth step.
+        box: the detection box ``(x0, y0, x1, y1)``; None: rules 3 and 4 off.
+        focal: focal length in pixels (rule 4; 0: off).
+        margin, spill: rule 3 (``spill`` 0: off).
+        depth_spread: rule 4.
+        cache: a :class:`SegmentCache` of this frame (same depth, thresholds and ``exclude``), to
+            segment each mask of a frame once when all its detections are cleaned.
+    Returns:
+        ``(H, W)`` bool: kept pixels (a subset of ``mask`` with valid depth); all False when every
+        segment is claimed.
+
+    >>> depth = np.full((40, 60), 2.0); depth[:, 30:] = 3.0       # two surfaces 1 m apart
+    >>> mask = np.ones((40, 60), bool); mask[:, 45:] = False      # 30 + 15 columns
+    >>> keep = view_pixels(depth, mask, box=(0, 0, 45, 40), focal=525.0)   # the nearer one
+    >>> int(keep.sum()), bool(keep[:, 30:].any())
+    (1200, False)
+    """
+    if cache is None:
+        cache = SegmentCache(depth, jump, jump_z2, exclude)
+    labels, num = cache.get(mask)
+    mask = np.asarray(mask, dtype=bool)
+    if exclude is not None:
+        mask = mask & ~exclude
+    keep = np.zeros(labels.shape, dtype=bool)
+    if num == 0:
+        return keep
+    inside = labels >= 0
+    lab = labels[inside]
+    sizes = np.bincount(lab, minlength=num)
+    alive = sizes > 0
+    for other in others:                                           # rule 1
+        shared = inside & np.asarray(other, dtype=bool)
+        if not shared.any():
+            continue
+        overlap = np.bincount(labels[shared], minlength=num)
+        contested = np.flatnonzero(alive & (overlap > claim * sizes))
+        if len(contested) == 0:
+            continue
+        olabels, _ = cache.get(other)
+        osizes = np.bincount(olabels[olabels >= 0])
+        for c in contested:
+            held = olabels[shared & (labels == c)]
+            held = held[held >= 0]
+            if len(held) and osizes[np.bincount(held).argmax()] > sizes[c]:
+                alive[c] = False
+    if not alive.any():
+        return keep
+    zmean = np.bincount(lab, weights=depth[inside], minlength=num) / np.maximum(sizes, 1)
+    big = alive & (sizes >= keep_fraction * sizes[alive].max())     # rule 2
+    main = int(np.flatnonzero(big)[np.argmin(zmean[big])])
+    ok = alive & (sizes >= keep_fraction * sizes[main])
+    if box is not None and focal > 0:                              # rule 4
+        extent = max(box[2] - box[0], box[3] - box[1]) * zmean[main] / focal
+        ok &= np.abs(zmean - zmean[main]) <= depth_spread * extent
+    ok[main] = True
+    behind = ok & (zmean > zmean[main])
+    if box is not None and spill > 0 and behind.any():            # rule 3
+        ok &= ~(behind & (_spill(depth, mask, labels, num, box, margin, jump, jump_z2, exclude) > spill * sizes))
+    keep[inside] = ok[lab]
+    return keep
+
+
+def _spill(depth: np.ndarray, mask: np.ndarray, labels: np.ndarray, num: int, box, margin: float,
+           jump: float, jump_z2: float, exclude: Optional[np.ndarray]) -> np.ndarray:
+    """Per segment of ``labels``: pixels of the band around ``box`` that its surface runs on into."""
+    h, w = depth.shape
+    x0, y0, x1, y1 = (int(v) for v in box)
+    b = int(round(margin * max(x1 - x0, y1 - y0)))
+    band = np.zeros((h, w), dtype=bool)
+    band[max(0, y0 - b):min(h, y1 + b), max(0, x0 - b):min(w, x1 + b)] = True
+    band[y0:y1, x0:x1] = False
+    if exclude is not None:
+        band &= ~exclude
+    grown, _ = depth_segments(depth, mask | band, jump, jump_z2)
+    out_count = np.bincount(grown[band & (grown >= 0)], minlength=int(grown.max()) + 1)
+    inside = labels >= 0
+    # each segment lies in one grown segment (growing only joins segments)
+    pair = np.zeros(num, dtype=np.int64)
+    pair[labels[inside]] = grown[inside]
+    return out_count[pair]

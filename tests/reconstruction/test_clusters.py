@@ -13,3 +13,35 @@ def test_two_touching_blocks_are_one_component_and_a_far_one_is_dropped():
     assert keep[:2000].all() and not keep[2000:].any()
     assert main_component(np.zeros((0, 3))).shape == (0,)
     assert main_component(np.array([[0.0, 0, 0]]), 0.04, 2).all()   # too sparse to judge: all kept
+
+
+def test_depth_segments_follow_a_slanted_surface_and_cut_at_a_step():
+    from aom_torch.reconstruction.clusters import depth_segments
+
+    h, w = 60, 80
+    z = np.tile(1.5 + 0.004 * np.arange(w), (h, 1))      # oblique plane: 4 mm a pixel at 1.5-1.8 m
+    z[:, 50:] += 0.25                                     # a step of 25 cm: another surface
+    z[10, 5] = 0.0                                        # invalid pixels connect nothing
+    mask = np.ones((h, w), bool)
+    labels, num = depth_segments(z, mask)
+    assert num == 2 and labels[10, 5] == -1
+    left, right = labels[:, :50][labels[:, :50] >= 0], labels[:, 50:]
+    assert len(np.unique(left)) == 1 and len(np.unique(right)) == 1
+    assert labels[0, 0] != labels[0, 79]
+    # the threshold grows with z^2 (Kinect noise): the same 6 cm step is an edge at 1 m, not at 3 m
+    for base, split in ((1.0, True), (3.0, False)):
+        zz = np.full((h, w), base)
+        zz[:, 40:] += 0.06
+        assert (depth_segments(zz, mask)[1] == 2) == split
+
+
+def test_view_pixels_keeps_the_near_object_not_the_wall_behind_it():
+    from aom_torch.reconstruction.clusters import view_pixels
+
+    depth = np.full((100, 100), 3.0)                      # a wall filling the view ...
+    depth[30:90, 30:70] = 2.5                             # ... and an object 0.5 m in front of it
+    mask = np.zeros((100, 100), bool)
+    mask[20:95, 20:80] = True                             # the mask of its box: 2400 + 2100 wall pixels
+    keep = view_pixels(depth, mask, box=(20, 20, 80, 95), focal=525.0)
+    assert keep.sum() == 2400 and (depth[keep] == 2.5).all()
+    assert view_pixels(depth, mask).sum() == 4500         # without the box: both (in parts past an occluder)

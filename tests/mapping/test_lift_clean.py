@@ -1,0 +1,69 @@
+"""Per-view cleaning of lift_observation on analytic scenes: plates at known depths seen by a
+horizontal camera 0.6 m above the floor, with leaky masks that cover the neighbours too."""
+
+import numpy as np
+
+from aom_torch.config import Config
+from aom_torch.core.types import CameraIntrinsics, Detection, Frame
+from aom_torch.mapping.pipeline import lift_observation
+
+H, W, F, CX, CY, HEIGHT = 480, 640, 525.0, 319.5, 239.5, 0.6
+# camera x right, y down, z forward -> world x forward, y left, z up; camera 0.6 m above the floor
+T = np.array([[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, HEIGHT], [0, 0, 0, 1]], dtype=float)
+
+
+def _scene(plates):
+    """Depth of the floor (z = 0) with fronto-parallel plates ``(x0, x1, v0, z)`` standing on it:
+    columns x0..x1, from row v0 down to the floor line at depth z."""
+    v = np.arange(H, dtype=float)[:, None] * np.ones((1, W))
+    floor = np.where(v > CY + 1, F * HEIGHT / np.maximum(v - CY, 1e-9), 0.0)
+    depth = np.where((floor > 0.5) & (floor < 4.5), floor, 0.0)
+    for x0, x1, v0, z in sorted(plates, key=lambda p: -p[3]):      # far first, near ones overwrite
+        v1 = int(CY + F * HEIGHT / z)                              # the plate's foot on the floor
+        depth[v0:v1, x0:x1] = z
+    return depth.astype(np.float32)
+
+
+def _frame(depth):
+    k = CameraIntrinsics(F, F, CX, CY, W, H)
+    return Frame(np.zeros((H, W, 3), np.uint8), depth, k, T, 0.0)
+
+
+def _box_mask(box):
+    m = np.zeros((H, W), bool)
+    m[box[1]:box[3], box[0]:box[2]] = True
+    return m
+
+
+def _lateral(points):
+    """World y of the points as image columns at their depth (x forward = depth)."""
+    return CX - points[:, 1] * F / points[:, 0]
+
+
+def test_object_behind_and_floor_joined_by_the_mask_are_dropped():
+    # the chair: a plate at 2.0 m, columns 200-300; 0.3 m behind it and beside it a second one
+    # (columns 300-460, beyond the box); the floor joins both feet in 3D without a gap
+    depth = _scene([(200, 300, 150, 2.0), (300, 460, 100, 2.3)])
+    box = (190, 140, 350, 420)
+    obs = lift_observation(_frame(depth), Detection("chair", box), _box_mask(box), 10, cfg=Config())
+    assert obs is not None
+    assert np.allclose(obs.points[:, 0], 2.0, atol=0.01)            # no point of the plate behind
+    assert obs.points[:, 2].min() > 0.02                               # nor of the floor
+    u = _lateral(obs.points)
+    assert u.min() > 199 and u.max() < 301
+    size = obs.box.size if obs.box is not None else obs.points.max(0) - obs.points.min(0)
+    assert size[1] < 100 * 2.0 / F + 0.02                               # the plate's width, 0.38 m
+
+
+def test_occluder_is_left_to_its_own_detection():
+    # a chair at 2.8 m half hidden behind another one at 1.7 m whose surface fills most of its box
+    depth = _scene([(250, 380, 110, 2.8), (220, 360, 100, 1.7)])
+    far_box, near_box = (245, 105, 385, 330), (215, 95, 365, 480)
+    near_mask = _box_mask(near_box) & (np.abs(depth - 1.7) < 0.01)
+    far_mask = _box_mask(far_box)                                    # leaky: mostly the near chair
+    frame = _frame(depth)
+    obs = lift_observation(frame, Detection("chair", far_box), far_mask, 10, cfg=Config(), others=[near_mask])
+    assert obs is not None
+    assert np.allclose(obs.points[:, 0], 2.8, atol=0.01)
+    near = lift_observation(frame, Detection("chair", near_box), near_mask, 10, cfg=Config(), others=[far_mask])
+    assert near is not None and np.allclose(near.points[:, 0], 1.7, atol=0.01)
