@@ -21,6 +21,7 @@ ap.add_argument("--mat", default=None, help="material feature tag (folder /tmp/a
 ap.add_argument("--alphas", type=float, nargs="+", default=[3e-4, 1e-4])
 ap.add_argument("--cands", nargs="+", default=["box", "class", "classmat"])
 ap.add_argument("--folds", type=int, default=4)
+ap.add_argument("--fold-seed", type=int, default=0, help="generator seed of the fold assignment")
 ap.add_argument("--max-steps", type=int, default=3000)
 ap.add_argument("--out", type=Path, required=True)
 args = ap.parse_args()
@@ -70,7 +71,7 @@ colsets = {"box": box_c, "head": torch.cat([box_c, mask_c]), "class": torch.cat(
 print(f"train {len(tr_true)} boxes, F={F} (box {fb}, mask {fm}, mat {fmat}, classes {len(CLASSES)})", flush=True)
 
 # folds: per training scene type, its 12 seeds permuted (fixed rng) and dealt to the folds
-rng = np.random.default_rng(0)
+rng = np.random.default_rng(args.fold_seed)
 # group ids encode scene and seed (object_group); fold by (seed, scene) sequence
 grp = tr_true.groups.numpy()
 seqkey = grp // 1000
