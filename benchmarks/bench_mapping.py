@@ -49,7 +49,7 @@ def _views(seq_dir: Path, methods):
     from aom_torch.io.detections import DetectionIndex
     from aom_torch.mapping.objects import ViewGeometry
     from aom_torch.io.tum import TumSequence
-    from aom_torch.mapping.pipeline import make_segmenter
+    from aom_torch.mapping.pipeline import clean_view_mask, make_segmenter
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
     cfg = load_config(None)
@@ -70,6 +70,10 @@ def _views(seq_dir: Path, methods):
             t = time.perf_counter()
             masks[m] = seg.segment(frame, dets)
             times[m] += time.perf_counter() - t
+        if "hcs" in masks:   # the mapper's per-view cleaning of the HCS masks (aom map's lift_observation)
+            hm = masks["hcs"]
+            masks["hcsclean"] = [clean_view_mask(frame, d, hm[i], [x for k, x in enumerate(hm) if k != i], cfg)
+                                 for i, d in enumerate(dets)]
         Kc = frame.intrinsics
         for i, d in enumerate(dets):
             oid = owners[(d.class_name, d.box)]
@@ -128,7 +132,7 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         rec = {"id": oid, "class": cls, "views": len(per["gt"])}
         # Alg. 2.2 per method: one k-NN pass, then the selection for every (outlier method, s)
         recon = {}
-        for method in ("hcs", "box"):
+        for method in ("hcs", "hcsclean", "box"):
             pts = np.concatenate(per[method]) if per.get(method) else np.zeros((0, 3))
             md = mean_knn_distance(torch.from_numpy(pts), 30) if len(pts) else None
             recon[method] = (pts, md)
@@ -150,18 +154,25 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
         ok &= pm[:, 2] > mcfg.floor_clearance
         rec["HCS+Mode+Views"] = _pr(pm[ok], surface, observed, tol)
+        # and with the mapper's per-view cleaning of the masks before (mapping.view_*: depth segments)
+        pc = model("hcsclean", "mode", s_table)
+        seen, inside = box_consistency(pc, per["geometry"], mcfg.view_consistency_margin)
+        ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
+        ok &= pc[:, 2] > mcfg.floor_clearance
+        rec["HCS+Clean+Mode+Views"] = _pr(pc[ok], surface, observed, tol)
+        rec["HCS+Clean"] = _pr(model("hcsclean", None, s_table), surface, observed, tol)
         for outlier in ("mode", "mean"):
             curves[outlier].append([_pr(model("hcs", outlier, s), surface, observed, tol) for s in s_values])
         rows.append(rec)
-    methods = ["HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
+    methods = ["HCS+Clean+Mode+Views", "HCS+Clean", "HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
     classes = sorted({r["class"] for r in rows})
     print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
           f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g}; {len(rows)} objects with >= {min_views} views")
-    head = f"{'method':<15}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
+    head = f"{'method':<21}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
     print(head)
     summary = {}
     for m in methods:
-        line = f"{m:<15}"
+        line = f"{m:<21}"
         for c in classes:
             v = np.array([r[m] for r in rows if r["class"] == c])
             line += f"{100 * v[:, 0].mean():>9.1f}/{100 * v[:, 1].mean():<5.1f}"

@@ -157,14 +157,8 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     neighbour's model (Alg. 5.1). Then only the main 3D connected component is kept
     (``view_component_voxel``), and the points are voxel-downsampled with weights (``view_voxel``).
     """
-    if cfg is not None and (cfg.mapping.view_depth_jump > 0 or cfg.mapping.view_depth_jump_z2 > 0):
-        m = cfg.mapping
-        others = list(others) if m.view_claim < 1 else []
-        cache = _frame_segments(frame, [mask] + others, cfg)
-        mask = view_pixels(frame.depth, mask, others, m.view_depth_jump, m.view_depth_jump_z2,
-                           claim=m.view_claim, exclude=cache.exclude, box=det.box,
-                           focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
-                           depth_spread=m.view_depth_spread, cache=cache)
+    if cfg is not None:
+        mask = clean_view_mask(frame, det, mask, others, cfg)
     pts_cam, _ = backproject(frame.depth, frame.intrinsics.K, mask)
     if len(pts_cam) < max(1, min_points) or frame.T_world_cam is None:
         return None
@@ -182,6 +176,22 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box))
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
+
+
+def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequence[np.ndarray],
+                    cfg: Config) -> np.ndarray:
+    """The pixels of ``mask`` that :func:`lift_observation` lifts: the image part of its cleaning
+    (:func:`~aom_torch.reconstruction.clusters.view_pixels` with ``cfg.mapping``'s view settings;
+    ``others``: the masks of the frame's other detections). ``mask`` itself when it is off."""
+    m = cfg.mapping
+    if m.view_depth_jump <= 0 and m.view_depth_jump_z2 <= 0:
+        return mask
+    others = list(others) if m.view_claim < 1 else []
+    cache = _frame_segments(frame, [mask] + others, cfg)
+    return view_pixels(frame.depth, mask, others, m.view_depth_jump, m.view_depth_jump_z2,
+                       claim=m.view_claim, exclude=cache.exclude, box=det.box,
+                       focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
+                       depth_spread=m.view_depth_spread, cache=cache)
 
 
 _SEGMENTS: list = []   # [(frame, masks, SegmentCache)]: the frame whose detections are being lifted
