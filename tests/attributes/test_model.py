@@ -119,9 +119,13 @@ def test_shipped_simulator_model_is_small_and_covers_the_configured_attributes()
     from aom_torch.attributes.model import default_model_dir, load_attribute_model
     from aom_torch.config import Config
 
+    from aom_torch.attributes.files import ONNX_FILE
+
     folder = default_model_dir()
-    assert sorted(p.name for p in folder.iterdir()) == [TENSORS_FILE, META_FILE]
-    assert sum(p.stat().st_size for p in folder.iterdir()) < 5e6
+    # the two shipped files; `aom export attributes` may have added its (git-ignored) graph beside them
+    shipped = sorted(p.name for p in folder.iterdir() if p.name != ONNX_FILE)
+    assert shipped == [TENSORS_FILE, META_FILE]
+    assert sum((folder / n).stat().st_size for n in shipped) < 5e6
     m = load_attribute_model()
     assert m.names == tuple(Config().general.attributes)
     assert m.features.sizes == (128, 256, 1000) and m.features.feature_size == 9688
