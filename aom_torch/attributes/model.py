@@ -180,23 +180,10 @@ class AttributeModel(nn.Module):
         from safetensors import SafetensorError
         from safetensors.torch import load_file
 
-        root = Path(folder)
-        tfile, mfile = root / TENSORS_FILE, root / META_FILE
-        for f in (tfile, mfile):
-            if not f.is_file():
-                raise ModelFileError(f"attribute model file is missing (expected {TENSORS_FILE} and {META_FILE}; "
-                                     "train one with `aom train attributes`)", f)
-        try:
-            meta = yaml.safe_load(mfile.read_text(encoding="utf-8"))
-        except (yaml.YAMLError, UnicodeDecodeError) as exc:
-            raise ModelFileError(f"not valid YAML ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
-                                 mfile) from None
-        if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
-            got = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
-            raise ModelFileError(f"not an attribute model: format is {got!r}, expected {MODEL_FORMAT!r}", mfile)
-        if int(meta.get("version", -1)) > MODEL_VERSION:
-            raise ModelFileError(f"model version {meta.get('version')} is newer than this aom_torch "
-                                 f"reads ({MODEL_VERSION})", mfile)
+        from aom_torch.attributes.files import read_model_meta
+
+        tfile, meta = read_model_meta(folder)
+        mfile = tfile.parent / META_FILE
         try:
             t = load_file(str(tfile))
         except (SafetensorError, OSError, ValueError) as exc:
