@@ -49,7 +49,7 @@ def _views(seq_dir: Path, methods):
     from aom_torch.io.detections import DetectionIndex
     from aom_torch.mapping.objects import ViewGeometry
     from aom_torch.io.tum import TumSequence
-    from aom_torch.mapping.pipeline import clean_view_mask, make_segmenter
+    from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
     cfg = load_config(None)
@@ -72,7 +72,8 @@ def _views(seq_dir: Path, methods):
             times[m] += time.perf_counter() - t
         if "hcs" in masks:   # the mapper's per-view cleaning of the HCS masks (aom map's lift_observation)
             hm = masks["hcs"]
-            masks["hcsclean"] = [clean_view_mask(frame, d, hm[i], [x for k, x in enumerate(hm) if k != i], cfg)
+            segments = frame_segments(frame, hm, cfg)
+            masks["hcsclean"] = [clean_view_mask(frame, d, hm[i], [x for k, x in enumerate(hm) if k != i], cfg, segments)
                                  for i, d in enumerate(dets)]
         Kc = frame.intrinsics
         for i, d in enumerate(dets):

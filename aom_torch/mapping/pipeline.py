@@ -142,7 +142,7 @@ class PoseGate:
 
 def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points: int,
                      attributes: Optional[np.ndarray] = None, cfg: Optional[Config] = None,
-                     others: Sequence[np.ndarray] = ()) -> Optional[Observation]:
+                     others: Sequence[np.ndarray] = (), segments: Optional[SegmentCache] = None) -> Optional[Observation]:
     """World points of the masked pixels as an :class:`Observation`; None if too few points.
 
     With ``cfg``, the view is cleaned and thinned as ``cfg.mapping`` says. First in the image
@@ -156,9 +156,11 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     behind or the floor between two chairs would otherwise stretch the view's box into the
     neighbour's model (Alg. 5.1). Then only the main 3D connected component is kept
     (``view_component_voxel``), and the points are voxel-downsampled with weights (``view_voxel``).
+    ``segments``: :func:`frame_segments` of the frame's masks, shared by the lifts of its detections
+    (computed here when None).
     """
     if cfg is not None:
-        mask = clean_view_mask(frame, det, mask, others, cfg)
+        mask = clean_view_mask(frame, det, mask, others, cfg, segments)
     pts_cam, _ = backproject(frame.depth, frame.intrinsics.K, mask)
     if len(pts_cam) < max(1, min_points) or frame.T_world_cam is None:
         return None
@@ -179,36 +181,31 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
 
 
 def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequence[np.ndarray],
-                    cfg: Config) -> np.ndarray:
+                    cfg: Config, segments: Optional[SegmentCache] = None) -> np.ndarray:
     """The pixels of ``mask`` that :func:`lift_observation` lifts: the image part of its cleaning
     (:func:`~aom_torch.reconstruction.clusters.view_pixels` with ``cfg.mapping``'s view settings;
-    ``others``: the masks of the frame's other detections). ``mask`` itself when it is off."""
+    ``others``: the masks of the frame's other detections; ``segments``: :func:`frame_segments` of
+    all of them, or None to compute it). ``mask`` itself when it is off."""
     m = cfg.mapping
     if m.view_depth_jump <= 0 and m.view_depth_jump_z2 <= 0:
         return mask
+    cache = segments if segments is not None else frame_segments(frame, [mask] + list(others), cfg)
     others = list(others) if m.view_claim < 1 else []
-    cache = _frame_segments(frame, [mask] + others, cfg)
     return view_pixels(frame.depth, mask, others, m.view_depth_jump, m.view_depth_jump_z2,
                        claim=m.view_claim, exclude=cache.exclude, box=det.box,
                        focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
                        depth_spread=m.view_depth_spread, cache=cache)
 
 
-_SEGMENTS: list = []   # [(frame, masks, SegmentCache)]: the frame whose detections are being lifted
-
-
-def _frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> SegmentCache:
-    """The depth segments of a frame's masks and its floor pixels, shared by the lifts of its
-    detections (``masks``: this detection's and the others'; the same set for each of them)."""
-    if _SEGMENTS:
-        f, known, cache = _SEGMENTS[0]
-        if f is frame and len(known) == len(masks) and all(any(k is mk for k in known) for mk in masks):
-            return cache
+def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[SegmentCache]:
+    """The depth segments of a frame and the floor pixels of its detections' ``masks`` (all of
+    them), shared by the lifts of those detections; None when the view cleaning is off."""
     m = cfg.mapping
+    if m.view_depth_jump <= 0 and m.view_depth_jump_z2 <= 0:
+        return None
+    masks = [mk for mk in masks if mk is not None]
     floor = _floor_pixels(frame, masks, cfg) if frame.T_world_cam is not None else None
-    cache = SegmentCache(frame.depth, m.view_depth_jump, m.view_depth_jump_z2, floor)
-    _SEGMENTS[:] = [(frame, list(masks), cache)]
-    return cache
+    return SegmentCache(frame.depth, m.view_depth_jump, m.view_depth_jump_z2, floor)
 
 
 def _floor_pixels(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[np.ndarray]:
@@ -458,8 +455,9 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
         if scorer is not None:
             timer.add("attributes", t2 - t1)
         t3 = time.perf_counter()
+        segments = frame_segments(frame, masks, cfg)
         lifted = [lift_observation(frame, det, mask, cfg.mapping.min_points, None if probs is None else probs[i], cfg,
-                                   others=[mk for k, mk in enumerate(masks) if k != i])
+                                   others=[mk for k, mk in enumerate(masks) if k != i], segments=segments)
                   for i, (det, mask) in enumerate(zip(dets, masks))]
         t4 = time.perf_counter()
         timer.add("lifting", t4 - t3)
