@@ -148,24 +148,24 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         for name, method, outlier in (("HCS+Mode", "hcs", "mode"), ("HCS+Mean", "hcs", "mean"),
                                       ("HCS only", "hcs", None), ("DetOnly", "box", None)):
             rec[name] = _pr(model(method, outlier, s_table), surface, observed, tol)
-        # ours beyond the text: the mapper's multi-view box consistency and floor clearance on top of HCS+Mode
+        # ours beyond the text: the mapper's multi-view box consistency and floor clearance on top
         mcfg = MappingConfig()
-        pm = model("hcs", "mode", s_table)
-        seen, inside = box_consistency(pm, per["geometry"], mcfg.view_consistency_margin)
-        ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
-        ok &= pm[:, 2] > mcfg.floor_clearance
-        rec["HCS+Mode+Views"] = _pr(pm[ok], surface, observed, tol)
+
+        def views(pts):
+            seen, inside = box_consistency(pts, per["geometry"], mcfg.view_consistency_margin)
+            ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
+            return pts[ok & (pts[:, 2] > mcfg.floor_clearance)]
+
+        rec["HCS+Mode+Views"] = _pr(views(model("hcs", "mode", s_table)), surface, observed, tol)
         # and with the mapper's per-view cleaning of the masks before (mapping.view_*: depth segments)
-        pc = model("hcsclean", "mode", s_table)
-        seen, inside = box_consistency(pc, per["geometry"], mcfg.view_consistency_margin)
-        ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
-        ok &= pc[:, 2] > mcfg.floor_clearance
-        rec["HCS+Clean+Mode+Views"] = _pr(pc[ok], surface, observed, tol)
+        rec["HCS+Clean+Mode+Views"] = _pr(views(model("hcsclean", "mode", s_table)), surface, observed, tol)
+        rec["HCS+Clean+Mean+Views"] = _pr(views(model("hcsclean", "mean", s_table)), surface, observed, tol)
+        rec["HCS+Clean+Views"] = _pr(views(model("hcsclean", None, s_table)), surface, observed, tol)
         rec["HCS+Clean"] = _pr(model("hcsclean", None, s_table), surface, observed, tol)
         for outlier in ("mode", "mean"):
             curves[outlier].append([_pr(model("hcs", outlier, s), surface, observed, tol) for s in s_values])
         rows.append(rec)
-    methods = ["HCS+Clean+Mode+Views", "HCS+Clean", "HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
+    methods = ["HCS+Clean+Mode+Views", "HCS+Clean+Mean+Views", "HCS+Clean+Views", "HCS+Clean", "HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
     classes = sorted({r["class"] for r in rows})
     print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
           f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g}; {len(rows)} objects with >= {min_views} views")
