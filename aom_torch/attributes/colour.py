@@ -81,3 +81,31 @@ def hsv_colour_probabilities(rgb: np.ndarray, masks: Sequence[np.ndarray],
             px = img[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)].reshape(-1, 3)
         out[i] = fractions_to_probabilities(colour_fractions(px / 255.0), softness)
     return out
+
+
+def mask_inside_box(mask: np.ndarray, box) -> bool:
+    """Whether ``mask`` has no pixel outside the clamped integer ``box`` ``[x0, y0, x1, y1]``."""
+    x0, y0, x1, y1 = (int(v) for v in box)
+    m = np.asarray(mask, dtype=bool)
+    return int(np.count_nonzero(m)) == int(np.count_nonzero(m[max(y0, 0):max(y1, 0), max(x0, 0):max(x1, 0)]))
+
+
+def hue_probabilities(rgb: np.ndarray, masks: Sequence[np.ndarray], boxes: Sequence[Sequence[float]],
+                      fractions: Optional[np.ndarray] = None, softness: float = SOFTNESS) -> np.ndarray:
+    """:func:`hsv_colour_probabilities`, reusing ``fractions`` ``(D, 10)`` where they were already
+    computed (the first columns of the mask head's appearance statistics, which are
+    :func:`colour_fractions` of the mask's pixels inside its box): for a mask that lies inside its
+    clamped integer box those are the same numbers (uint8 / 255 is the same float32 either way), so
+    only the other masks are computed again."""
+    if fractions is None:
+        return hsv_colour_probabilities(rgb, masks, boxes, softness)
+    out = np.empty((len(masks), len(COLOUR_NAMES)))
+    again = []
+    for j, (m, b) in enumerate(zip(masks, boxes)):
+        if mask_inside_box(m, b):
+            out[j] = fractions_to_probabilities(fractions[j], softness)
+        else:
+            again.append(j)
+    if again:
+        out[again] = hsv_colour_probabilities(rgb, [masks[j] for j in again], [boxes[j] for j in again], softness)
+    return out

@@ -36,7 +36,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities, hsv_colour_probabilities
+from aom_torch.attributes.colour import COLOUR_NAMES, hue_probabilities
 from aom_torch.attributes.files import META_FILE, ONNX_FILE, default_model_dir
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, MATERIAL_SIZE, SHAPE_SIZE, HeadArrays,
                                                 appearance_statistics, material_statistics,
@@ -227,20 +227,7 @@ class OnnxAttributeScorer:
             cols = [i for i, _ in self._head_cols]
             out[np.ix_(rows, cols)], fractions = self._head(prepared, frame, detections, masks, rows)
         if self.hue_attributes == "hsv" and rows and self._hue_cols:  # detections without a mask keep the model's
-            boxes = [d.box for d in detections]
-            sub = [masks[i] for i in rows]
-            if fractions is not None:
-                # the appearance statistics hold the same HSV fractions where a mask lies inside its box
-                inside = np.array([_inside_box(m, b) for m, b in zip(sub, prepared.boxes[rows].tolist())])
-                hsv = np.empty((len(rows), len(COLOUR_NAMES)))
-                if inside.any():
-                    hsv[inside] = fractions_to_probabilities(fractions[inside])
-                outside = np.flatnonzero(~inside).tolist()
-                if outside:
-                    hsv[outside] = hsv_colour_probabilities(frame.rgb, [sub[j] for j in outside],
-                                                            [boxes[rows[j]] for j in outside])
-            else:
-                hsv = hsv_colour_probabilities(frame.rgb, sub, [boxes[i] for i in rows])
+            hsv = hue_probabilities(frame.rgb, [masks[i] for i in rows], prepared.boxes[rows].tolist(), fractions)
             cols, src = zip(*self._hue_cols)
             out[np.ix_(rows, list(cols))] = hsv[:, list(src)]
         return out
@@ -273,13 +260,6 @@ class OnnxAttributeScorer:
                     onehot[j, self.head.classes.index(c)] = 1.0
             parts.append(onehot)
         return self._linear(np.concatenate(parts, 1)), app[:, :len(COLOUR_NAMES)]
-
-
-def _inside_box(mask: np.ndarray, box) -> bool:
-    """Whether ``mask`` has no pixel outside the clamped integer ``box``."""
-    x0, y0, x1, y1 = (int(v) for v in box)
-    m = np.asarray(mask, dtype=bool)
-    return int(np.count_nonzero(m)) == int(np.count_nonzero(m[y0:y1, x0:x1]))
 
 
 class _SparseLogistic:

@@ -141,12 +141,15 @@ def box_stage(features: AttributeFeatures, image, boxes) -> BoxStage:
 
 def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequence[Optional[np.ndarray]]] = None,
                depth: Optional[np.ndarray] = None, intrinsics: Optional[Sequence[float]] = None,
-               T_world_cam: Optional[np.ndarray] = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """The rest of :func:`pooled_features` once the masks are known: ``(box, pooled)`` features."""
+               T_world_cam: Optional[np.ndarray] = None, fractions: bool = False):
+    """The rest of :func:`pooled_features` once the masks are known: ``(box, pooled)`` features;
+    with ``fractions`` also the masks' HSV fractions ``(D, 10)`` float64 (the appearance
+    statistics' first columns, :func:`~aom_torch.attributes.colour.hue_probabilities` reuses them)."""
     b, rgb = st.boxes, st.rgb
     d = b.shape[0]
     if d == 0:
-        return st.box, torch.zeros(0, mask_feature_size(features))
+        empty = (st.box, torch.zeros(0, mask_feature_size(features)))
+        return empty + (np.zeros((0, 10)),) if fractions else empty
     h, w = int(rgb.shape[-2]), int(rgb.shape[-1])
     kc, kt, kh = features.sizes
     s, codes = st.samples, st.codes
@@ -163,7 +166,8 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
     shp = shape_statistics(depth, ml, bl, intrinsics, T_world_cam)
     mat = material_statistics(img, ml, bl)
     extra = torch.from_numpy(np.concatenate([app, shp, mat], 1)).float()
-    return st.box, torch.cat([pooled, extra], 1)
+    out = (st.box, torch.cat([pooled, extra], 1))
+    return out + (app[:, :10],) if fractions else out
 
 
 def pooled_features(features: AttributeFeatures, image, boxes, masks: Optional[Sequence[Optional[np.ndarray]]] = None,

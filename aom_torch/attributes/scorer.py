@@ -113,10 +113,11 @@ class AttributeScorer:
             return None
         boxes = [d.box for d in detections]
         rows = [i for i, m in enumerate(masks or ()) if m is not None]
+        fractions = None
         if not self._head_cols:
             out = prepared.copy()
         elif rows:
-            out = self._with_head(prepared, frame, detections, boxes, masks, rows)
+            out, fractions = self._with_head(prepared, frame, detections, boxes, masks, rows)
         else:
             from aom_torch.attributes.model import attribute_probabilities
 
@@ -125,20 +126,27 @@ class AttributeScorer:
                 p = attribute_probabilities(prepared.box.to(dev), self.model.weight, self.model.bias)
             out = p[:, self._order.to(p.device)].double().cpu().numpy()
         if self.hue_attributes == "hsv" and rows and self._hue_cols:  # detections without a mask keep the model's
-            from aom_torch.attributes.colour import hsv_colour_probabilities
+            from aom_torch.attributes.colour import hsv_colour_probabilities, hue_probabilities
 
-            hsv = hsv_colour_probabilities(frame.rgb, [masks[i] for i in rows], [boxes[i] for i in rows])
+            sub = [masks[i] for i in rows]
+            if fractions is None:
+                hsv = hsv_colour_probabilities(frame.rgb, sub, [boxes[i] for i in rows])
+            else:   # the head's appearance statistics already hold the HSV fractions of the masks
+                hsv = hue_probabilities(frame.rgb, sub, prepared.boxes[rows].cpu().tolist(), fractions)
             cols, src = zip(*self._hue_cols)
             out[np.ix_(rows, list(cols))] = hsv[:, list(src)]
         return out
 
-    def _with_head(self, st, frame: Frame, detections, boxes, masks, rows) -> np.ndarray:
+    def _with_head(self, st, frame: Frame, detections, boxes, masks, rows) -> tuple[np.ndarray, np.ndarray]:
+        """Probabilities with the head's columns for the masked ``rows``, and those rows' HSV
+        fractions (the first columns of the appearance statistics)."""
         from aom_torch.attributes.model import attribute_probabilities
         from aom_torch.attributes.pooling import mask_stage
 
         masks = list(masks)[:len(boxes)] + [None] * max(0, len(boxes) - len(masks))
         k = frame.intrinsics
-        xb, xm = mask_stage(self.model.features, st, masks, frame.depth, (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
+        xb, xm, fractions = mask_stage(self.model.features, st, masks, frame.depth, (k.fx, k.fy, k.cx, k.cy),
+                                       frame.T_world_cam, fractions=True)
         dev = self.model.weight.device
         with torch.no_grad():
             p = attribute_probabilities(xb.to(dev), self.model.weight, self.model.bias)
@@ -147,4 +155,4 @@ class AttributeScorer:
         ph = self.head.probabilities(xb[rows], xm[rows], labels).double().numpy()
         cols, src = zip(*self._head_cols)
         out[np.ix_(rows, list(cols))] = ph[:, list(src)]
-        return out
+        return out, fractions[rows]

@@ -67,3 +67,32 @@ def test_the_scorer_takes_hues_from_masks_and_the_rest_from_the_model():
     np.testing.assert_allclose(a[:, rest], b[:, rest])
     assert a[0, names.index("red")] > 0.99 and a[0, names.index("green")] < 0.01
     np.testing.assert_allclose(hsv(frame, dets)[:, hue], b[:, hue])  # without masks: the model's
+
+
+def test_hue_probabilities_reuse_the_appearance_fractions_bit_for_bit():
+    """Both scorers take the hues from the mask head's appearance statistics where a mask lies in its
+    box; masks reaching outside the box, and empty masks, must give what the plain function gives."""
+    from aom_torch.attributes.colour import hsv_colour_probabilities, hue_probabilities
+    from aom_torch.attributes.mask_features import appearance_statistics
+
+    rng = np.random.default_rng(7)
+    img = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    boxes = [[5, 5, 40, 50], [30, 10, 80, 60], [0, 0, 20, 20]]
+    inside = np.zeros((60, 80), bool)
+    inside[10:45, 8:35] = rng.random((35, 27)) < 0.7
+    outside = np.zeros((60, 80), bool)
+    outside[5:60, 20:70] = True                      # starts left of its box
+    empty = np.zeros((60, 80), bool)
+    masks = [inside, outside, empty]
+    cut = [m.copy() for m in masks]
+    for m, (x0, y0, x1, y1) in zip(cut, boxes):      # the head's statistics see the mask cut to its box
+        keep = np.zeros_like(m)
+        keep[y0:y1, x0:x1] = True
+        m &= keep
+    fractions = appearance_statistics(img.astype(np.float32) / 255.0, cut, boxes)[:, :10]
+    np.testing.assert_array_equal(hue_probabilities(img, masks, boxes, fractions),
+                                  hsv_colour_probabilities(img, masks, boxes))
+    # the reused fractions really are used: wrong ones change the rows whose mask lies in its box
+    wrong = hue_probabilities(img, masks, boxes, np.zeros_like(fractions))
+    assert not np.array_equal(wrong[0], hsv_colour_probabilities(img, masks, boxes)[0])
+    np.testing.assert_array_equal(wrong[1], hsv_colour_probabilities(img, masks, boxes)[1])
