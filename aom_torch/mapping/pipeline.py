@@ -282,8 +282,14 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     mapper = mapper or Mapper(cfg)
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
+    classes = set(cfg.general.classes)
+    hook = None
+    if stairs and "stairway" in classes:
+        from aom_torch.stairs.mapping import StairwayHook
+
+        hook = StairwayHook(mapper)
     threads = cfg.general.threads
-    workers = int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer, stairs and "stairway" in cfg.general.classes))
+    workers = int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer, hook is not None))
     if threads == 0 and workers:
         # each worker thread keeps a core busy: torch's OpenMP team on every core would then wait
         # for a descheduled thread in each parallel region (measured on 2 cores: 453 -> 319 ms a frame)
@@ -295,12 +301,6 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
         import torch
 
         torch.set_num_threads(threads)
-    classes = set(cfg.general.classes)
-    hook = None
-    if stairs and "stairway" in classes:
-        from aom_torch.stairs.mapping import StairwayHook
-
-        hook = StairwayHook(mapper)
     pending: list[tuple[Observation, object]] = []
     merges_seen = len(mapper.merges)
     refitted: list = []
