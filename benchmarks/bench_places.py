@@ -45,8 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from aom_torch.apps.places import (  # noqa: E402
-    DICTIONARIES, TRIAL_NAMES, NaiveBayes, PlaceClassifier, RoomObservations, class_biased_baseline, make_dictionary,
-    random_baseline, score_predictions,
+    DICTIONARIES, TRIAL_NAMES, NaiveBayes, ObjectAttributeNB, PlaceClassifier, RoomObservations, class_biased_baseline,
+    make_dictionary, random_baseline, score_predictions,
 )
 from aom_torch.sim.building import PLACE_TYPES, make_building  # noqa: E402
 
@@ -56,7 +56,12 @@ TRAIN_COUNTS = {"office": 5, "lounge": 4, "kitchen": 4, "corridor": 3, "bedroom"
 """Training rooms per type: unequal, as the appendix's places (class-biased labelling is then not 1/P)."""
 TEST_PER_TYPE = 3
 MODE_NAMES = {"image": "single image", "map_img_nb": "map, NB of the images", "map": "map, NB of the maps",
-              "image_vote": "image vote per room"}
+              "image_vote": "image vote per room", "image_oa": "single image, object-attribute NB",
+              "map_oa": "map, object-attribute NB of the images"}
+OA_WEIGHTS = (0.0, 1 / 32, 1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
+"""Attribute weights w of the object-attribute naive Bayes tried by the leave-one-room-out (0: objects only)."""
+OA_BETA = 2.0
+"""Shrinkage of the object-attribute NB's attribute probabilities towards the class mean (fixed, not tuned)."""
 
 
 def _cache_path(cache: Path, room, args) -> Path:
@@ -112,8 +117,13 @@ def _images(obs: list[RoomObservations]):
 
 
 def evaluate(train: list[RoomObservations], test: list[RoomObservations], places, min_obs: int, modeled_only: bool,
-             model: str = "multinomial"):
-    """Every dictionary, image-wise and map-wise; returns rows and the predictions."""
+             model: str = "multinomial", oa_weights: dict | None = None, oa_beta: float = OA_BETA,
+             oa_mode: str = "expected", oa_source: str = "images"):
+    """Every dictionary, image-wise and map-wise; returns rows and the predictions.
+
+    With ``oa_weights`` (dictionary -> attribute weight w) also the object-attribute naive Bayes
+    (:class:`ObjectAttributeNB`, fitted on the training images, or on the training maps with
+    ``oa_source="maps"``) on the test maps ("map_oa") and the test images ("image_oa")."""
     P = len(places)
     idx = {p: i for i, p in enumerate(places)}
     tr_img, tr_img_y, _ = _images(train)
@@ -122,8 +132,9 @@ def evaluate(train: list[RoomObservations], test: list[RoomObservations], places
     te_map = [o.map_bag(min_obs, modeled_only) for o in test]
     tr_map_y = [o.place for o in train]
     te_map_y = [o.place for o in test]
-    out = {"image": {}, "map": {}, "image_vote": {}, "map_img_nb": {}}
-    preds = {"image": {}, "map": {}, "image_vote": {}, "map_img_nb": {}}
+    modes = ["image", "map", "image_vote", "map_img_nb"] + (["image_oa", "map_oa"] if oa_weights else [])
+    out = {m: {} for m in modes}
+    preds = {m: {} for m in modes}
     for kind in DICTIONARIES:
         d = make_dictionary(kind)
         ci = PlaceClassifier(d, NaiveBayes(model)).fit(tr_img, tr_img_y, places)
@@ -144,16 +155,30 @@ def evaluate(train: list[RoomObservations], test: list[RoomObservations], places
         pmi = ci.predict_index(te_map)
         out["map_img_nb"][kind] = score_predictions(ym, pmi, P)
         preds["map_img_nb"][kind] = (ym, pmi)
+        if oa_weights:
+            oa = ObjectAttributeNB(make_dictionary(kind, mode="binary" if oa_mode == "binary" else "expected"),
+                                   oa_weights[kind], beta=oa_beta)
+            if oa_source == "images":
+                oa.fit(tr_img, tr_img_y, places)
+            else:
+                oa.fit(tr_map, tr_map_y, places)
+            po = oa.predict_index(te_map)
+            out["map_oa"][kind] = score_predictions(ym, po, P)
+            preds["map_oa"][kind] = (ym, po)
+            pio = oa.predict_index(te_img)
+            out["image_oa"][kind] = score_predictions(yi, pio, P)
+            preds["image_oa"][kind] = (yi, pio)
     return out, preds
 
 
 def bootstrap_difference(preds, places, n_test_rooms: int, room_of_image: np.ndarray, kind: str, draws: int = 1000,
-                         seed: int = 0, map_mode: str = "map_img_nb") -> tuple[float, float, float]:
+                         seed: int = 0, map_mode: str = "map_img_nb", image_mode: str = "image",
+                         image_kind: str | None = None) -> tuple[float, float, float]:
     """Paired bootstrap over test rooms: share of draws where the map's average precision beats the
     single images' (each draw resamples rooms; a room brings its map and all its images), and the 5 / 95 %
     quantiles of the difference."""
     P = len(places)
-    yi, pi = preds["image"][kind]
+    yi, pi = preds[image_mode][kind if image_kind is None else image_kind]
     ym, pm = preds[map_mode][kind]
     rng = np.random.default_rng(seed)
     rows = [np.flatnonzero(room_of_image == k) for k in range(n_test_rooms)]
@@ -174,6 +199,26 @@ def bootstrap_dictionaries(preds, places, mode: str, kind_a: str, kind_b: str, d
     P = len(places)
     ya, pa = preds[mode][kind_a]
     yb, pb = preds[mode][kind_b]
+    rng = np.random.default_rng(seed)
+    n = len(ya)
+    diffs = []
+    for _ in range(draws):
+        pick = rng.integers(0, n, n)
+        diffs.append(score_predictions(ya[pick], pa[pick], P).avg_precision
+                     - score_predictions(yb[pick], pb[pick], P).avg_precision)
+    diffs = np.array(diffs)
+    return float(np.mean(diffs > 0)), float(np.quantile(diffs, 0.05)), float(np.quantile(diffs, 0.95))
+
+
+def bootstrap_rooms(preds, places, a: tuple[str, str], b: tuple[str, str], draws: int = 1000,
+                    seed: int = 0) -> tuple[float, float, float]:
+    """Paired bootstrap over test rooms of two room-level labellings ``(mode, kind)`` (maps or image votes):
+    share of draws where ``a`` has the higher average precision, and the 5 / 95 % quantiles of the difference."""
+    P = len(places)
+    ya, pa = preds[a[0]][a[1]]
+    yb, pb = preds[b[0]][b[1]]
+    if not np.array_equal(ya, yb):
+        raise ValueError("bootstrap_rooms: both labellings must be of the same rooms")
     rng = np.random.default_rng(seed)
     n = len(ya)
     diffs = []
@@ -221,6 +266,58 @@ def leave_one_room_out(rooms: list[RoomObservations], places, min_obs: int, mode
     return out
 
 
+def leave_one_room_out_oa(rooms: list[RoomObservations], places, min_obs: int, modeled_only: bool,
+                          weights=OA_WEIGHTS, beta: float = OA_BETA, mode: str = "expected",
+                          source: str = "images") -> dict:
+    """Leave-one-room-out of the object-attribute naive Bayes on one building's maps, for every dictionary and
+    attribute weight: ``{kind: {w: (PlaceScores, mean log posterior of the true place)}}`` (w = 0, the objects-only
+    classifier, is tried for the pair dictionaries, not for the ones without objects).
+
+    The model is fitted once per left-out room (fitting does not depend on ``w``); the map's joint
+    log-likelihood is linear in ``w``, so every weight is scored from the two fits w = 0 and w = 1."""
+    P = len(places)
+    idx = {p: i for i, p in enumerate(places)}
+    y = np.array([idx[o.place] for o in rooms])
+    out = {}
+    for kind in DICTIONARIES:
+        d = make_dictionary(kind, mode="binary" if mode == "binary" else "expected")
+        j0, j1 = [], []
+        for k, o in enumerate(rooms):
+            rest = rooms[:k] + rooms[k + 1:]
+            if source == "images":
+                bags, labels, _ = _images(rest)
+            else:
+                bags, labels = [r.map_bag(min_obs, modeled_only) for r in rest], [r.place for r in rest]
+            m = ObjectAttributeNB(d, 1.0, beta=beta).fit(bags, labels, places)
+            bag = [o.map_bag(min_obs, modeled_only)]
+            j1.append(m.joint_log_likelihood(bag)[0])
+            m.attribute_weight = 0.0
+            j0.append(m.joint_log_likelihood(bag)[0])
+        j0, j1 = np.array(j0), np.array(j1)
+        out[kind] = {}
+        # objects only has no attribute term; without objects, w = 0 would leave the prior alone (not a classifier)
+        ws = (0.0,) if kind == "objects" else weights if d.uses_classes else tuple(w for w in weights if w > 0)
+        for w in ws:
+            j = j0 + w * (j1 - j0)
+            lp = j - np.logaddexp.reduce(j, axis=1, keepdims=True)
+            out[kind][float(w)] = (score_predictions(y, j.argmax(axis=1), P), float(lp[np.arange(len(y)), y].mean()))
+    return out
+
+
+def choose_oa(cv_oa: dict) -> tuple[dict, str]:
+    """Per dictionary, the attribute weight of highest leave-one-room-out average precision (ties: higher mean
+    log posterior of the true place, then the smaller weight); then the attribute dictionary (any but objects-only)
+    of highest average precision at its weight (same ties). Returns ``({kind: w}, chosen kind)``."""
+    def key(kind, w):
+        s, ll = cv_oa[kind][w]
+        return (round(s.avg_precision, 12), round(ll, 12), -w)
+
+    weights = {kind: max(cv_oa[kind], key=lambda w: key(kind, w)) for kind in cv_oa}
+    attr = [k for k in DICTIONARIES if k != "objects"]
+    best = max(attr, key=lambda k: key(k, weights[k]))
+    return weights, best
+
+
 def baselines(train_labels, test_labels, places):
     tr = np.array([train_labels.count(p) for p in places], float)
     te = np.array([test_labels.count(p) for p in places], float)
@@ -230,6 +327,24 @@ def baselines(train_labels, test_labels, places):
 
 def _fmt(v) -> str:
     return f"{v:.4f}" if v is not None else "  -   "
+
+
+def table_oa(out, weights, cv_oa, published) -> str:
+    """The seven rows of Table A.2: published, single image and map with both classifiers (average precision /
+    average recall / overall accuracy), the attribute weight chosen on the training building and its LORO AP."""
+    lines = ["| trial | published (single images, ImageCLEF) | single image, bag of words | single image, "
+             "object-attribute NB | map, bag of words (NB of the images) | **map, object-attribute NB** | w (LORO) "
+             "| LORO AP, map OA-NB |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for kind in DICTIONARIES:
+        pub = published.get(TRIAL_NAMES[kind])
+        cells = [" / ".join(_fmt(v) for v in pub) if pub else ""]
+        for m in ("image", "image_oa", "map_img_nb", "map_oa"):
+            cells.append(" / ".join(_fmt(v) for v in out[m][kind].row()))
+        w = weights[kind]
+        cells += [f"{w:g}" if kind != "objects" else "-", f"{cv_oa[kind][w][0].avg_precision:.3f}"]
+        lines.append(f"| {TRIAL_NAMES[kind]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def table(out, base_img, base_map, published) -> str:
@@ -257,7 +372,7 @@ def plot(preds, places, path: Path, kinds=("objects", "pairs")) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    modes = [("image", "single images"), ("map_img_nb", "maps, NB of the images"), ("map", "maps, NB of the maps")]
+    modes = [("image", "single images"), ("map_img_nb", "maps, bag of words"), ("map_oa", "maps, object-attribute NB")]
     fig, axes = plt.subplots(len(kinds), len(modes), figsize=(14.5, 4.6 * len(kinds)))
     axes = np.atleast_2d(axes)
     P = len(places)
@@ -341,7 +456,25 @@ def main(argv=None) -> int:
     mode, best_attr = choose_protocol(cv)
     print(f"chosen on the training building: map method {mode!r} ({MODE_NAMES[mode]}), "
           f"attribute dictionary {best_attr!r} ({TRIAL_NAMES[best_attr]})\n")
-    out, preds = evaluate(train, test, places, args.min_observations, modeled_only)
+    # the object-attribute naive Bayes of the training images: its attribute weight w per dictionary and the attribute
+    # dictionary are chosen by the same leave-one-room-out on the training building (never on the test buildings)
+    cv_oa = leave_one_room_out_oa(train, places, args.min_observations, modeled_only)
+    oa_w, oa_best = choose_oa(cv_oa)
+    print("leave-one-room-out inside the training building, map, object-attribute NB of the images: avg precision "
+          "(mean log posterior of the true place) for w = " + ", ".join(f"{w:g}" for w in OA_WEIGHTS))
+    res_cv_oa = {}
+    for kind in DICTIONARIES:
+        res_cv_oa[kind] = {f"{w:g}": {"avg_precision": sc.avg_precision, "avg_recall": sc.avg_recall,
+                                      "overall_accuracy": sc.accuracy, "mean_log_posterior": ll}
+                           for w, (sc, ll) in cv_oa[kind].items()}
+        print(f"  {TRIAL_NAMES[kind]:36s} " + "  ".join(f"{sc.avg_precision:.3f} ({ll:.2f})"
+                                                          for sc, ll in cv_oa[kind].values()))
+    print("chosen on the training building: object-attribute NB, w = "
+          + ", ".join(f"{k} {oa_w[k]:g}" for k in DICTIONARIES if k != "objects")
+          + f"; attribute dictionary {oa_best!r} ({TRIAL_NAMES[oa_best]}, LORO AP "
+            f"{cv_oa[oa_best][oa_w[oa_best]][0].avg_precision:.3f} vs objects only "
+            f"{cv_oa['objects'][0.0][0].avg_precision:.3f})\n")
+    out, preds = evaluate(train, test, places, args.min_observations, modeled_only, oa_weights=oa_w)
     tr_img_y = [o.place for o in train for _ in o.images]
     te_img_y = [o.place for o in test for _ in o.images]
     base_img = baselines(tr_img_y, te_img_y, places)
@@ -355,11 +488,15 @@ def main(argv=None) -> int:
     print(f"test: {n_img} images ({empty} without detections), {len(test)} maps "
           f"(objects per map: mean {np.mean(map_sizes):.1f}, min {min(map_sizes)})")
     print(table(out, base_img, base_map, published))
+    print("\nTable A.2 with the object-attribute NB (avg precision / avg recall / overall accuracy):")
+    print(table_oa(out, oa_w, cv_oa, published))
     res = {"settings": {k: v for k, v in vars(args).items() if k != "cache"},
            "places": places, "train_rooms": len(train), "test_rooms": len(test), "test_images": n_img,
            "test_images_without_detections": int(empty), "map_objects_mean": float(np.mean(map_sizes)),
            "modeled_only": modeled_only, "published": published, "loro_train_building": res_cv,
-           "chosen_map_method": mode, "chosen_attribute_dictionary": best_attr}
+           "chosen_map_method": mode, "chosen_attribute_dictionary": best_attr,
+           "loro_train_building_oa": res_cv_oa, "oa_weights": oa_w, "oa_beta": OA_BETA,
+           "oa_chosen_dictionary": oa_best}
     for m in out:
         res[m] = {kind: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
                   for kind, s in out[m].items()}
@@ -370,14 +507,15 @@ def main(argv=None) -> int:
     if len(args.test_seed) > 1:  # every held-out building alone
         res["per_building"] = {}
         for seed in args.test_seed:
-            o1, _ = evaluate(train, test_by_seed[seed], places, args.min_observations, modeled_only)
+            o1, _ = evaluate(train, test_by_seed[seed], places, args.min_observations, modeled_only, oa_weights=oa_w)
             res["per_building"][str(seed)] = {m: {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"),
                                                                sc.row())) for k, sc in o1[m].items()} for m in o1}
             print(f"\ntest building seed {seed} alone ({len(test_by_seed[seed])} rooms): avg precision single image "
-                  f"| {MODE_NAMES[mode]} (chosen)")
+                  f"| {MODE_NAMES[mode]} | single image, object-attribute NB | map, object-attribute NB")
             for kind in DICTIONARIES:
                 print(f"  {TRIAL_NAMES[kind]:36s} {o1['image'][kind].avg_precision:.3f} | "
-                      f"{o1[mode][kind].avg_precision:.3f}")
+                      f"{o1[mode][kind].avg_precision:.3f} | {o1['image_oa'][kind].avg_precision:.3f} | "
+                      f"{o1['map_oa'][kind].avg_precision:.3f}")
     # sensitivity (not used to choose the defaults above): which map objects, Bernoulli model
     variants = {"map_modeled_only (>= k observations)": (args.min_observations, True, "multinomial"),
                 "map_all_objects (>= 1 observation)": (1, False, "multinomial"),
@@ -391,6 +529,28 @@ def main(argv=None) -> int:
                                      for k, s in o2[m].items()} for m in o2}
         print(f"  {name:40s} " + " | ".join(f"{o2[m]['objects'].avg_precision:.3f} / {o2[m]['pairs'].avg_precision:.3f}"
                                              for m in ("image", "map_img_nb", "map", "image_vote")))
+    # sensitivity of the object-attribute NB (not used to choose): each variant makes its own leave-one-room-out choice
+    oa_variants = {"oa_beta_10": dict(beta=10.0), "oa_binary_evidence": dict(mode="binary"),
+                   "oa_fitted_on_training_maps": dict(source="maps"),
+                   "oa_map_modeled_only (>= k observations)": dict(modeled_only=True)}
+    res["variants_oa"] = {}
+    print("\nsensitivity of the object-attribute NB (each variant chooses w and the dictionary by its own LORO): "
+          "chosen dictionary, w, LORO AP | test AP map OA-NB chosen / objects only / single image OA-NB chosen")
+    for name, kw in oa_variants.items():
+        mod = kw.get("modeled_only", modeled_only)
+        beta, md, src = kw.get("beta", OA_BETA), kw.get("mode", "expected"), kw.get("source", "images")
+        cv2 = leave_one_room_out_oa(train, places, args.min_observations, mod, beta=beta, mode=md, source=src)
+        w2, b2 = choose_oa(cv2)
+        o3, _ = evaluate(train, test, places, args.min_observations, mod, oa_weights=w2, oa_beta=beta, oa_mode=md,
+                         oa_source=src)
+        res["variants_oa"][name] = {"dictionary": b2, "w": w2[b2], "loro_ap": cv2[b2][w2[b2]][0].avg_precision,
+                                    "loro_ap_objects": cv2["objects"][0.0][0].avg_precision,
+                                    "map_oa_ap": o3["map_oa"][b2].avg_precision,
+                                    "map_oa_objects_ap": o3["map_oa"]["objects"].avg_precision,
+                                    "image_oa_ap": o3["image_oa"][b2].avg_precision}
+        v = res["variants_oa"][name]
+        print(f"  {name:40s} {b2:13s} w {w2[b2]:<6g} LORO {v['loro_ap']:.3f} (objects {v['loro_ap_objects']:.3f}) | "
+              f"{v['map_oa_ap']:.3f} / {v['map_oa_objects_ap']:.3f} / {v['image_oa_ap']:.3f}")
     print(f"\npaired bootstrap over the test rooms (1000 draws): P({MODE_NAMES[mode]} avg precision > single image), "
           "90% interval of the difference")
     _, _, room_of_image = _images(test)
@@ -419,9 +579,42 @@ def main(argv=None) -> int:
     holds = bool(m_attr > i_attr and m_attr > m_obj)
     res["goal"] = {"map_attr_ap": m_attr, "image_attr_ap": i_attr, "map_objects_ap": m_obj,
                    "image_best_ap": i_best, "holds": holds}
-    print(f"\nGOAL ({MODE_NAMES[mode]}, {TRIAL_NAMES[best_attr]}): avg precision {m_attr:.3f} vs single image "
-          f"{i_attr:.3f} (best single-image dictionary {i_best:.3f}) and map objects-only {m_obj:.3f}: "
-          f"{'HOLDS' if holds else 'DOES NOT HOLD'}")
+    print(f"\nprevious protocol, bag of words ({MODE_NAMES[mode]}, {TRIAL_NAMES[best_attr]}): avg precision "
+          f"{m_attr:.3f} vs single image {i_attr:.3f} (best single-image dictionary {i_best:.3f}) and map objects-only "
+          f"{m_obj:.3f}: {'holds' if holds else 'does not hold'}")
+    res["goal_bag_of_words"] = res.pop("goal")
+    # the object-attribute NB (chosen method): bootstraps and the goal
+    k = oa_best
+    res["bootstrap_oa"] = {}
+    print(f"\npaired bootstrap over the test rooms (1000 draws), map, object-attribute NB: P(a > b), 90% interval of "
+          f"the difference a - b (a: map, OA-NB with the dictionary of the row)")
+    print("  trial | - single image (bag of words) | - single image (OA-NB) | - map objects only | - map bag of words")
+    for kind in DICTIONARIES:
+        r = {"minus_image": bootstrap_difference(preds, places, len(test), room_of_image, kind, map_mode="map_oa"),
+             "minus_image_oa": bootstrap_difference(preds, places, len(test), room_of_image, kind, map_mode="map_oa",
+                                                    image_mode="image_oa"),
+             "minus_map_objects": bootstrap_rooms(preds, places, ("map_oa", kind), ("map_oa", "objects")),
+             "minus_map_bag_of_words": bootstrap_rooms(preds, places, ("map_oa", kind), ("map_img_nb", kind))}
+        res["bootstrap_oa"][kind] = {n: {"p_better": v[0], "q05": v[1], "q95": v[2]} for n, v in r.items()}
+        print(f"  {TRIAL_NAMES[kind]:36s} " + " | ".join(f"{v[0]:.2f} [{v[1]:+.3f}, {v[2]:+.3f}]" for v in r.values()))
+    # the best single-image labelling of any dictionary and classifier, and the image vote
+    i_any = max((out[m][kk].avg_precision, m, kk) for m in ("image", "image_oa") for kk in DICTIONARIES)
+    r_any = bootstrap_difference(preds, places, len(test), room_of_image, k, map_mode="map_oa", image_mode=i_any[1],
+                                 image_kind=i_any[2])
+    res["bootstrap_oa_minus_best_image"] = {"image_mode": i_any[1], "image_dictionary": i_any[2], "p_better": r_any[0],
+                                            "q05": r_any[1], "q95": r_any[2]}
+    mo_attr, mo_obj = out["map_oa"][k].avg_precision, out["map_oa"]["objects"].avg_precision
+    i_attr_k, io_attr = out["image"][k].avg_precision, out["image_oa"][k].avg_precision
+    holds_oa = bool(mo_attr > i_attr_k and mo_attr > io_attr and mo_attr > mo_obj)
+    res["goal"] = {"method": "map, object-attribute NB of the training images", "dictionary": k, "w": oa_w[k],
+                   "map_attr_ap": mo_attr, "image_attr_ap": i_attr_k, "image_oa_attr_ap": io_attr,
+                   "map_objects_ap": mo_obj, "image_best_ap": i_any[0], "image_best": [i_any[1], i_any[2]],
+                   "holds": holds_oa}
+    print(f"\nGOAL (map, object-attribute NB, {TRIAL_NAMES[k]}, w = {oa_w[k]:g}): avg precision {mo_attr:.3f} vs "
+          f"single image {i_attr_k:.3f} (bag of words) / {io_attr:.3f} (OA-NB), best single image of any dictionary "
+          f"{i_any[0]:.3f} ({MODE_NAMES[i_any[1]]}, {TRIAL_NAMES[i_any[2]]}; bootstrap {r_any[0]:.2f} "
+          f"[{r_any[1]:+.3f}, {r_any[2]:+.3f}]) and map objects-only {mo_obj:.3f}: "
+          f"{'HOLDS' if holds_oa else 'DOES NOT HOLD'}")
     if args.demo_map:
         from aom_torch.apps.places import bag_from_map
 
@@ -434,14 +627,16 @@ def main(argv=None) -> int:
             a = PlaceClassifier(d).fit(tr_img, tr_y, places).predict([bag])[0]
             b = PlaceClassifier(d).fit([o.map_bag(args.min_observations, modeled_only) for o in train],
                                        [o.place for o in train], places).predict([bag])[0]
-            res["demo_map"][kind] = {"map_img_nb": a, "map": b}
-            print(f"  {TRIAL_NAMES[kind]:36s} NB of the images: {a:10s} NB of the maps: {b}")
+            c = ObjectAttributeNB(make_dictionary(kind, mode="expected"), oa_w[kind]).fit(tr_img, tr_y, places)
+            c = c.predict([bag])[0]
+            res["demo_map"][kind] = {"map_img_nb": a, "map": b, "map_oa": c}
+            print(f"  {TRIAL_NAMES[kind]:36s} NB of the images: {a:10s} NB of the maps: {b:10s} "
+                  f"object-attribute NB: {c}")
     outdir = Path(args.out)
     if not args.quick:
         outdir.mkdir(parents=True, exist_ok=True)
         (outdir / "places_results.json").write_text(json.dumps(res, indent=1))
-        plot(preds, places, outdir / "places_confusion.png",
-             kinds=tuple(dict.fromkeys(("objects", best_attr, "pairs"))))
+        plot(preds, places, outdir / "places_confusion.png", kinds=tuple(dict.fromkeys(("objects", oa_best))))
         print(f"wrote {outdir / 'places_results.json'} and {outdir / 'places_confusion.png'}")
     return 0
 

@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "DICTIONARIES", "TRIAL_NAMES", "Dictionary", "make_dictionary", "PlaceBag", "bag_from_map",
-    "NaiveBayes", "PlaceClassifier", "PlaceScores", "confusion_matrix", "score_predictions",
+    "NaiveBayes", "ObjectAttributeNB", "PlaceClassifier", "PlaceScores", "confusion_matrix", "score_predictions",
     "random_baseline", "class_biased_baseline", "RoomObservations", "observe_room",
 ]
 
@@ -394,6 +394,193 @@ class NaiveBayes:
     def predict(self, X: np.ndarray) -> np.ndarray:
         """``(M,)`` place of maximum posterior (the first one on ties)."""
         return np.argmax(self.joint_log_likelihood(X), axis=1)
+
+
+# --------------------------------------------------------------------------------------------- objects, then attributes
+
+
+@dataclass
+class ObjectAttributeNB:
+    """Naive Bayes with one term per *object*: its class, then its attributes given the class.
+
+    The bag-of-words models above count every present attribute of an object as a separate
+    word. With a pair dictionary an object with ``m`` present attributes adds ``m`` words of its
+    class, so the object evidence is weighted by how many attributes happened to pass the
+    threshold, a stairway (no OAD) adds no word at all, and the 20-30 correlated attribute
+    words of an object outvote its one class word. This model instead gives place ``c`` the
+    score ::
+
+        log P(c) + sum_o [ u log P(class_o | c)
+                           + w sum_a ( p_oa log theta_{c,g(o),a} + (1 - p_oa) log(1 - theta_{c,g(o),a}) ) ]
+
+    * ``P(class | c)``: the multinomial over class words of the ``objects`` dictionary, Laplace
+      ``alpha`` (the same as :class:`NaiveBayes` on that dictionary); ``u = 1`` for the
+      dictionaries with objects (``objects`` and ``*pairs``), ``u = 0`` for the ones without;
+    * attributes are Bernoulli with *soft* evidence: ``p_oa`` is the object's probability (one
+      detection) or its OAD value (a map object, the mean over its views), so a map object
+      counts once with its mean per-view evidence (the soft log-likelihood is linear in
+      ``p``); ``mode="binary"`` uses ``p_oa >= threshold`` instead; an object without an OAD
+      (a stairway, NaN) contributes its class term only;
+    * ``g(o)`` is the object's class for pair dictionaries (attributes given class and place)
+      and one group for the pooled ones; ``theta_{c,g,a} = (S + beta mu_{g,a}) / (n + beta)``:
+      summed evidence ``S`` over ``n`` training objects of group ``g`` in place ``c``, shrunk
+      towards ``mu_{g,a}``, the group's Laplace-smoothed mean over all places;
+    * ``w`` (``attribute_weight``) tempers the attribute terms, which naive Bayes would
+      otherwise count as independent although an object's attributes are strongly correlated;
+      ``w = 0`` on a pair dictionary is exactly the objects-only classifier. ``w`` is a model
+      choice, to be made by cross-validation on training data.
+
+    Attributes (after :meth:`fit`): ``class_count (P,)`` training bags per place,
+    ``object_count (P, C)`` objects per place and class, ``attr_sum (P, G, K)`` summed evidence,
+    ``attr_n (P, G)`` objects with an OAD.
+
+    >>> bags = [PlaceBag(("chair",), np.array([[0.9]]), ("wood",)), PlaceBag(("chair",), np.array([[0.1]]), ("wood",))]
+    >>> m = ObjectAttributeNB(make_dictionary("pairs", classes=("chair",), regular=("wood",), colour=()), 1.0)
+    >>> m.fit(bags, ["dining", "office"]).predict([PlaceBag(("chair",), np.array([[0.8]]), ("wood",))])
+    ['dining']
+    """
+
+    dictionary: Dictionary
+    attribute_weight: float = 1.0
+    alpha: float = 1.0
+    beta: float = 2.0
+    fit_prior: bool = True
+    places: tuple[str, ...] = ()
+    class_count: Optional[np.ndarray] = field(default=None, repr=False)
+    object_count: Optional[np.ndarray] = field(default=None, repr=False)
+    attr_sum: Optional[np.ndarray] = field(default=None, repr=False)
+    attr_n: Optional[np.ndarray] = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if not float(self.attribute_weight) >= 0 or not np.isfinite(self.attribute_weight):
+            raise InputError(f"attribute_weight: must be finite and >= 0, got {self.attribute_weight}")
+        if not float(self.alpha) > 0:
+            raise InputError(f"alpha: Laplace smoothing needs alpha > 0, got {self.alpha}")
+        if not float(self.beta) > 0:
+            raise InputError(f"beta: the shrinkage strength must be > 0, got {self.beta}")
+
+    @property
+    def uses_class_term(self) -> bool:
+        return self.dictionary.uses_classes
+
+    @property
+    def per_class(self) -> bool:
+        return self.dictionary.kind.endswith("pairs")
+
+    def _groups(self, bag: PlaceBag) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Class index, attribute group and ``(N, K)`` evidence (NaN rows: no OAD) of a bag's objects."""
+        d = self.dictionary
+        index = {c: i for i, c in enumerate(d.classes)}
+        if d.uses_classes:
+            bad = sorted({c for c in bag.classes if c not in index})
+            if bad:
+                raise InputError(f"bag: class(es) {bad} are not in the dictionary's classes {list(d.classes)}")
+        cls = np.array([index.get(c, -1) for c in bag.classes], np.int64)
+        grp = cls if self.per_class else np.zeros(len(bag), np.int64)
+        if not d.attributes:
+            return cls, grp, np.zeros((len(bag), 0))
+        missing = [a for a in d.attributes if a not in bag.attributes]
+        if missing:
+            raise InputError(f"bag: lacks attribute(s) {missing} of the {d.kind!r} dictionary")
+        p = bag.probs[:, [bag.attributes.index(a) for a in d.attributes]]
+        if d.mode == "binary":
+            p = np.where(np.isfinite(p), (np.nan_to_num(p, nan=0.0) >= d.threshold).astype(np.float64), np.nan)
+        return cls, grp, p
+
+    @property
+    def fitted(self) -> bool:
+        return self.class_count is not None
+
+    def fit(self, bags: Sequence[PlaceBag], labels: Sequence[str],
+            places: Optional[Sequence[str]] = None) -> "ObjectAttributeNB":
+        """Fit on bags (images or maps) and their place names; ``places`` fixes the place order."""
+        labels = [str(v) for v in labels]
+        if len(labels) != len(bags) or not bags:
+            raise InputError(f"labels: expected one label per bag ({len(bags)}, at least one), got {len(labels)}")
+        self.places = tuple(sorted(set(labels)) if places is None else places)
+        unknown = sorted(set(labels) - set(self.places))
+        if unknown:
+            raise InputError(f"labels: place(s) {unknown} are not in places {list(self.places)}")
+        P, C, K = len(self.places), len(self.dictionary.classes), len(self.dictionary.attributes)
+        G = C if self.per_class else 1
+        cc, oc = np.zeros(P), np.zeros((P, max(C, 1)))
+        s, n = np.zeros((P, G, K)), np.zeros((P, G))
+        for bag, lab in zip(bags, labels):
+            c = self.places.index(lab)
+            cc[c] += 1
+            cls, grp, p = self._groups(bag)
+            if self.uses_class_term and len(bag):
+                np.add.at(oc[c], cls, 1.0)
+            if K:
+                ok = np.all(np.isfinite(p), axis=1) & (grp >= 0)
+                np.add.at(s[c], grp[ok], p[ok])
+                np.add.at(n[c], grp[ok], 1.0)
+        self.class_count, self.object_count, self.attr_sum, self.attr_n = cc, oc, s, n
+        return self
+
+    def _need_fit(self) -> None:
+        if not self.fitted:
+            raise InputError("object-attribute naive Bayes: not fitted (call fit first)")
+
+    @property
+    def class_log_prior(self) -> np.ndarray:
+        self._need_fit()
+        if not self.fit_prior:
+            return np.full(len(self.class_count), -np.log(len(self.class_count)))
+        with np.errstate(divide="ignore"):
+            return np.log(self.class_count) - np.log(self.class_count.sum())
+
+    @property
+    def object_log_prob(self) -> np.ndarray:
+        """``(P, C)`` log ``P(class | place)``, Laplace ``alpha``."""
+        self._need_fit()
+        num = self.object_count + float(self.alpha)
+        return np.log(num) - np.log(num.sum(axis=1, keepdims=True))
+
+    @property
+    def theta(self) -> np.ndarray:
+        """``(P, G, K)`` ``P(attribute | group, place)``, shrunk towards the group's mean over places."""
+        self._need_fit()
+        mu = (self.attr_sum.sum(axis=0) + 1.0) / (self.attr_n.sum(axis=0)[:, None] + 2.0)  # (G, K), Laplace
+        b = float(self.beta)
+        return (self.attr_sum + b * mu[None]) / (self.attr_n[:, :, None] + b)
+
+    def joint_log_likelihood(self, bags: Sequence[PlaceBag]) -> np.ndarray:
+        """``(M, P)`` ``log P(c) + log P(bag | c)`` (up to a constant per bag)."""
+        self._need_fit()
+        prior, olp = self.class_log_prior, self.object_log_prob
+        w = float(self.attribute_weight)
+        K = len(self.dictionary.attributes)
+        if K and w > 0:
+            th = self.theta
+            lt, l1t = np.log(th), np.log1p(-th)  # (P, G, K)
+        out = np.zeros((len(bags), len(prior)))
+        for m, bag in enumerate(bags):
+            j = prior.copy()
+            if len(bag):
+                cls, grp, p = self._groups(bag)
+                if self.uses_class_term:
+                    j = j + olp[:, cls].sum(axis=1)
+                if K and w > 0:
+                    ok = np.all(np.isfinite(p), axis=1) & (grp >= 0)
+                    if ok.any():
+                        q, g = p[ok], grp[ok]
+                        j = j + w * (np.einsum("ok,pok->p", q, lt[:, g]) + np.einsum("ok,pok->p", 1 - q, l1t[:, g]))
+            out[m] = j
+        return out
+
+    def predict_log_proba(self, bags: Sequence[PlaceBag]) -> np.ndarray:
+        """``(M, P)`` normalised log posteriors."""
+        j = self.joint_log_likelihood(bags)
+        mx = j.max(axis=1, keepdims=True)
+        return j - (mx + np.log(np.exp(j - mx).sum(axis=1, keepdims=True)))
+
+    def predict_index(self, bags: Sequence[PlaceBag]) -> np.ndarray:
+        """``(M,)`` indices into :attr:`places` (the first one on ties)."""
+        return np.argmax(self.joint_log_likelihood(bags), axis=1)
+
+    def predict(self, bags: Sequence[PlaceBag]) -> list[str]:
+        return [self.places[i] for i in self.predict_index(bags)]
 
 
 # ---------------------------------------------------------------------------------------------- classifier

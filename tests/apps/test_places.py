@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from aom_torch.apps.places import (
-    DICTIONARIES, TRIAL_NAMES, Dictionary, NaiveBayes, PlaceBag, PlaceClassifier, RoomObservations, bag_from_map,
+    DICTIONARIES, TRIAL_NAMES, Dictionary, NaiveBayes, ObjectAttributeNB, PlaceBag, PlaceClassifier, PlaceScores,
+    RoomObservations, bag_from_map,
     class_biased_baseline, confusion_matrix, make_dictionary, random_baseline, score_predictions,
 )
 from aom_torch.config import ATTRIBUTES_TABLE_1_1, COLOUR_ATTRIBUTES
@@ -365,3 +366,237 @@ def test_one_tiny_room_through_the_pipeline_keeps_every_detection_and_builds_a_m
     # a map object's OAD is the mean of the probabilities of its observations: within their range
     allp = np.vstack([b.probs for b in obs.images if len(b)])
     assert np.all(obs.map_probs >= allp.min(axis=0) - 1e-9) and np.all(obs.map_probs <= allp.max(axis=0) + 1e-9)
+
+
+# --------------------------------------------------------------------------------------------- objects, then attributes
+
+
+def slow_oa_scores(m: ObjectAttributeNB, bag: PlaceBag) -> np.ndarray:
+    """The object-attribute naive Bayes score of one bag by loops over places, objects and attributes."""
+    d = m.dictionary
+    P = len(m.places)
+    out = np.zeros(P)
+    for c in range(P):
+        # refit the counts of place c by hand from the training bags kept on the model by the test
+        out[c] = np.log(m._train_counts[c] / sum(m._train_counts)) if m.fit_prior else -np.log(P)
+        for cls, row in zip(bag.classes, bag.probs):
+            if d.uses_classes:
+                num = m._obj[c].get(cls, 0) + m.alpha
+                out[c] += np.log(num / (sum(m._obj[c].values()) + m.alpha * len(d.classes)))
+            if not d.attributes or np.isnan(row).any():
+                continue
+            g = cls if d.kind.endswith("pairs") else None
+            for a in d.attributes:
+                p = row[bag.attributes.index(a)]
+                if d.mode == "binary":
+                    p = float(p >= d.threshold)
+                s_all = sum(v for (c2, g2, a2), v in m._s.items() if g2 == g and a2 == a)
+                n_all = sum(v for (c2, g2), v in m._n.items() if g2 == g)
+                mu = (s_all + 1) / (n_all + 2)
+                th = (m._s.get((c, g, a), 0.0) + m.beta * mu) / (m._n.get((c, g), 0) + m.beta)
+                out[c] += m.attribute_weight * (p * np.log(th) + (1 - p) * np.log(1 - th))
+    return out
+
+
+def hand_fit(m: ObjectAttributeNB, bags, labels):
+    """Counts of the training bags by loops (stored on the model for slow_oa_scores)."""
+    d = m.dictionary
+    m._train_counts = [labels.count(p) for p in m.places]
+    m._obj = [dict() for _ in m.places]
+    m._s, m._n = {}, {}
+    for bag, lab in zip(bags, labels):
+        c = m.places.index(lab)
+        for cls, row in zip(bag.classes, bag.probs):
+            m._obj[c][cls] = m._obj[c].get(cls, 0) + 1
+            if np.isnan(row).any():
+                continue
+            g = cls if d.kind.endswith("pairs") else None
+            m._n[(c, g)] = m._n.get((c, g), 0) + 1
+            for a in d.attributes:
+                p = row[bag.attributes.index(a)]
+                p = float(p >= d.threshold) if d.mode == "binary" else p
+                m._s[(c, g, a)] = m._s.get((c, g, a), 0.0) + p
+
+
+@pytest.mark.parametrize("mode", ["expected", "binary"])
+@pytest.mark.parametrize("kind", DICTIONARIES)
+def test_object_attribute_nb_equals_a_loop_over_places_objects_and_attributes(kind, mode):
+    rng = np.random.default_rng(11)
+    classes, attrs = ("chair", "sofa", "stairway"), ("wood", "metal", "red")
+    d = make_dictionary(kind, classes=classes, regular=attrs[:2], colour=attrs[2:], mode=mode)
+    places = ("a", "b", "c")
+    bags = [random_bag(rng, int(rng.integers(0, 4)), classes, attrs) for _ in range(12)]
+    for b in bags:  # stairways have no OAD
+        b.probs[[c == "stairway" for c in b.classes]] = np.nan
+    labels = [places[i % 3] for i in range(12)]
+    m = ObjectAttributeNB(d, attribute_weight=0.4, alpha=0.7, beta=3.0).fit(bags, labels, places)
+    hand_fit(m, bags, labels)
+    tests = [random_bag(rng, n, classes, attrs) for n in (0, 1, 3, 5)]
+    tests[2].probs[0] = np.nan
+    got = m.joint_log_likelihood(tests)
+    np.testing.assert_allclose(got, np.stack([slow_oa_scores(m, b) for b in tests]), rtol=1e-10, atol=1e-10)
+    lp = m.predict_log_proba(tests)
+    np.testing.assert_allclose(np.exp(lp).sum(axis=1), 1.0)
+    assert m.predict(tests) == [places[i] for i in got.argmax(axis=1)]
+
+
+def test_object_attribute_nb_without_attribute_weight_is_the_objects_only_classifier():
+    rng = np.random.default_rng(5)
+    bags = [random_bag(rng, int(rng.integers(0, 5))) for _ in range(30)]
+    labels = [("office", "kitchen", "lounge")[i % 3] for i in range(30)]
+    ref = PlaceClassifier(make_dictionary("objects")).fit(bags, labels)
+    tests = [random_bag(rng, n) for n in (0, 1, 2, 6)]
+    want = ref.nb.joint_log_likelihood(make_dictionary("objects").matrix(tests))
+    for kind in ("objects", "pairs", "regular_pairs", "colour_pairs"):
+        m = ObjectAttributeNB(make_dictionary(kind), attribute_weight=0.0).fit(bags, labels)
+        np.testing.assert_allclose(m.joint_log_likelihood(tests), want, atol=1e-12)
+    # with attributes the scores change (the weight is used)
+    m = ObjectAttributeNB(make_dictionary("pairs"), attribute_weight=0.5).fit(bags, labels)
+    assert np.abs(m.joint_log_likelihood(tests[1:]) - want[1:]).max() > 1e-3
+
+
+def test_a_map_object_counts_once_with_the_mean_evidence_of_its_views():
+    # soft evidence is linear in p: one object with the mean OAD of n views scores the mean of the n views' scores
+    rng = np.random.default_rng(2)
+    bags = [random_bag(rng, 3, ("chair", "sofa"), ATTRS) for _ in range(20)]
+    labels = [("office", "lounge")[i % 2] for i in range(20)]
+    m = ObjectAttributeNB(make_dictionary("pairs", classes=("chair", "sofa"), mode="expected"), 0.3).fit(bags, labels)
+    views = rng.random((7, len(ATTRS)))
+    one = m.joint_log_likelihood([PlaceBag(("chair",), views.mean(axis=0, keepdims=True), ATTRS)])[0]
+    each = m.joint_log_likelihood([PlaceBag(("chair",), v[None], ATTRS) for v in views])
+    np.testing.assert_allclose(one, each.mean(axis=0), rtol=1e-12)
+    # thresholded evidence (mode="binary") is not linear: the thresholded mean is not the mean of the thresholds
+    m.dictionary = make_dictionary("pairs", classes=("chair", "sofa"), mode="binary")
+    one = m.joint_log_likelihood([PlaceBag(("chair",), views.mean(axis=0, keepdims=True), ATTRS)])[0]
+    each = m.joint_log_likelihood([PlaceBag(("chair",), v[None], ATTRS) for v in views])
+    assert np.abs(one - each.mean(axis=0)).max() > 1e-3
+    # the multinomial pair bag counts a chair once per present attribute: its class word weight varies with them
+    d = make_dictionary("pairs", classes=("chair", "sofa"))
+    lo, hi = np.full((1, len(ATTRS)), 0.1), np.full((1, len(ATTRS)), 0.9)
+    assert d.counts(PlaceBag(("chair",), lo, ATTRS)).sum() == 0
+    assert d.counts(PlaceBag(("chair",), hi, ATTRS)).sum() == len(ATTRS)
+
+
+def test_a_stairway_without_oad_keeps_its_class_term_in_pair_dictionaries():
+    attrs = ("wood",)
+    d = make_dictionary("pairs", classes=("chair", "stairway"), regular=attrs, colour=())
+    train = [PlaceBag(("stairway",), np.full((1, 1), np.nan), attrs), PlaceBag(("chair",), np.array([[0.5]]), attrs),
+             PlaceBag(("chair",), np.array([[0.5]]), attrs)]
+    labels = ["stairwell", "office", "office"]
+    stair = PlaceBag(("stairway",), np.full((1, 1), np.nan), attrs)
+    # the multinomial pair bag of a stairway is empty: it can only say the prior (office)
+    assert PlaceClassifier(d).fit(train, labels).predict([stair]) == ["office"]
+    assert ObjectAttributeNB(d, 1.0).fit(train, labels).predict([stair]) == ["stairwell"]
+
+
+def test_attributes_separate_places_that_hold_the_same_objects():
+    attrs = ("wood", "metal")
+    d = make_dictionary("pairs", classes=("chair",), regular=attrs, colour=(), mode="expected")
+    wood, metal = np.array([[0.9, 0.1]]), np.array([[0.1, 0.9]])
+    train = [PlaceBag(("chair",), wood, attrs)] * 5 + [PlaceBag(("chair",), metal, attrs)] * 5
+    labels = ["dining"] * 5 + ["kitchen"] * 5
+    m = ObjectAttributeNB(d, 0.0).fit(train, labels)
+    j = m.joint_log_likelihood([PlaceBag(("chair",), metal, attrs)])[0]
+    assert j[0] == j[1]  # objects alone cannot tell them apart
+    m.attribute_weight = 0.25
+    assert m.predict([PlaceBag(("chair",), metal, attrs), PlaceBag(("chair",), wood, attrs)]) == ["kitchen", "dining"]
+    # theta is shrunk towards the class mean over places (beta), never 0 or 1
+    th = m.theta
+    assert th.shape == (2, 1, 2) and np.all((th > 0) & (th < 1))
+    np.testing.assert_allclose(th[0, 0, 0], (4.5 + 2.0 * (5.0 + 1) / (10 + 2)) / (5 + 2.0))
+
+
+def test_object_attribute_nb_refuses_bad_input():
+    d = make_dictionary("pairs", classes=("chair",), regular=("wood",), colour=())
+    for bad in ({"attribute_weight": -1.0}, {"attribute_weight": float("nan")}, {"alpha": 0.0}, {"beta": 0.0}):
+        with pytest.raises(InputError):
+            ObjectAttributeNB(d, **bad)
+    m = ObjectAttributeNB(d)
+    with pytest.raises(InputError, match="not fitted"):
+        m.predict([PlaceBag.empty(("wood",))])
+    with pytest.raises(InputError, match="one label per bag"):
+        m.fit([PlaceBag.empty(("wood",))], ["a", "b"])
+    with pytest.raises(InputError, match="not in places"):
+        m.fit([PlaceBag.empty(("wood",))], ["a"], places=("b",))
+    m.fit([PlaceBag(("chair",), np.array([[0.2]]), ("wood",))], ["a"])
+    with pytest.raises(InputError, match="sofa"):
+        m.predict([PlaceBag(("sofa",), np.array([[0.2]]), ("wood",))])
+    with pytest.raises(InputError, match="lacks attribute"):
+        m.predict([PlaceBag(("chair",), np.array([[0.2]]), ("metal",))])
+
+
+# ---------------------------------------------------------------------------------------------- the benchmark's choice
+
+
+def _bench():
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_places.py"
+    spec = importlib.util.spec_from_file_location("bench_places_under_test", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _rooms(rng, n_per_place=3):
+    """Synthetic rooms: offices hold metal chairs, dining rooms wooden chairs (objects alone cannot tell them)."""
+    attrs = ATTRS
+    wood, metal = attrs.index("wood"), attrs.index("metal")
+    rooms = []
+    for place, hot in (("office", metal), ("diningroom", wood)):
+        for _ in range(n_per_place):
+            def obj(n):
+                p = rng.random((n, len(attrs))) * 0.3
+                p[:, hot] = 0.7 + 0.3 * rng.random(n)
+                return p
+            images = [PlaceBag(("chair",) * 2, obj(2), attrs) for _ in range(4)]
+            rooms.append(RoomObservations(place, images, ("chair", "chair"), obj(2), np.array([8, 8]),
+                                          np.array([True, True]), attrs))
+    return rooms
+
+
+def test_bench_leave_one_room_out_oa_equals_refitting_with_each_weight():
+    bench = _bench()
+    rng = np.random.default_rng(4)
+    rooms = _rooms(rng)
+    places = ["office", "diningroom"]
+    cv = bench.leave_one_room_out_oa(rooms, places, 2, False, weights=(0.0, 0.25, 1.0))
+    assert set(cv["objects"]) == {0.0} and set(cv["pairs"]) == {0.0, 0.25, 1.0}
+    assert set(cv["attributes"]) == {0.25, 1.0}  # without objects, w = 0 would be the prior alone
+    for w in (0.25, 1.0):  # the linear-in-w shortcut equals fitting with that weight, room by room
+        pred, ll = [], []
+        for k, o in enumerate(rooms):
+            rest = rooms[:k] + rooms[k + 1:]
+            bags = [b for r in rest for b in r.images]
+            labels = [r.place for r in rest for _ in r.images]
+            m = ObjectAttributeNB(make_dictionary("pairs", mode="expected"), w).fit(bags, labels, places)
+            pred.append(m.predict_index([o.map_bag(2, False)])[0])
+            ll.append(m.predict_log_proba([o.map_bag(2, False)])[0, places.index(o.place)])
+        y = [places.index(o.place) for o in rooms]
+        assert cv["pairs"][w][0].avg_precision == pytest.approx(score_predictions(y, pred, 2).avg_precision)
+        assert cv["pairs"][w][1] == pytest.approx(np.mean(ll))
+    # chairs in both places: objects only is at chance, the attributes separate them
+    assert cv["pairs"][0.0][0].accuracy <= 0.5 and cv["pairs"][1.0][0].accuracy == 1.0
+
+
+def test_bench_choose_oa_takes_the_weight_and_dictionary_of_best_loro_precision():
+    bench = _bench()
+
+    def sc(ap):
+        return PlaceScores(np.array([ap, ap]), np.array([0.5, 0.5]), 0.5)
+
+    cv = {"objects": {0.0: (sc(0.5), -1.0)},
+          "attributes": {0.25: (sc(0.3), -1.5), 1.0: (sc(0.4), -1.6)},
+          "regular": {0.25: (sc(0.2), -1.5)}, "colour": {0.25: (sc(0.2), -1.5)},
+          "pairs": {0.0: (sc(0.5), -1.0), 0.25: (sc(0.6), -0.9), 1.0: (sc(0.6), -0.8)},
+          "regular_pairs": {0.0: (sc(0.5), -1.0), 0.5: (sc(0.55), -0.7)},
+          "colour_pairs": {0.0: (sc(0.5), -1.0), 0.5: (sc(0.45), -0.9)}}
+    w, best = bench.choose_oa(cv)
+    assert w["attributes"] == 1.0 and w["pairs"] == 1.0  # pairs: equal AP, the higher log posterior wins
+    assert w["colour_pairs"] == 0.0 and w["objects"] == 0.0
+    assert best == "pairs"
+    cv["pairs"][1.0] = (sc(0.6), -0.9)
+    assert bench.choose_oa(cv)[0]["pairs"] == 0.25  # a full tie: the smaller weight
