@@ -45,9 +45,7 @@ from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, EXTENT_SCALE, H
                                                 appearance_statistics, material_statistics, read_mask_head,
                                                 shape_statistics)
 from aom_torch.core.errors import InputError, PathLike
-from aom_torch.features.extractor import AttributeFeatures, FrameSamples, frame_samples
-from aom_torch.features.histograms import region_histograms
-from aom_torch.features.quantize import nearest_centre
+from aom_torch.features.extractor import AttributeFeatures, FrameSamples
 
 
 def mask_membership(points: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
@@ -126,16 +124,8 @@ def box_stage(features: AttributeFeatures, image, boxes) -> BoxStage:
     d = b.shape[0]
     if d == 0:
         return BoxStage(rgb, b, None, (), torch.zeros(0, features.feature_size))
-    kc, kt, kh = features.sizes
     with torch.no_grad():
-        s = frame_samples(rgb, b, features.settings)
-        codes = (nearest_centre(s.lab.float(), features.colour_centres, 2048),
-                 nearest_centre(s.texton.float(), features.texton_centres, 2048),
-                 nearest_centre(s.hog.float(), features.hog_centres, 2048))
-        bf = b.float()
-        box = torch.cat([region_histograms(codes[0], s.pixel_xy, bf, kc).reshape(d, -1),
-                         region_histograms(codes[1], s.pixel_xy, bf, kt).reshape(d, -1),
-                         region_histograms(codes[2], s.hog_xy, bf, kh).reshape(d, -1)], 1)
+        s, codes, box = features.samples_and_codes(rgb, b, histograms=True)
     return BoxStage(rgb, b, s, codes, box.cpu().float())
 
 

@@ -23,6 +23,7 @@ Notes:
 
 from __future__ import annotations
 
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -161,6 +162,12 @@ def frame_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSetti
     check_shape(rgb, "1,3,H,W", "rgb")
     check_shape(boxes, "D,4", "boxes")
     clock = _Stopwatch(profile, rgb.device)
+    return FrameSamples(*_colour_texture_samples(rgb, boxes, settings, clock), *_hog_samples(rgb, boxes, settings, clock))
+
+
+def _colour_texture_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSettings,
+                            clock: "_Stopwatch") -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Stages 1-3: ``lab (N, 3)``, ``texton (N, T)`` and ``pixel_xy (N, 2)`` of the kept samples."""
     tracing = torch.jit.is_tracing()
     stride = settings.pixel_stride
     with clock("grid"):
@@ -184,6 +191,12 @@ def frame_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSetti
             texton = resp.reshape(resp.shape[1], -1)[:, keep].t()
         else:
             texton = _texton_cropped(gray, mask, keep, sig, iso)
+    return lab, texton, pixel_xy
+
+
+def _hog_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSettings,
+                 clock: "_Stopwatch") -> tuple[torch.Tensor, torch.Tensor]:
+    """Stage 4: HOG blocks ``(M, 36)`` whose centres lie in a box, and the centres ``(M, 2)``."""
     with clock("hog"):
         levels = hog_pyramid(rgb, settings.hog_cell, settings.hog_step, settings.hog_scales,
                              settings.hog_orientations, boxes)
@@ -195,7 +208,39 @@ def frame_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSetti
         dim = settings.hog_dim
         hog = torch.cat(descs) if descs else rgb.new_zeros(0, dim)
         hog_xy = torch.cat(centres) if centres else rgb.new_zeros(0, 2)
-    return FrameSamples(lab, texton, pixel_xy, hog, hog_xy)
+    return hog, hog_xy
+
+
+_BRANCH_POOL = None
+_BRANCH_LOCK = threading.Lock()
+
+
+def _branch_pool():
+    """The one worker thread that runs the HOG branch beside the caller's colour and texture
+    branch; its torch intra-op thread count is 1 (set after torch's lazy per-thread set-up,
+    which would otherwise reset it from the process-wide count)."""
+    global _BRANCH_POOL
+    with _BRANCH_LOCK:
+        if _BRANCH_POOL is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            n = torch.get_num_threads()
+
+            def one_thread() -> None:
+                torch.get_num_threads()
+                torch.set_num_threads(1)
+
+            pool = ThreadPoolExecutor(1, thread_name_prefix="aom-features", initializer=one_thread)
+            pool.submit(lambda: None).result()
+            torch.set_num_threads(n)       # the process-wide count that new threads start from
+            _BRANCH_POOL = pool
+    return _BRANCH_POOL
+
+
+def parallel_branches_default(device: torch.device) -> bool:
+    """Whether :meth:`AttributeFeatures.samples_and_codes` splits its work over two threads by
+    default: on the CPU when the calling thread may use at least two cores, outside tracing."""
+    return device.type == "cpu" and not torch.jit.is_tracing() and torch.get_num_threads() >= 2
 
 
 def _texton_cropped(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Tensor, sigmas, iso: float) -> torch.Tensor:
@@ -279,24 +324,108 @@ class AttributeFeatures(nn.Module):
         Returns:
             ``(D, feature_size)`` float32.
         """
-        s = frame_samples(rgb, boxes, self.settings, profile)
-        return self.from_samples(s, boxes, profile)
+        if torch.jit.is_tracing():
+            s = frame_samples(rgb, boxes, self.settings, profile)
+            return self.from_samples(s, boxes, profile)
+        return self.samples_and_codes(rgb, boxes, profile, histograms=True)[2]
+
+    def samples_and_codes(self, rgb: torch.Tensor, boxes: torch.Tensor, profile: Optional[dict] = None,
+                          parallel: Optional[bool] = None, histograms: bool = False) -> tuple:
+        """Stages 1-5: the :class:`FrameSamples` and their ``(colour, texton, hog)`` codes; with
+        ``histograms`` also stage 6, the ``(D, feature_size)`` features (each branch its part).
+
+        Args:
+            parallel: run the HOG branch (stage 4 and its quantisation) in a worker thread
+                while this thread runs colour and texture, each with one intra-op thread (about
+                1.6x faster than one branch after the other with two intra-op threads on
+                2 cores: the small tensor ops of these stages use a second core poorly).
+                Default :func:`parallel_branches_default`. The values are the same either way.
+        Notes:
+            With ``parallel`` the profile's stages overlap in time ("quantise" and
+            "histograms" sum both branches'). The profile also gets each branch's thread CPU
+            time ("cpu colour+texture", "cpu hog"): with ``parallel`` on two idle cores the
+            wall time is about the larger of the two.
+        """
+        if parallel is None:
+            parallel = parallel_branches_default(rgb.device)
+        ct_prof = {} if profile is not None else None
+        hog_prof = {} if profile is not None else None
+
+        kc, kt, kh = self.sizes
+        b = boxes.float()
+        d = int(boxes.shape[0])
+
+        def colour_texture() -> tuple:
+            clock = _Stopwatch(ct_prof, rgb.device)
+            t0 = time.thread_time()
+            lab, tex, pxy = _colour_texture_samples(rgb, boxes, self.settings, clock)
+            with clock("quantise"):
+                codes = (nearest_centre(lab.float(), self.colour_centres, 2048),
+                         nearest_centre(tex.float(), self.texton_centres, 2048))
+            hist = None
+            if histograms:
+                with clock("histograms"):
+                    hist = torch.cat([region_histograms(codes[0], pxy, b, kc).reshape(d, -1),
+                                      region_histograms(codes[1], pxy, b, kt).reshape(d, -1)], 1)
+            if ct_prof is not None:
+                ct_prof["cpu colour+texture"] = time.thread_time() - t0
+            return lab, tex, pxy, codes, hist
+
+        def hog() -> tuple:
+            with torch.no_grad():
+                clock = _Stopwatch(hog_prof, rgb.device)
+                t0 = time.thread_time()
+                h, hxy = _hog_samples(rgb, boxes, self.settings, clock)
+                with clock("quantise"):
+                    codes = nearest_centre(h.float(), self.hog_centres, 2048)
+                hist = None
+                if histograms:
+                    with clock("histograms"):
+                        hist = region_histograms(codes, hxy, b, kh).reshape(d, -1)
+                if hog_prof is not None:
+                    hog_prof["cpu hog"] = time.thread_time() - t0
+                return h, hxy, codes, hist
+
+        if parallel:
+            n = torch.get_num_threads()
+            pool = _branch_pool()
+            torch.set_num_threads(1)
+            try:
+                future = pool.submit(hog)
+                lab, tex, pxy, ct_codes, ct_hist = colour_texture()
+                h, hxy, h_codes, h_hist = future.result()
+            finally:
+                torch.set_num_threads(n)
+        else:
+            lab, tex, pxy, ct_codes, ct_hist = colour_texture()
+            h, hxy, h_codes, h_hist = hog()
+        if profile is not None:
+            for part in (ct_prof, hog_prof):
+                for k, v in part.items():
+                    profile[k] = profile.get(k, 0.0) + v
+        out = (FrameSamples(lab, tex, pxy, h, hxy), (*ct_codes, h_codes))
+        return out + (torch.cat([ct_hist, h_hist], 1),) if histograms else out
+
+    def histograms(self, s: FrameSamples, codes: tuple[torch.Tensor, ...], boxes: torch.Tensor,
+                   profile: Optional[dict] = None) -> torch.Tensor:
+        """Stage 6: ``(D, feature_size)`` region histograms of the ``(colour, texton, hog)`` codes."""
+        kc, kt, kh = self.sizes
+        with _Stopwatch(profile, boxes.device)("histograms"):
+            b = boxes.float()
+            parts = [region_histograms(codes[0], s.pixel_xy, b, kc),
+                     region_histograms(codes[1], s.pixel_xy, b, kt),
+                     region_histograms(codes[2], s.hog_xy, b, kh)]
+            return torch.cat([p.reshape(p.shape[0], -1) for p in parts], 1)
 
     def from_samples(self, s: FrameSamples, boxes: torch.Tensor, profile: Optional[dict] = None) -> torch.Tensor:
         """Quantise and histogram :class:`FrameSamples` (stages 5 and 6)."""
         clock = _Stopwatch(profile, boxes.device)
         chunk = None if torch.jit.is_tracing() else 2048
-        kc, kt, kh = self.sizes
         with clock("quantise"):
-            c_codes = nearest_centre(s.lab.float(), self.colour_centres, chunk)
-            t_codes = nearest_centre(s.texton.float(), self.texton_centres, chunk)
-            h_codes = nearest_centre(s.hog.float(), self.hog_centres, chunk)
-        with clock("histograms"):
-            b = boxes.float()
-            parts = [region_histograms(c_codes, s.pixel_xy, b, kc),
-                     region_histograms(t_codes, s.pixel_xy, b, kt),
-                     region_histograms(h_codes, s.hog_xy, b, kh)]
-            return torch.cat([p.reshape(p.shape[0], -1) for p in parts], 1)
+            codes = (nearest_centre(s.lab.float(), self.colour_centres, chunk),
+                     nearest_centre(s.texton.float(), self.texton_centres, chunk),
+                     nearest_centre(s.hog.float(), self.hog_centres, chunk))
+        return self.histograms(s, codes, boxes, profile)
 
     def extract(self, image: ImageLike, boxes: BoxesLike, profile: Optional[dict] = None) -> torch.Tensor:
         """Checked entry point: any accepted image (uint8/float, HWC array or CHW tensor) and

@@ -141,11 +141,20 @@ def orientation_bins(g_row: torch.Tensor, g_col: torch.Tensor, orientations: int
     c = g_col * torch.sign(g_row) + (g_row == 0).to(g_col.dtype) * g_col.abs()   # column gradient after the fold
     half = orientations // 2
     v64, c64 = v.to(torch.float64), c.abs().to(torch.float64)
-    ge = torch.zeros_like(v, dtype=torch.int64)
-    for k in range(1, half + 1):       # one image-sized pass per edge, no (edges, ...) temporaries
-        ge = ge + (v64 >= math.tan(k * math.pi / orientations) * c64).to(torch.int64)
-    right = (c > 0).to(torch.int64)    # folded angle below 90 degrees
-    return (orientations - 1 - ge) + right * (2 * ge - (orientations - 1))
+    if torch.jit.is_tracing():
+        ge = torch.zeros_like(v, dtype=torch.int64)
+        for k in range(1, half + 1):       # one image-sized pass per edge, no (edges, ...) temporaries
+            ge = ge + (v64 >= math.tan(k * math.pi / orientations) * c64).to(torch.int64)
+        right = (c > 0).to(torch.int64)    # folded angle below 90 degrees
+        return (orientations - 1 - ge) + right * (2 * ge - (orientations - 1))
+    # eager: the same comparisons, counted in one byte per pixel (an eighth of the memory traffic)
+    ge = torch.zeros_like(v, dtype=torch.uint8)
+    edge = torch.empty_like(v64)
+    for k in range(1, half + 1):
+        torch.mul(c64, math.tan(k * math.pi / orientations), out=edge)
+        ge.add_(v64 >= edge)
+    ge = ge.to(torch.int64)
+    return torch.where(c > 0, ge, (orientations - 1) - ge)
 
 
 def hog_cells(image: torch.Tensor, cell: int = 8, step: int = 4, orientations: int = HOG_ORIENTATIONS) -> torch.Tensor:
@@ -351,6 +360,8 @@ class HogLevel:
     descriptors: torch.Tensor
     centres: torch.Tensor
     scale: float
+    index: Optional[torch.Tensor] = None
+    """``(N,)`` int64 row-major index of each block on the whole level's block grid (windowed levels)."""
 
 
 def block_centres(blocks: torch.Tensor, step: int, block_pixels: int, scale: float) -> torch.Tensor:
@@ -387,13 +398,75 @@ def hog_pyramid(image: torch.Tensor, cell: int = 8, step: int = 4, scales: Seque
         if h < block_pixels or w < block_pixels:
             continue
         if boxes is not None:
-            window = _level_in_boxes_graph if torch.jit.is_tracing() else _level_in_boxes
-            levels.append(window(image, s, cell, step, orientations, boxes, h, w))
+            if torch.jit.is_tracing():
+                levels.append(_level_in_boxes_graph(image, s, cell, step, orientations, boxes, h, w))
+            else:
+                levels.append(_level_in_box_groups(image, s, cell, step, orientations, boxes, h, w))
             continue
         blocks = hog_blocks(hog_cells(resize_level(image, s), cell, step, orientations), cell // step)
         centres = block_centres(blocks, step, block_pixels, s)
         levels.append(HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s))
     return levels
+
+
+WINDOW_OVERHEAD_PIXELS = 64 * 64
+"""A separate window per group of boxes costs about this many pixels' work in fixed overhead."""
+
+
+def box_groups(boxes: Sequence[Sequence[float]], margin: float = 0.0,
+               overhead: float = WINDOW_OVERHEAD_PIXELS) -> list[list[int]]:
+    """Groups of boxes that share one computing window: the rectangles (grown by ``margin``)
+    of two groups are merged while one rectangle around both costs no more than the two
+    (areas plus ``overhead`` per window). Far-apart boxes then get their own small windows
+    instead of one window spanning the whole frame; overlapping or nearby ones share one.
+
+    >>> box_groups([[0, 0, 10, 10], [2, 2, 12, 12], [300, 300, 400, 400]], overhead=0)
+    [[0, 1], [2]]
+    """
+    rects = [[float(b[0]) - margin, float(b[1]) - margin, float(b[2]) + margin, float(b[3]) + margin]
+             for b in boxes]
+    groups = [[i] for i in range(len(rects))]
+
+    def area(r: list[float]) -> float:
+        return max(0.0, r[2] - r[0]) * max(0.0, r[3] - r[1])
+
+    merged = True
+    while merged and len(groups) > 1:
+        merged = False
+        for a in range(len(groups)):
+            for b in range(a + 1, len(groups)):
+                ra, rb = rects[a], rects[b]
+                joint = [min(ra[0], rb[0]), min(ra[1], rb[1]), max(ra[2], rb[2]), max(ra[3], rb[3])]
+                if area(joint) <= area(ra) + area(rb) + overhead:
+                    rects[a], groups[a] = joint, sorted(groups[a] + groups[b])
+                    del rects[b], groups[b]
+                    merged = True
+                    break
+            if merged:
+                break
+    return sorted(groups)
+
+
+def _level_in_box_groups(image: torch.Tensor, s: float, cell: int, step: int, orientations: int,
+                         boxes: torch.Tensor, h: int, w: int) -> HogLevel:
+    """:func:`_level_in_boxes` on one window per group of boxes (:func:`box_groups`): the blocks
+    of all windows, each once, in the order of the whole level's grid."""
+    groups = box_groups(boxes.tolist(), margin=HOG_BLOCK_CELLS * cell / 2 / s)
+    if len(groups) == 1:
+        return _level_in_boxes(image, s, cell, step, orientations, boxes, h, w)
+    parts = [_level_in_boxes(image, s, cell, step, orientations, boxes[g], h, w) for g in groups]
+    parts = [p for p in parts if p.descriptors.shape[0]]
+    if not parts:
+        return _level_in_boxes(image, s, cell, step, orientations, boxes[:0], h, w)
+    index = torch.cat([p.index for p in parts])
+    # a block in two windows is taken from the first; then the whole level's row-major order
+    order = torch.argsort(index, stable=True)
+    sorted_index = index[order]
+    first = torch.ones_like(sorted_index, dtype=torch.bool)
+    first[1:] = sorted_index[1:] != sorted_index[:-1]
+    pick = order[first]
+    return HogLevel(torch.cat([p.descriptors for p in parts])[pick], torch.cat([p.centres for p in parts])[pick], s,
+                    index[pick])
 
 
 def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orientations: int, boxes: torch.Tensor,
@@ -408,7 +481,8 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
         w = int(torch.floor(torch.tensor(float(image.shape[-1])) * s))
         if h < block_pixels or w < block_pixels:
             return HogLevel(image.new_zeros(0, HOG_BLOCK_CELLS * HOG_BLOCK_CELLS * orientations),
-                            image.new_zeros(0, 2, dtype=torch.float32), s)
+                            image.new_zeros(0, 2, dtype=torch.float32), s,
+                            torch.zeros(0, dtype=torch.int64, device=image.device))
     nby, nbx = (h - cell) // step + 1 - r, (w - cell) // step + 1 - r        # blocks per column / row
     # centres as block_centres computes them (float32, input pixels)
     ys = ((torch.ones(nby, device=image.device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
@@ -418,7 +492,8 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
     in_x = ((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0).nonzero()[:, 0]
     dim = HOG_BLOCK_CELLS * HOG_BLOCK_CELLS * orientations
     if in_y.numel() == 0 or in_x.numel() == 0:
-        return HogLevel(image.new_zeros(0, dim), image.new_zeros(0, 2, dtype=torch.float32), s)
+        return HogLevel(image.new_zeros(0, dim), image.new_zeros(0, 2, dtype=torch.float32), s,
+                        torch.zeros(0, dtype=torch.int64, device=image.device))
     i0, i1 = int(in_y[0]), int(in_y[-1]) + 1
     j0, j1 = int(in_x[0]), int(in_x[-1]) + 1
     # level pixels of these blocks, plus the neighbours their centred differences read
@@ -430,7 +505,10 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
     blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
     gy, gx = ys[i0:i1], xs[j0:j1]
     centres = torch.stack([gx[None, :].expand(gy.shape[0], -1), gy[:, None].expand(-1, gx.shape[0])], -1).reshape(-1, 2)
-    return HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s)
+    iy = torch.arange(i0, i1, device=image.device)
+    ix = torch.arange(j0, j1, device=image.device)
+    index = (iy[:, None] * nbx + ix[None, :]).reshape(-1)
+    return HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s, index)
 
 
 def _first_last(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

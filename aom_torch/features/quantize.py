@@ -69,8 +69,18 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
         c2t = F.pad(c2t, (0, pad))
         bias = F.pad(bias, (0, pad), value=-1e30)
 
+    # eager: the bias as one more row of the product ([x, 1] @ [2 c^T; -|c|^2]): one matrix
+    # product instead of addmm's copy of the bias into every row and its second pass (about
+    # half the product's time for small D); the float32 error stays far below TIE_TOLERANCE
+    augmented = not tracing and groups == 0 and not top2
+    if augmented:
+        c_aug = torch.cat([c2t, bias[None]], 0)
+
     def codes(rows: torch.Tensor) -> torch.Tensor:
-        scores = torch.addmm(bias, rows, c2t)
+        if augmented:
+            scores = torch.cat([rows, rows.new_ones(rows.shape[0], 1)], 1) @ c_aug
+        else:
+            scores = torch.addmm(bias, rows, c2t)
         if groups:
             # which of two exactly tied scores comes first does not matter: such rows are re-decided
             grouped = scores.reshape(-1, groups, GROUP)

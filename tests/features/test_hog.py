@@ -153,7 +153,10 @@ def test_blocks_equal_skimage_on_a_real_8_bit_frame():
 @pytest.mark.parametrize("shape,boxes", [((64, 80), [[20, 10, 50, 40]]),                   # interior window
                                          ((61, 83), [[60, 40, 83, 61], [0, 0, 9, 30]]),     # at the corners
                                          ((48, 52), [[0, 0, 52, 48]]),                      # whole image
-                                         ((40, 90), [[3, 3, 5, 5]])])                       # no block centre inside
+                                         ((40, 90), [[3, 3, 5, 5]]),                        # no block centre inside
+                                         # far-apart and overlapping boxes: one window per group
+                                         ((120, 200), [[2, 3, 40, 50], [150, 70, 198, 118], [30, 40, 60, 80],
+                                                       [120, 5, 140, 25]])])
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_pyramid_restricted_to_boxes_gives_the_whole_levels_blocks(shape, boxes, dtype):
     # the whole levels' blocks are skimage's (tests above); the window must not change them
@@ -187,3 +190,26 @@ def test_float64_8_bit_image_ties_channels_as_skimage_in_any_memory_layout(layou
         x = x.contiguous()
     ours = hog_blocks(hog_cells(x, 8, 4), 2)[0, :, ::2, ::2].permute(1, 2, 0).reshape(ref.shape)
     assert np.abs(ours.numpy() - ref).max() < 1e-4
+
+
+def test_box_groups_merge_overlapping_boxes_and_keep_far_ones_apart():
+    from aom_torch.features.hog import box_groups
+
+    boxes = [[2, 3, 40, 50], [150, 70, 198, 118], [30, 40, 60, 80], [120, 5, 140, 25]]
+    groups = box_groups(boxes)                  # default overhead: 64 x 64 pixels a window
+    assert groups == [[0, 2], [1], [3]]
+    # without an overhead, two boxes share a window only where that costs no more pixels
+    assert box_groups([[0, 0, 50, 50], [10, 10, 50, 52]], overhead=0) == [[0, 1]]
+    assert box_groups(boxes, overhead=0) == [[0], [1], [2], [3]]
+    assert sorted(i for g in groups for i in g) == [0, 1, 2, 3]
+    # a large overhead per window puts everything into one window
+    assert box_groups(boxes, overhead=1e9) == [[0, 1, 2, 3]]
+    assert box_groups([]) == []
+
+
+def test_windows_of_several_box_groups_return_each_block_once_in_grid_order():
+    x = torch.from_numpy(_image((120, 200), np.float32, 3)).permute(2, 0, 1)[None]
+    b = torch.tensor([[2, 3, 40, 50], [150, 70, 198, 118], [30, 40, 60, 80], [36, 45, 70, 90]], dtype=torch.float32)
+    for lv in hog_pyramid(x, 8, 4, [1.0, 2 ** -0.5], boxes=b):
+        assert lv.index is not None and lv.index.shape[0] == lv.descriptors.shape[0]
+        assert torch.equal(lv.index, torch.unique(lv.index))          # sorted, no duplicates
