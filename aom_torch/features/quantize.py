@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Optional
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -49,13 +50,15 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     if x.shape[1] != centres.shape[1]:
         raise ModelFileError(f"codebook has {centres.shape[1]}-d centres but the features are "
                              f"{x.shape[1]}-d; the model was made with other feature settings")
+    tracing = torch.jit.is_tracing()
+    if not tracing and x.device.type == "cpu" and not x.requires_grad and chunk is not None:
+        return _nearest_centre_cpu(x, centres, chunk, refine_ties and x.dtype != torch.float64)
     c = centres.to(x.dtype)
     c2t = (2.0 * c).t()
     cnorm = (c * c).sum(1)
     bias = -cnorm
     refine = refine_ties and x.dtype != torch.float64
     cmax = cnorm.max() if refine and cnorm.numel() else None
-    tracing = torch.jit.is_tracing()
 
     groups = 0
     top2 = refine and tracing and int(c.shape[0]) > 1
@@ -127,6 +130,54 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     out = torch.empty(n, dtype=torch.int64, device=x.device)
     for i in range(0, n, chunk):
         out[i:i + chunk] = codes(x[i:i + chunk])
+    return out
+
+
+def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refine: bool) -> torch.Tensor:
+    """:func:`nearest_centre` on the CPU, eagerly, with the fewest passes over the scores.
+
+    Per chunk of rows: one matrix product ``[x, 1] @ [2 c^T; -|c|^2]`` into a reused buffer
+    (the bias as one more row instead of addmm's copy and second pass), numpy's ``argmax``
+    (vectorised; about 3x ``torch.max(dim)``), and for the tie check the runner-up as torch's
+    ``amax`` with the best masked out. The tie check and the float64 re-decision then run once
+    over all rows. Same codes as the general path (both are the float64 nearest centre wherever
+    float32 cannot tell; elsewhere the float32 winner, which is the same one).
+    """
+    n = int(x.shape[0])
+    c = centres.to(x.dtype)
+    k = int(c.shape[0])
+    if n == 0:
+        return torch.zeros(0, dtype=torch.int64)
+    cnorm = (c * c).sum(1)
+    c_aug = torch.cat([(2.0 * c).t(), -cnorm[None]], 0).contiguous()          # (D + 1, K)
+    x_aug = torch.cat([x, x.new_ones(n, 1)], 1)
+    codes = np.empty(n, dtype=np.int64)
+    step = min(chunk, n)
+    buf = x.new_empty(step, k)
+    refine = refine and k > 1
+    if refine:
+        second = torch.empty(n, dtype=x.dtype)
+        best_t = torch.empty(n, dtype=x.dtype)
+    for i in range(0, n, step):
+        m = min(step, n - i)
+        scores = torch.mm(x_aug[i:i + m], c_aug, out=buf[:m])
+        a = scores.numpy()
+        idx = np.argmax(a, 1)
+        codes[i:i + m] = idx
+        if refine:
+            rows = np.arange(m)
+            best_t[i:i + m] = torch.from_numpy(a[rows, idx])
+            a[rows, idx] = -np.inf
+            torch.amax(scores, 1, out=second[i:i + m])
+    out = torch.from_numpy(codes)
+    if refine:
+        # |float32 error| of a score <= ~D eps (|x|^2 + |c|^2): rows whose runner-up is that close
+        tol = TIE_TOLERANCE * ((x * x).sum(1) + cnorm.max())
+        amb = (best_t - second <= tol).nonzero()[:, 0]
+        if amb.numel():
+            xd = x[amb].to(torch.float64)
+            diff = xd[:, None, :] - centres.to(torch.float64)[None]
+            out[amb] = (diff * diff).sum(-1).min(1).indices
     return out
 
 
