@@ -23,10 +23,17 @@ maps) and its attribute dictionary are chosen by leave-one-room-out cross-valida
 *training* building before the test buildings are scored; written: OUT/places_results.json and
 OUT/places_confusion.png (OUT = docs/apps unless --out; not written with --quick).
 
+The chosen map method is the object-attribute naive Bayes (aom_torch.apps.places.ObjectAttributeNB: one class
+term per object, its attributes as soft Bernoulli evidence given class and place, weighted by w) fitted on the
+training images; its w per dictionary, where its attribute probabilities are fitted (the training images'
+detections or the training maps' objects, --oa-sources) and its attribute dictionary are chosen by the same
+leave-one-room-out on the training building(s). The bag-of-words columns and their protocol are kept beside it.
+
 Rooms are cached (one npz each) in --cache (default ~/.cache/aom_places), so a rerun only
 evaluates. Usage:
 
     .venv/bin/python benchmarks/bench_places.py --workers 2     # full run (69 rooms x 40 frames, ~30 min here)
+    .venv/bin/python benchmarks/bench_places.py --train-seed 1 6 --test-seed 4 5 --workers 2   # run 2 (docs/apps)
     .venv/bin/python benchmarks/bench_places.py --quick         # 1 room per type, 8 frames (smoke)
 """
 
@@ -118,12 +125,14 @@ def _images(obs: list[RoomObservations]):
 
 def evaluate(train: list[RoomObservations], test: list[RoomObservations], places, min_obs: int, modeled_only: bool,
              model: str = "multinomial", oa_weights: dict | None = None, oa_beta: float = OA_BETA,
-             oa_mode: str = "expected", oa_source: str = "images"):
+             oa_mode: str = "expected", oa_source: str = "images", oa_attr_source: dict | None = None):
     """Every dictionary, image-wise and map-wise; returns rows and the predictions.
 
     With ``oa_weights`` (dictionary -> attribute weight w) also the object-attribute naive Bayes
     (:class:`ObjectAttributeNB`, fitted on the training images, or on the training maps with
-    ``oa_source="maps"``) on the test maps ("map_oa") and the test images ("image_oa")."""
+    ``oa_source="maps"``) on the test maps ("map_oa") and the test images ("image_oa"); ``oa_attr_source``
+    (dictionary -> "images" or "maps") says where its attribute probabilities are fitted: the same bags, or the
+    training maps (each object once, with its OAD)."""
     P = len(places)
     idx = {p: i for i, p in enumerate(places)}
     tr_img, tr_img_y, _ = _images(train)
@@ -158,8 +167,9 @@ def evaluate(train: list[RoomObservations], test: list[RoomObservations], places
         if oa_weights:
             oa = ObjectAttributeNB(make_dictionary(kind, mode="binary" if oa_mode == "binary" else "expected"),
                                    oa_weights[kind], beta=oa_beta)
+            by_map = (oa_attr_source or {}).get(kind, "images") == "maps"
             if oa_source == "images":
-                oa.fit(tr_img, tr_img_y, places)
+                oa.fit(tr_img, tr_img_y, places, *((tr_map, tr_map_y) if by_map else ()))
             else:
                 oa.fit(tr_map, tr_map_y, places)
             po = oa.predict_index(te_map)
@@ -268,13 +278,15 @@ def leave_one_room_out(rooms: list[RoomObservations], places, min_obs: int, mode
 
 def leave_one_room_out_oa(rooms: list[RoomObservations], places, min_obs: int, modeled_only: bool,
                           weights=OA_WEIGHTS, beta: float = OA_BETA, mode: str = "expected",
-                          source: str = "images") -> dict:
+                          source: str = "images", attr_source: str = "images") -> dict:
     """Leave-one-room-out of the object-attribute naive Bayes on one building's maps, for every dictionary and
     attribute weight: ``{kind: {w: (PlaceScores, mean log posterior of the true place)}}`` (w = 0, the objects-only
     classifier, is tried for the pair dictionaries, not for the ones without objects).
 
     The model is fitted once per left-out room (fitting does not depend on ``w``); the map's joint
-    log-likelihood is linear in ``w``, so every weight is scored from the two fits w = 0 and w = 1."""
+    log-likelihood is linear in ``w``, so every weight is scored from the two fits w = 0 and w = 1.
+    ``attr_source="maps"``: the attribute probabilities are fitted on the other rooms' maps (each object once)
+    while the prior and the class term come from ``source``."""
     P = len(places)
     idx = {p: i for i, p in enumerate(places)}
     y = np.array([idx[o.place] for o in rooms])
@@ -284,11 +296,12 @@ def leave_one_room_out_oa(rooms: list[RoomObservations], places, min_obs: int, m
         j0, j1 = [], []
         for k, o in enumerate(rooms):
             rest = rooms[:k] + rooms[k + 1:]
+            maps = [r.map_bag(min_obs, modeled_only) for r in rest], [r.place for r in rest]
             if source == "images":
                 bags, labels, _ = _images(rest)
             else:
-                bags, labels = [r.map_bag(min_obs, modeled_only) for r in rest], [r.place for r in rest]
-            m = ObjectAttributeNB(d, 1.0, beta=beta).fit(bags, labels, places)
+                bags, labels = maps
+            m = ObjectAttributeNB(d, 1.0, beta=beta).fit(bags, labels, places, *(maps if attr_source == "maps" else ()))
             bag = [o.map_bag(min_obs, modeled_only)]
             j1.append(m.joint_log_likelihood(bag)[0])
             m.attribute_weight = 0.0
@@ -307,9 +320,12 @@ def leave_one_room_out_oa(rooms: list[RoomObservations], places, min_obs: int, m
 def choose_oa(cv_oa: dict) -> tuple[dict, str]:
     """Per dictionary, the attribute weight of highest leave-one-room-out average precision (ties: higher mean
     log posterior of the true place, then the smaller weight); then the attribute dictionary (any but objects-only)
-    of highest average precision at its weight (same ties). Returns ``({kind: w}, chosen kind)``."""
+    of highest average precision at its weight (same ties). Returns ``({kind: w}, chosen kind)``; where the keys
+    of ``cv_oa[kind]`` are ``(attribute source, w)`` pairs, the chosen pair."""
     def key(kind, w):
         s, ll = cv_oa[kind][w]
+        if isinstance(w, tuple):  # (attribute source, w): then the smaller w, then the images (the simpler fit)
+            return (round(s.avg_precision, 12), round(ll, 12), -w[1], w[0] == "images")
         return (round(s.avg_precision, 12), round(ll, 12), -w)
 
     weights = {kind: max(cv_oa[kind], key=lambda w: key(kind, w)) for kind in cv_oa}
@@ -333,7 +349,8 @@ def table_oa(out, weights, cv_oa, published) -> str:
     """The seven rows of Table A.2: published, single image and map with both classifiers (average precision /
     average recall / overall accuracy), the attribute weight chosen on the training building and its LORO AP."""
     lines = ["| trial | published (single images, ImageCLEF) | single image, bag of words | single image, "
-             "object-attribute NB | map, bag of words (NB of the images) | **map, object-attribute NB** | w (LORO) "
+             "object-attribute NB | map, bag of words (NB of the images) | **map, object-attribute NB** | w (attributes "
+             "from) "
              "| LORO AP, map OA-NB |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for kind in DICTIONARIES:
@@ -341,8 +358,9 @@ def table_oa(out, weights, cv_oa, published) -> str:
         cells = [" / ".join(_fmt(v) for v in pub) if pub else ""]
         for m in ("image", "image_oa", "map_img_nb", "map_oa"):
             cells.append(" / ".join(_fmt(v) for v in out[m][kind].row()))
-        w = weights[kind]
-        cells += [f"{w:g}" if kind != "objects" else "-", f"{cv_oa[kind][w][0].avg_precision:.3f}"]
+        key = weights[kind]
+        w = f"{key[1]:g} ({key[0]})" if isinstance(key, tuple) else f"{key:g}"
+        cells += [w if kind != "objects" else "-", f"{cv_oa[kind][key][0].avg_precision:.3f}"]
         lines.append(f"| {TRIAL_NAMES[kind]} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -405,7 +423,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cache", default=os.path.join("~", ".cache", "aom_places"), help="room cache folder")
-    ap.add_argument("--train-seed", type=int, default=1, help="seed of the training building")
+    ap.add_argument("--train-seed", type=int, nargs="+", default=[1],
+                    help="seed(s) of the training building(s); several seeds pool their rooms")
+    ap.add_argument("--oa-sources", nargs="+", choices=("images", "maps"), default=["images", "maps"],
+                    help="where the object-attribute NB may fit its attribute probabilities (the training images' "
+                         "detections, or the training maps' objects, each once); the LORO chooses among them")
     ap.add_argument("--test-seed", type=int, nargs="+", default=[2, 3],
                     help="seed(s) of the held-out test building(s); several seeds pool their rooms")
     ap.add_argument("--frames", type=int, default=40, help="frames per room (2 fps tour)")
@@ -431,7 +453,8 @@ def main(argv=None) -> int:
     places = list(PLACE_TYPES)
     train_counts = {t: 1 for t in places} if args.quick else TRAIN_COUNTS
     styled = not args.unstyled
-    train_rooms = make_building("train", args.train_seed, counts=train_counts, num_frames=args.frames, styled=styled)
+    train_rooms = [r for seed in args.train_seed
+                   for r in make_building("train", seed, counts=train_counts, num_frames=args.frames, styled=styled)]
     test_rooms = {seed: make_building("test", seed, rooms_per_type=1 if args.quick else TEST_PER_TYPE,
                                       num_frames=args.frames, styled=styled) for seed in args.test_seed}
     t0 = time.time()
@@ -458,23 +481,33 @@ def main(argv=None) -> int:
           f"attribute dictionary {best_attr!r} ({TRIAL_NAMES[best_attr]})\n")
     # the object-attribute naive Bayes of the training images: its attribute weight w per dictionary and the attribute
     # dictionary are chosen by the same leave-one-room-out on the training building (never on the test buildings)
-    cv_oa = leave_one_room_out_oa(train, places, args.min_observations, modeled_only)
-    oa_w, oa_best = choose_oa(cv_oa)
-    print("leave-one-room-out inside the training building, map, object-attribute NB of the images: avg precision "
-          "(mean log posterior of the true place) for w = " + ", ".join(f"{w:g}" for w in OA_WEIGHTS))
+    cv_oa = {kind: {} for kind in DICTIONARIES}  # {kind: {(attribute source, w): (scores, mean log posterior)}}
+    for src in args.oa_sources:
+        for kind, row in leave_one_room_out_oa(train, places, args.min_observations, modeled_only,
+                                               attr_source=src).items():
+            cv_oa[kind].update({(src, w): v for w, v in row.items()})
+    oa_choice, oa_best = choose_oa(cv_oa)
+    oa_w = {k: v[1] for k, v in oa_choice.items()}
+    oa_src = {k: v[0] for k, v in oa_choice.items()}
     res_cv_oa = {}
-    for kind in DICTIONARIES:
-        res_cv_oa[kind] = {f"{w:g}": {"avg_precision": sc.avg_precision, "avg_recall": sc.avg_recall,
-                                      "overall_accuracy": sc.accuracy, "mean_log_posterior": ll}
-                           for w, (sc, ll) in cv_oa[kind].items()}
-        print(f"  {TRIAL_NAMES[kind]:36s} " + "  ".join(f"{sc.avg_precision:.3f} ({ll:.2f})"
-                                                          for sc, ll in cv_oa[kind].values()))
-    print("chosen on the training building: object-attribute NB, w = "
-          + ", ".join(f"{k} {oa_w[k]:g}" for k in DICTIONARIES if k != "objects")
+    for src in args.oa_sources:
+        print(f"leave-one-room-out inside the training building(s), map, object-attribute NB of the images, attributes "
+              f"fitted on the training {src}: avg precision (mean log posterior of the true place) for w = "
+              + ", ".join(f"{w:g}" for w in OA_WEIGHTS))
+        for kind in DICTIONARIES:
+            row = {w: v for (s_, w), v in cv_oa[kind].items() if s_ == src}
+            res_cv_oa.setdefault(kind, {})[src] = {
+                f"{w:g}": {"avg_precision": sc.avg_precision, "avg_recall": sc.avg_recall,
+                           "overall_accuracy": sc.accuracy, "mean_log_posterior": ll} for w, (sc, ll) in row.items()}
+            print(f"  {TRIAL_NAMES[kind]:36s} " + "  ".join(f"{sc.avg_precision:.3f} ({ll:.2f})"
+                                                              for sc, ll in row.values()))
+    print("chosen on the training building(s): object-attribute NB, (attributes from, w) = "
+          + ", ".join(f"{k} ({oa_src[k]}, {oa_w[k]:g})" for k in DICTIONARIES if k != "objects")
           + f"; attribute dictionary {oa_best!r} ({TRIAL_NAMES[oa_best]}, LORO AP "
-            f"{cv_oa[oa_best][oa_w[oa_best]][0].avg_precision:.3f} vs objects only "
-            f"{cv_oa['objects'][0.0][0].avg_precision:.3f})\n")
-    out, preds = evaluate(train, test, places, args.min_observations, modeled_only, oa_weights=oa_w)
+            f"{cv_oa[oa_best][oa_choice[oa_best]][0].avg_precision:.3f} vs objects only "
+            f"{cv_oa['objects'][oa_choice['objects']][0].avg_precision:.3f})\n")
+    out, preds = evaluate(train, test, places, args.min_observations, modeled_only, oa_weights=oa_w,
+                          oa_attr_source=oa_src)
     tr_img_y = [o.place for o in train for _ in o.images]
     te_img_y = [o.place for o in test for _ in o.images]
     base_img = baselines(tr_img_y, te_img_y, places)
@@ -489,13 +522,14 @@ def main(argv=None) -> int:
           f"(objects per map: mean {np.mean(map_sizes):.1f}, min {min(map_sizes)})")
     print(table(out, base_img, base_map, published))
     print("\nTable A.2 with the object-attribute NB (avg precision / avg recall / overall accuracy):")
-    print(table_oa(out, oa_w, cv_oa, published))
+    print(table_oa(out, oa_choice, cv_oa, published))
     res = {"settings": {k: v for k, v in vars(args).items() if k != "cache"},
            "places": places, "train_rooms": len(train), "test_rooms": len(test), "test_images": n_img,
            "test_images_without_detections": int(empty), "map_objects_mean": float(np.mean(map_sizes)),
            "modeled_only": modeled_only, "published": published, "loro_train_building": res_cv,
            "chosen_map_method": mode, "chosen_attribute_dictionary": best_attr,
-           "loro_train_building_oa": res_cv_oa, "oa_weights": oa_w, "oa_beta": OA_BETA,
+           "loro_train_building_oa": res_cv_oa, "oa_weights": oa_w, "oa_attribute_source": oa_src,
+           "oa_beta": OA_BETA,
            "oa_chosen_dictionary": oa_best}
     for m in out:
         res[m] = {kind: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"), s.row()))
@@ -507,7 +541,8 @@ def main(argv=None) -> int:
     if len(args.test_seed) > 1:  # every held-out building alone
         res["per_building"] = {}
         for seed in args.test_seed:
-            o1, _ = evaluate(train, test_by_seed[seed], places, args.min_observations, modeled_only, oa_weights=oa_w)
+            o1, _ = evaluate(train, test_by_seed[seed], places, args.min_observations, modeled_only, oa_weights=oa_w,
+                             oa_attr_source=oa_src)
             res["per_building"][str(seed)] = {m: {k: dict(zip(("avg_precision", "avg_recall", "overall_accuracy"),
                                                                sc.row())) for k, sc in o1[m].items()} for m in o1}
             print(f"\ntest building seed {seed} alone ({len(test_by_seed[seed])} rooms): avg precision single image "
@@ -607,10 +642,12 @@ def main(argv=None) -> int:
     i_attr_k, io_attr = out["image"][k].avg_precision, out["image_oa"][k].avg_precision
     holds_oa = bool(mo_attr > i_attr_k and mo_attr > io_attr and mo_attr > mo_obj)
     res["goal"] = {"method": "map, object-attribute NB of the training images", "dictionary": k, "w": oa_w[k],
+                   "attribute_source": oa_src[k],
                    "map_attr_ap": mo_attr, "image_attr_ap": i_attr_k, "image_oa_attr_ap": io_attr,
                    "map_objects_ap": mo_obj, "image_best_ap": i_any[0], "image_best": [i_any[1], i_any[2]],
                    "holds": holds_oa}
-    print(f"\nGOAL (map, object-attribute NB, {TRIAL_NAMES[k]}, w = {oa_w[k]:g}): avg precision {mo_attr:.3f} vs "
+    print(f"\nGOAL (map, object-attribute NB, {TRIAL_NAMES[k]}, w = {oa_w[k]:g}, attributes fitted on the training "
+          f"{oa_src[k]}): avg precision {mo_attr:.3f} vs "
           f"single image {i_attr_k:.3f} (bag of words) / {io_attr:.3f} (OA-NB), best single image of any dictionary "
           f"{i_any[0]:.3f} ({MODE_NAMES[i_any[1]]}, {TRIAL_NAMES[i_any[2]]}; bootstrap {r_any[0]:.2f} "
           f"[{r_any[1]:+.3f}, {r_any[2]:+.3f}]) and map objects-only {mo_obj:.3f}: "
@@ -627,7 +664,9 @@ def main(argv=None) -> int:
             a = PlaceClassifier(d).fit(tr_img, tr_y, places).predict([bag])[0]
             b = PlaceClassifier(d).fit([o.map_bag(args.min_observations, modeled_only) for o in train],
                                        [o.place for o in train], places).predict([bag])[0]
-            c = ObjectAttributeNB(make_dictionary(kind, mode="expected"), oa_w[kind]).fit(tr_img, tr_y, places)
+            c = ObjectAttributeNB(make_dictionary(kind, mode="expected"), oa_w[kind]).fit(
+                tr_img, tr_y, places, *(([o.map_bag(args.min_observations, modeled_only) for o in train],
+                                         [o.place for o in train]) if oa_src[kind] == "maps" else ()))
             c = c.predict([bag])[0]
             res["demo_map"][kind] = {"map_img_nb": a, "map": b, "map_oa": c}
             print(f"  {TRIAL_NAMES[kind]:36s} NB of the images: {a:10s} NB of the maps: {b:10s} "

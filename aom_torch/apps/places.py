@@ -491,14 +491,28 @@ class ObjectAttributeNB:
     def fitted(self) -> bool:
         return self.class_count is not None
 
-    def fit(self, bags: Sequence[PlaceBag], labels: Sequence[str],
-            places: Optional[Sequence[str]] = None) -> "ObjectAttributeNB":
-        """Fit on bags (images or maps) and their place names; ``places`` fixes the place order."""
+    def fit(self, bags: Sequence[PlaceBag], labels: Sequence[str], places: Optional[Sequence[str]] = None,
+            attribute_bags: Optional[Sequence[PlaceBag]] = None,
+            attribute_labels: Optional[Sequence[str]] = None) -> "ObjectAttributeNB":
+        """Fit on bags (images or maps) and their place names; ``places`` fixes the place order.
+
+        ``attribute_bags`` (with ``attribute_labels``): fit the attribute probabilities on these
+        bags instead, e.g. the training *maps*, where each physical object counts once with its
+        OAD, while the prior and the class term come from ``bags`` (e.g. the training images). The
+        detections of one object in consecutive frames are not independent draws; counted as
+        such, ``beta`` would be negligible and ``theta`` would fit the few training objects.
+        """
         labels = [str(v) for v in labels]
         if len(labels) != len(bags) or not bags:
             raise InputError(f"labels: expected one label per bag ({len(bags)}, at least one), got {len(labels)}")
         self.places = tuple(sorted(set(labels)) if places is None else places)
-        unknown = sorted(set(labels) - set(self.places))
+        if attribute_bags is None:
+            attribute_bags, attribute_labels = bags, labels
+        attribute_labels = [str(v) for v in (attribute_labels if attribute_labels is not None else ())]
+        if len(attribute_labels) != len(attribute_bags):
+            raise InputError(f"attribute_labels: expected one label per attribute bag ({len(attribute_bags)}), "
+                             f"got {len(attribute_labels)}")
+        unknown = sorted((set(labels) | set(attribute_labels)) - set(self.places))
         if unknown:
             raise InputError(f"labels: place(s) {unknown} are not in places {list(self.places)}")
         P, C, K = len(self.places), len(self.dictionary.classes), len(self.dictionary.attributes)
@@ -508,10 +522,13 @@ class ObjectAttributeNB:
         for bag, lab in zip(bags, labels):
             c = self.places.index(lab)
             cc[c] += 1
-            cls, grp, p = self._groups(bag)
+            cls, _, _ = self._groups(bag)
             if self.uses_class_term and len(bag):
                 np.add.at(oc[c], cls, 1.0)
-            if K:
+        for bag, lab in zip(attribute_bags, attribute_labels):
+            _, grp, p = self._groups(bag)
+            if K and len(bag):
+                c = self.places.index(lab)
                 ok = np.all(np.isfinite(p), axis=1) & (grp >= 0)
                 np.add.at(s[c], grp[ok], p[ok])
                 np.add.at(n[c], grp[ok], 1.0)

@@ -600,3 +600,44 @@ def test_bench_choose_oa_takes_the_weight_and_dictionary_of_best_loro_precision(
     assert best == "pairs"
     cv["pairs"][1.0] = (sc(0.6), -0.9)
     assert bench.choose_oa(cv)[0]["pairs"] == 0.25  # a full tie: the smaller weight
+
+
+def test_object_attribute_nb_fits_attributes_on_other_bags_each_object_once():
+    rng = np.random.default_rng(9)
+    places = ("office", "lounge")
+    images = [random_bag(rng, 3) for _ in range(10)]
+    labels = [places[i % 2] for i in range(10)]
+    maps = [random_bag(rng, 2) for _ in range(4)]
+    map_labels = ["office", "lounge", "lounge", "office"]
+    d = make_dictionary("pairs", mode="expected")
+    both = ObjectAttributeNB(d, 0.5).fit(images, labels, places, maps, map_labels)
+    on_images = ObjectAttributeNB(d, 0.5).fit(images, labels, places)
+    on_maps = ObjectAttributeNB(d, 0.5).fit(maps, map_labels, places)
+    # prior and class term from the images, attribute evidence from the maps
+    np.testing.assert_array_equal(both.class_count, on_images.class_count)
+    np.testing.assert_array_equal(both.object_count, on_images.object_count)
+    np.testing.assert_array_equal(both.attr_sum, on_maps.attr_sum)
+    np.testing.assert_array_equal(both.attr_n, on_maps.attr_n)
+    assert both.attr_n.sum() == 8 and on_images.attr_n.sum() == 30
+    assert not np.allclose(both.theta, on_images.theta)
+    with pytest.raises(InputError, match="attribute_labels"):
+        ObjectAttributeNB(d).fit(images, labels, places, maps, map_labels[:3])
+    with pytest.raises(InputError, match="not in places"):
+        ObjectAttributeNB(d).fit(images, labels, places, maps, ["office", "attic", "lounge", "office"])
+
+
+def test_bench_leave_one_room_out_oa_with_attributes_from_the_maps():
+    bench = _bench()
+    rooms = _rooms(np.random.default_rng(6))
+    places = ["office", "diningroom"]
+    cv = bench.leave_one_room_out_oa(rooms, places, 2, False, weights=(0.5,), attr_source="maps")
+    pred = []
+    for k, o in enumerate(rooms):
+        rest = rooms[:k] + rooms[k + 1:]
+        m = ObjectAttributeNB(make_dictionary("regular_pairs", mode="expected"), 0.5).fit(
+            [b for r in rest for b in r.images], [r.place for r in rest for _ in r.images], places,
+            [r.map_bag(2, False) for r in rest], [r.place for r in rest])
+        pred.append(m.predict_index([o.map_bag(2, False)])[0])
+    y = [places.index(o.place) for o in rooms]
+    assert cv["regular_pairs"][0.5][0].accuracy == pytest.approx(score_predictions(y, pred, 2).accuracy)
+    assert cv["regular_pairs"][0.5][0].accuracy == 1.0
