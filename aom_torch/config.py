@@ -398,6 +398,8 @@ class StairsConfig:
     """Euclidean clustering of the cross-section: largest distance inside a cluster, metres."""
     cluster_support: int = 250
     """Fewest edge points of a step-edge cluster (n in §3.2.3); counted as observed, i.e. voxel weights."""
+    riser_tolerance: float = 0.25
+    """A stairway model is confirmed (modeled, exported) only when it has at least min_lines supported step edges and each pair of adjacent edges rises by the mean step height per step within this fraction of it (even risers; :func:`aom_torch.stairs.model.flight_implausibility`)."""
     seed: int = 0
     """Seed of the RANSAC sampler (fits are repeatable)."""
 
@@ -410,7 +412,7 @@ class StairsConfig:
                               f"{self.min_depth}, {self.max_depth}")
         for name in ("hough_threshold", "hough_min_length", "min_lines", "voxel_size", "merge_distance",
                      "slope_bin_deg", "cluster_support", "outlier_k", "outlier_std", "ransac_distance",
-                     "ransac_iterations", "cluster_tolerance", "max_plane_residual"):
+                     "ransac_iterations", "cluster_tolerance", "max_plane_residual", "riser_tolerance"):
             _positive(f"{prefix}.{name}", getattr(self, name))
         if self.excess_window < 1 or self.excess_window % 2 == 0:
             raise ConfigError(f"{prefix}.excess_window: must be an odd number >= 1, got {self.excess_window}")

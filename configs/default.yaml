@@ -244,6 +244,8 @@ stairs:
   cluster_tolerance: 0.03
   # Fewest edge points of a step-edge cluster (n in §3.2.3); counted as observed, i.e. voxel weights.
   cluster_support: 250
+  # A stairway model is confirmed (modeled, exported) only when it has at least min_lines supported step edges and each pair of adjacent edges rises by the mean step height per step within this fraction of it (even risers; :func:`aom_torch.stairs.model.flight_implausibility`).
+  riser_tolerance: 0.25
   # Seed of the RANSAC sampler (fits are repeatable).
   seed: 0
 

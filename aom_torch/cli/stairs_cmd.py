@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_config_arg(p)
     p.add_argument("--fresh", action="store_true", help="start a new map instead of extending OUT/map.json")
     p.add_argument("--all", action="store_true",
-                   help="also export tentative stairways (seen in fewer than mapping.modeling_period frames)")
+                   help="also export tentative stairways (seen in fewer than mapping.modeling_period frames, or not yet a plausible flight)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
@@ -135,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     msg = (f"{observer.frames} frames ({observer.without_pose} without pose), {observer.detections} stair "
            f"detections -> {modeled} stairway(s) ({new} new)")
     if tentative:
-        msg += (f"; {tentative} candidate(s) seen in fewer than {cfg.mapping.modeling_period} frames not modelled"
+        msg += (f"; {tentative} candidate(s) not modelled (seen in fewer than {cfg.mapping.modeling_period} "
+                f"frames, or not yet a plausible flight)"
                 + ("" if args.all else " (--all exports them)"))
     print(f"{msg}; map: {out / 'map.json'}", file=sys.stderr)
     return 0

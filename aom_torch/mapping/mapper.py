@@ -22,7 +22,12 @@ from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
 
 class Fitter(Protocol):
-    """Refits one model from its previous model and its queued observations."""
+    """Refits one model from its previous model and its queued observations.
+
+    A fitter may also have ``confirms(obj) -> bool``: then a refit marks the model ``modeled``
+    only when it returns True (the stairway fitter: a plausible flight); once modeled, a model
+    stays so.
+    """
 
     def fit(self, obj: ObjectModel, cfg: Config) -> None: ...
 
@@ -318,7 +323,9 @@ class Mapper:
         self._finish_refit(obj, time)
 
     def _finish_refit(self, obj: ObjectModel, time: float) -> None:
-        obj.modeled = True
+        if not obj.modeled:
+            confirms = getattr(self.fitters.get(obj.class_name), "confirms", None)
+            obj.modeled = confirms is None or bool(confirms(obj))
         self.merge_intersecting(time)
         if self.on_refit is not None:
             self.on_refit(obj)
@@ -361,13 +368,15 @@ class Mapper:
                 self._executor = None
 
     def finish(self) -> None:
-        """Refit every model that has queued observations and has been (or can be) modeled."""
+        """Refit every model that has queued observations and has been (or can be) modeled, or has
+        been fitted without being confirmed yet (a stairway short of a plausible flight)."""
         self.apply_pending()
         background, self.background = self.background, False
         try:
             for obj in list(self.amap.objects):
                 if obj in self.amap.objects and obj.observations and (
-                        obj.modeled or len(obj.observations) >= self.cfg.mapping.modeling_period):
+                        obj.modeled or len(obj.observations) >= self.cfg.mapping.modeling_period
+                        or (obj.parametric and len(obj.model.points) > 0)):
                     self.refit(obj)
         finally:
             self.background = background

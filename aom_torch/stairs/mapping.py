@@ -26,7 +26,7 @@ from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import ObjectModel, Observation
 from aom_torch.stairs.cloud import voxel_grid
 from aom_torch.stairs.detector import StairDetection, StairDetector
-from aom_torch.stairs.model import StairwayFit, fit_stairway
+from aom_torch.stairs.model import StairwayFit, fit_stairway, flight_implausibility
 from aom_torch.stairs.traversability import assess_traversability
 
 __all__ = ["StairwayFitter", "StairwayMatcher", "StairwayObserver", "StairwayHook", "install_stairways",
@@ -75,10 +75,17 @@ class StairwayFitter:
     the parameters, their standard deviations (``uncertainty``, with ``steps`` and
     ``observations``), and the traversability verdict for ``cfg.robot``. ``last_fit`` keeps
     the full :class:`~aom_torch.stairs.model.StairwayFit` of each model id (for figures).
+
+    :meth:`confirms` tells the mapper whether the last fit is a plausible flight
+    (:func:`~aom_torch.stairs.model.flight_implausibility`): until one is, the model stays
+    tentative (not exported, dropped after ``mapping.tentative_timeout`` without observations),
+    and its ``traversable_reason`` says what is missing.
     """
 
     def __init__(self) -> None:
         self.last_fit: dict[int, StairwayFit] = {}
+        self.unconfirmed: dict[int, str] = {}
+        """Model id -> why its last fit is not a plausible flight (ids whose last fit is one are absent)."""
 
     def fit(self, obj: ObjectModel, cfg: Config) -> None:
         new = [o.points for o in obj.observations if len(o.points)]
@@ -94,6 +101,7 @@ class StairwayFitter:
                               obj.number_of_observations, max_pitch_deg=max_pitch, voxelized=True)
         self.last_fit[obj.id] = result
         if not result.ok:
+            self.unconfirmed[obj.id] = result.reason
             obj.model.parameters = {}
             obj.model.uncertainty = {"observations": float(obj.number_of_observations)}
             obj.model.traversable = False
@@ -111,6 +119,18 @@ class StairwayFitter:
         obj.model.traversable_reason = verdict.reason
         if not result.complete:
             obj.model.traversable_reason = f"{verdict.reason}: {result.reason}"
+        why = flight_implausibility(result, cfg.stairs.min_lines, cfg.stairs.riser_tolerance)
+        if why:
+            self.unconfirmed[obj.id] = why
+            if result.complete:
+                obj.model.traversable = False
+                obj.model.traversable_reason = f"no plausible flight yet: {why}"
+        else:
+            self.unconfirmed.pop(obj.id, None)
+
+    def confirms(self, obj: ObjectModel) -> bool:
+        """The last fit of ``obj`` is a plausible flight (the mapper marks it modeled only then)."""
+        return obj.id in self.last_fit and obj.id not in self.unconfirmed
 
 
 class StairwayObserver:

@@ -58,7 +58,7 @@ from aom_torch.mapping.objects import Box3D
 from aom_torch.stairs.cloud import euclidean_clusters, ransac_plane, statistical_outliers, voxel_grid
 from aom_torch.stairs.frames import to_z_up
 
-__all__ = ["StairwayFit", "StepEdge", "fit_stairway", "PARAMETER_NAMES"]
+__all__ = ["StairwayFit", "StepEdge", "fit_stairway", "flight_implausibility", "PARAMETER_NAMES"]
 
 PARAMETER_NAMES = ("step_height", "step_depth", "width", "height", "depth", "pitch_deg", "num_steps")
 
@@ -88,6 +88,9 @@ class StairwayFit:
         steps: supported step edges, bottom first.
         inliers: ``(M, 3)`` world points kept after outlier removal and the plane fit.
         inlier_weights: ``(M,)``.
+        rises: rise of each pair of adjacent step edges per step it spans (``dz / m``, bottom
+            first; empty with fewer than 2 step edges).
+        runs: the same for the horizontal run (``ds / m``).
     """
 
     ok: bool
@@ -100,6 +103,8 @@ class StairwayFit:
     steps: list[StepEdge] = field(default_factory=list)
     inliers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     inlier_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rises: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    runs: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def complete(self) -> bool:
@@ -250,6 +255,7 @@ def fit_stairway(points: np.ndarray, weights: Optional[np.ndarray], cfg: StairsC
     s_lo, s_hi = float(s.min()), float(s.max())
     z_lo, z_hi = float(z.min()), float(z.max())
     t_lo, t_hi = _extent(t, w)
+    per_h = per_d = np.zeros(0)
     if len(good) >= 2:
         dz = np.diff(cz[good])
         ds = np.diff(cs[good])
@@ -295,7 +301,51 @@ def fit_stairway(points: np.ndarray, weights: Optional[np.ndarray], cfg: StairsC
         steps.append(StepEdge(R.T @ c_local, e_local @ R, float(support[g]), float(wd)))
     unc["steps"] = float(len(good))
     unc.update(counts)
-    return StairwayFit(True, reason, params, unc, box, R.T @ n, float(plane.offset), steps, pts @ R, w)
+    return StairwayFit(True, reason, params, unc, box, R.T @ n, float(plane.offset), steps, pts @ R, w,
+                       np.asarray(per_h, dtype=np.float64), np.asarray(per_d, dtype=np.float64))
+
+
+def flight_implausibility(fit: StairwayFit, min_steps: int = 3, riser_tolerance: float = 0.25) -> str:
+    """Why a fit is not (yet) a physically plausible flight of stairs; ``""`` when it is.
+
+    A stairway model is confirmed (``modeled``, exported) only when the aggregate of its
+    detections shows what Alg. 3.1 demands of each single detection, and what a flight is:
+
+    * the step dimensions were estimated (at least two well-supported edge clusters, §3.2.3);
+    * at least ``min_steps`` well-supported step edges (Alg. 3.1 l. 9 rejects a frame with
+      fewer than 3 lines, "enforce multiple steps"; ``stairs.min_lines``). Each detection of a
+      real flight adds its nosings to the same clusters, so they pile up into as many clusters
+      as there are steps in view; the lines of false detections on furniture (a desk edge, what
+      stands on it) fall at different places from view to view and leave one or two clusters;
+    * even risers: every pair of adjacent edges rises by the mean step height ``h`` per step
+      it spans, within ``riser_tolerance * h`` (building codes hold the risers of a flight to
+      about 1 cm of each other; the tolerance leaves room for drift and cluster centroids:
+      the per-step spread in the Table 3.1 replicas is 0.1-0.6 cm).
+
+    >>> from aom_torch.config import StairsConfig
+    >>> x = np.linspace(-0.5, 0.5, 200)
+    >>> def flight(heights):
+    ...     pts = np.concatenate([np.stack([np.full_like(x, 0.25 * i), x, np.full_like(x, z)], 1)
+    ...                           for i, z in enumerate(heights)])
+    ...     return fit_stairway(pts, np.full(len(pts), 3.0), StairsConfig(cluster_support=100))
+    >>> flight_implausibility(flight([0.18, 0.36, 0.54, 0.72]))
+    ''
+    >>> flight_implausibility(flight([0.18, 0.36]))
+    '2 supported step edges, a flight needs 3'
+    >>> flight_implausibility(flight([0.18, 0.36, 0.46, 0.64]))
+    'uneven risers: 0.10 m against a mean step height of 0.153 m'
+    """
+    if not fit.ok or not fit.complete:
+        return fit.reason or "no step dimensions"
+    if len(fit.steps) < min_steps:
+        return f"{len(fit.steps)} supported step edges, a flight needs {min_steps}"
+    h = float(fit.parameters["step_height"])
+    if h <= 0 or len(fit.rises) == 0:
+        return "no rise between the step edges"
+    worst = int(np.argmax(np.abs(fit.rises - h)))
+    if abs(fit.rises[worst] - h) > riser_tolerance * h:
+        return f"uneven risers: {fit.rises[worst]:.2f} m against a mean step height of {h:.3f} m"
+    return ""
 
 
 def _flight_width(ends: np.ndarray, spread: int = 3) -> tuple[float, float, float]:

@@ -104,3 +104,42 @@ def test_an_unclimbable_stairway_is_reported_with_its_limit(mapper):
     obj = mapper.amap.objects[0]
     assert obj.model.traversable is False
     assert "step height 0.24" in obj.model.traversable_reason and "pitch 4" in obj.model.traversable_reason
+
+
+def test_a_stairway_of_two_edges_stays_tentative_until_a_third_step_is_seen(mapper, tmp_path):
+    # ten views of the same two nosings (a desk edge and what stands on it look like this): the
+    # step dimensions are estimated, but two edges are no flight (Alg. 3.1 l. 9: multiple steps)
+    for o in views(A, 10, 7, steps=[3, 4]):
+        mapper.add(o)
+    (obj,) = mapper.amap.objects
+    assert "step_height" in obj.model.parameters and obj.model.uncertainty["steps"] == 2
+    assert not obj.modeled and obj.model.traversable is False
+    assert obj.model.traversable_reason == "no plausible flight yet: 2 supported step edges, a flight needs 3"
+    mapper.amap.save_json(tmp_path)
+    assert AttributedObjectMap.load_json(tmp_path / "map.json").objects == []
+    # views of the whole flight: confirmed at the next refit, the same model
+    for o in views(A, 5, 8):
+        mapper.add(o)
+    assert mapper.amap.objects == [obj] and obj.modeled and obj.model.traversable is True
+    assert obj.number_of_observations == 15 and obj.model.uncertainty["steps"] >= 3
+
+
+def test_an_unconfirmed_stairway_is_refitted_at_the_end_of_the_run(mapper):
+    for o in views(A, 5, 9, steps=[3, 4]):
+        mapper.add(o)
+    for o in views(A, 3, 10, steps=[2, 3, 4, 5]):   # fewer than k: only finish() refits them
+        mapper.add(o)
+    (obj,) = mapper.amap.objects
+    assert not obj.modeled and len(obj.observations) == 3
+    mapper.finish()
+    assert obj.modeled and obj.observations == []
+
+
+def test_a_confirmed_stairway_stays_modeled(mapper):
+    for o in views(A, 5, 11):
+        mapper.add(o)
+    (obj,) = mapper.amap.objects
+    assert obj.modeled
+    for o in views(A, 5, 12, steps=[3, 4]):   # later views add no new step: still a flight
+        mapper.add(o)
+    assert obj.modeled and obj.number_of_observations == 10

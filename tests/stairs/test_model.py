@@ -7,7 +7,7 @@ import pytest
 
 from aom_torch.config import StairsConfig
 from aom_torch.stairs.frames import to_z_up
-from aom_torch.stairs.model import fit_stairway
+from aom_torch.stairs.model import fit_stairway, flight_implausibility
 from aom_torch.stairs.scenes import StairSpec
 
 
@@ -116,3 +116,37 @@ def test_steps_seen_only_in_part_give_the_full_width():
     assert np.median([s.width for s in fit.steps]) < 0.7 * SPEC.width
     c, size, _ = SPEC.box()
     np.testing.assert_allclose(fit.box.center, c, atol=0.02)
+
+
+def test_a_flight_seen_whole_or_with_gaps_is_plausible():
+    assert flight_implausibility(fit_stairway(edge_cloud(SPEC), None, StairsConfig())) == ""
+    # missing lower and middle nosings (gaps of whole steps) are still an even flight
+    fit = fit_stairway(edge_cloud(SPEC, steps=[3, 4, 6, 7]), None, StairsConfig())
+    assert flight_implausibility(fit) == ""
+    np.testing.assert_allclose(fit.rises, 0.181, atol=0.003)
+    np.testing.assert_allclose(fit.runs, 0.305, atol=0.004)
+
+
+def test_two_edges_are_no_flight_and_uneven_risers_are_none_either():
+    two = fit_stairway(edge_cloud(SPEC, steps=[4, 5]), None, StairsConfig())
+    assert two.complete and len(two.steps) == 2   # the step dimensions are estimated ...
+    assert flight_implausibility(two) == "2 supported step edges, a flight needs 3"   # ... but no flight
+    assert flight_implausibility(two, min_steps=2) == ""
+    # furniture: edges at 0.45, 0.75 and 0.90 m (a shelf, a desk top, what stands on it), one plane
+    spec = StairSpec(0.15, 0.25, 1.0, 6)
+    ends = spec.nosings()
+    rng = np.random.default_rng(1)
+    lines = []
+    for i, z in ((1, 0.45), (3, 0.75), (4, 0.90)):
+        a, b = ends[i] + [0, 0, z - ends[i][0][2]]
+        t = rng.uniform(0, 1, 1200)
+        lines.append(a + t[:, None] * (b - a) + rng.normal(0, 0.003, (len(t), 3)))
+    fit = fit_stairway(np.concatenate(lines), None, StairsConfig())
+    assert fit.complete and len(fit.steps) == 3
+    assert flight_implausibility(fit).startswith("uneven risers: 0.30 m")
+    assert flight_implausibility(fit, riser_tolerance=0.5) == ""
+
+
+def test_a_failed_fit_is_no_flight():
+    fit = fit_stairway(np.zeros((2, 3)), None, StairsConfig())
+    assert not fit.ok and flight_implausibility(fit) == fit.reason

@@ -79,7 +79,7 @@ def test_a_stairway_seen_in_one_frame_only_is_not_exported_unless_all(seq, tmp_p
     assert aom_stairs([str(one), "--out", str(tmp_path / "o1"), "--quiet"]) == 0
     err = capsys.readouterr().err
     assert json.loads((tmp_path / "o1" / "map.json").read_text())["objects"] == []
-    assert "1 candidate(s) seen in fewer than 10 frames not modelled (--all exports them)" in err
+    assert "1 candidate(s) not modelled (seen in fewer than 10 frames, or not yet a plausible flight) (--all exports them)" in err
     assert aom_stairs([str(one), "--out", str(tmp_path / "o2"), "--quiet", "--all"]) == 0
     (rec,) = json.loads((tmp_path / "o2" / "map.json").read_text())["objects"]
     assert rec["modeled"] is False and rec["observations"] == 1
