@@ -175,9 +175,15 @@ def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refi
         tol = TIE_TOLERANCE * ((x * x).sum(1) + cnorm.max())
         amb = (best_t - second <= tol).nonzero()[:, 0]
         if amb.numel():
-            xd = x[amb].to(torch.float64)
-            diff = xd[:, None, :] - centres.to(torch.float64)[None]
-            out[amb] = (diff * diff).sum(-1).min(1).indices
+            # only the centres whose float32 score is within tol of the best can be the nearest
+            # (each float32 score is within tol / 2 of its exact value): float64 distances of
+            # those (row, centre) pairs, not of all K centres
+            near = (x_aug[amb] @ c_aug) >= (best_t[amb] - tol[amb])[:, None]
+            r, kk = near.nonzero().unbind(1)
+            diff = x[amb][r].to(torch.float64) - centres.to(torch.float64)[kk]
+            d = torch.full((int(amb.numel()), k), float("inf"), dtype=torch.float64)
+            d[r, kk] = (diff * diff).sum(1)
+            out[amb] = d.min(1).indices
     return out
 
 

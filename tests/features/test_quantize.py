@@ -58,3 +58,23 @@ def test_traced_graph_top_two_search_equals_float64_brute_force(k):
     ref = d.argmin(1)                                                 # first index of the minimum
     assert torch.equal(traced(x), ref)
     assert torch.equal(nearest_centre(x, c), ref)
+
+
+@pytest.mark.parametrize("k", [2, 128, 256, 1000])
+def test_cpu_path_equals_general_path_and_float64_on_near_and_exact_ties(k):
+    # the eager CPU path (numpy argmax, runner-up by amax, float64 re-decision over the near-best
+    # centres only) against the general path (chunk=None) and the float64 brute force, on points
+    # at centres, at midpoints (near ties) and with a duplicated centre (exact ties: lowest index)
+    g = torch.Generator().manual_seed(k + 1)
+    c = torch.randn(k, 8, generator=g)
+    c[-1] = c[0]                                                     # exact duplicate of centre 0
+    x = torch.randn(3000, 8, generator=g)
+    i = torch.arange(400) % k
+    x[:400] = 0.5 * (c[i] + c[(i + 1) % k])
+    x[400:450] = c[0]
+    d = ((x.double()[:, None, :] - c.double()[None]) ** 2).sum(-1)
+    ref = d.argmin(1)
+    for chunk in (2048, 97):
+        assert torch.equal(nearest_centre(x, c, chunk), ref)
+    assert torch.equal(nearest_centre(x, c, None), ref)
+    assert (nearest_centre(x[400:450], c) == 0).all()
