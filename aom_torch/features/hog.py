@@ -102,10 +102,9 @@ def hog_gradients(image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torc
 
         return pick_graph(g_row), pick_graph(g_col), mag.amax(1, keepdim=True)
 
-    def pick(g: torch.Tensor) -> torch.Tensor:
-        return torch.where(two, g[:, 2:3], torch.where(one, g[:, 1:2], g[:, 0:1]))
-
-    return pick(g_row), pick(g_col), torch.where(two, mag[:, 2:3], m01)
+    # eager: the channel index once, then gathers (half the time of nested wheres)
+    channel = torch.where(two, 2, one.to(torch.int64))
+    return g_row.gather(1, channel), g_col.gather(1, channel), torch.maximum(m01, mag[:, 2:3])
 
 
 def _hypot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -137,24 +136,26 @@ def orientation_bins(g_row: torch.Tensor, g_col: torch.Tensor, orientations: int
     """
     if orientations % 2 == 0:
         raise ValueError(f"orientations: must be odd (edges symmetric about 90 degrees), got {orientations}")
+    half = orientations // 2
+    if not torch.jit.is_tracing():
+        # eager: |c| is |g_col|, and c > 0 exactly when g_col has g_row's sign (or g_row = 0 and
+        # g_col != 0); the same comparisons counted in one byte per pixel
+        v64, c64 = g_row.abs().to(torch.float64), g_col.abs().to(torch.float64)
+        ge = torch.zeros_like(g_row, dtype=torch.uint8)
+        edge = torch.empty_like(c64)
+        for k in range(1, half + 1):
+            torch.mul(c64, math.tan(k * math.pi / orientations), out=edge)
+            ge.add_(v64 >= edge)
+        right = (g_col * torch.sign(g_row) > 0) | ((g_row == 0) & (g_col != 0))
+        return torch.where(right, ge, (orientations - 1) - ge).to(torch.int64)
     v = g_row.abs()
     c = g_col * torch.sign(g_row) + (g_row == 0).to(g_col.dtype) * g_col.abs()   # column gradient after the fold
-    half = orientations // 2
     v64, c64 = v.to(torch.float64), c.abs().to(torch.float64)
-    if torch.jit.is_tracing():
-        ge = torch.zeros_like(v, dtype=torch.int64)
-        for k in range(1, half + 1):       # one image-sized pass per edge, no (edges, ...) temporaries
-            ge = ge + (v64 >= math.tan(k * math.pi / orientations) * c64).to(torch.int64)
-        right = (c > 0).to(torch.int64)    # folded angle below 90 degrees
-        return (orientations - 1 - ge) + right * (2 * ge - (orientations - 1))
-    # eager: the same comparisons, counted in one byte per pixel (an eighth of the memory traffic)
-    ge = torch.zeros_like(v, dtype=torch.uint8)
-    edge = torch.empty_like(v64)
-    for k in range(1, half + 1):
-        torch.mul(c64, math.tan(k * math.pi / orientations), out=edge)
-        ge.add_(v64 >= edge)
-    ge = ge.to(torch.int64)
-    return torch.where(c > 0, ge, (orientations - 1) - ge)
+    ge = torch.zeros_like(v, dtype=torch.int64)
+    for k in range(1, half + 1):       # one image-sized pass per edge, no (edges, ...) temporaries
+        ge = ge + (v64 >= math.tan(k * math.pi / orientations) * c64).to(torch.int64)
+    right = (c > 0).to(torch.int64)    # folded angle below 90 degrees
+    return (orientations - 1 - ge) + right * (2 * ge - (orientations - 1))
 
 
 def hog_cells(image: torch.Tensor, cell: int = 8, step: int = 4, orientations: int = HOG_ORIENTATIONS) -> torch.Tensor:
