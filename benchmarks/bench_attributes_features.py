@@ -111,7 +111,7 @@ def bench_frame(img: np.ndarray, repeats: int, model_dir) -> None:
 
     f = model.features
     threads = torch.get_num_threads()
-    modes = [("two branch threads (default)", None), ("one branch after the other", False)] if threads >= 2 \
+    modes = [("quantisation in two threads (default)", None), ("quantisation in one thread", False)] if threads >= 2 \
         else [("one thread", None)]
     totals_by_mode = {}
     for name, parallel in modes:
@@ -137,9 +137,7 @@ def bench_frame(img: np.ndarray, repeats: int, model_dir) -> None:
         print(f"  {'total (wall)':18s} {totals_by_mode[name]:6.1f} ms (median of {repeats})")
     if len(totals_by_mode) == 2:
         a, b = totals_by_mode.values()
-        print(f"two branch threads vs one after the other: {b / a:.2f}x")
-    print("  (stage times are wall times inside their branch; with two branch threads they overlap, and 'cpu ...'"
-          " is each branch's thread CPU time)")
+        print(f"quantisation in two threads vs one: {b / a:.2f}x")
 
 
 def main(argv=None) -> int:

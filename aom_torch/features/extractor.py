@@ -332,77 +332,74 @@ class AttributeFeatures(nn.Module):
     def samples_and_codes(self, rgb: torch.Tensor, boxes: torch.Tensor, profile: Optional[dict] = None,
                           parallel: Optional[bool] = None, histograms: bool = False) -> tuple:
         """Stages 1-5: the :class:`FrameSamples` and their ``(colour, texton, hog)`` codes; with
-        ``histograms`` also stage 6, the ``(D, feature_size)`` features (each branch its part).
+        ``histograms`` also stage 6, the ``(D, feature_size)`` features.
 
         Args:
-            parallel: run the HOG branch (stage 4 and its quantisation) in a worker thread
-                while this thread runs colour and texture, each with one intra-op thread (about
-                1.6x faster than one branch after the other with two intra-op threads on
-                2 cores: the small tensor ops of these stages use a second core poorly).
-                Default :func:`parallel_branches_default`. The values are the same either way.
+            parallel: quantise (and histogram) HOG in a worker thread while this thread does
+                colour and texture, one intra-op thread each. Quantisation is large matrix
+                products and numpy's argmax, which release the GIL and use a second core well
+                this way, unlike the many small ops of stages 1-4, which keep this thread's
+                intra-op threads. Default :func:`parallel_branches_default`. The values are the
+                same either way.
         Notes:
-            With ``parallel`` the profile's stages overlap in time ("quantise" and
-            "histograms" sum both branches'). The profile also gets each branch's thread CPU
-            time ("cpu colour+texture", "cpu hog"): with ``parallel`` on two idle cores the
-            wall time is about the larger of the two.
+            With ``parallel`` the profile's "quantise" is the wall time of the parallel section
+            less its "histograms", the longer branch's histogram time.
         """
         if parallel is None:
             parallel = parallel_branches_default(rgb.device)
-        ct_prof = {} if profile is not None else None
-        hog_prof = {} if profile is not None else None
-
+        clock = _Stopwatch(profile, rgb.device)
+        lab, tex, pxy = _colour_texture_samples(rgb, boxes, self.settings, clock)
+        h, hxy = _hog_samples(rgb, boxes, self.settings, clock)
         kc, kt, kh = self.sizes
         b = boxes.float()
         d = int(boxes.shape[0])
+        times = {"colour+texture": 0.0, "hog": 0.0}
 
         def colour_texture() -> tuple:
-            clock = _Stopwatch(ct_prof, rgb.device)
-            t0 = time.thread_time()
-            lab, tex, pxy = _colour_texture_samples(rgb, boxes, self.settings, clock)
-            with clock("quantise"):
-                codes = (nearest_centre(lab.float(), self.colour_centres, 2048),
-                         nearest_centre(tex.float(), self.texton_centres, 2048))
-            hist = None
-            if histograms:
-                with clock("histograms"):
-                    hist = torch.cat([region_histograms(codes[0], pxy, b, kc).reshape(d, -1),
-                                      region_histograms(codes[1], pxy, b, kt).reshape(d, -1)], 1)
-            if ct_prof is not None:
-                ct_prof["cpu colour+texture"] = time.thread_time() - t0
-            return lab, tex, pxy, codes, hist
+            codes = (nearest_centre(lab.float(), self.colour_centres, 2048),
+                     nearest_centre(tex.float(), self.texton_centres, 2048))
+            if not histograms:
+                return codes, None
+            t = time.perf_counter()
+            hist = torch.cat([region_histograms(codes[0], pxy, b, kc).reshape(d, -1),
+                              region_histograms(codes[1], pxy, b, kt).reshape(d, -1)], 1)
+            times["colour+texture"] = time.perf_counter() - t
+            return codes, hist
 
         def hog() -> tuple:
             with torch.no_grad():
-                clock = _Stopwatch(hog_prof, rgb.device)
-                t0 = time.thread_time()
-                h, hxy = _hog_samples(rgb, boxes, self.settings, clock)
-                with clock("quantise"):
-                    codes = nearest_centre(h.float(), self.hog_centres, 2048)
-                hist = None
-                if histograms:
-                    with clock("histograms"):
-                        hist = region_histograms(codes, hxy, b, kh).reshape(d, -1)
-                if hog_prof is not None:
-                    hog_prof["cpu hog"] = time.thread_time() - t0
-                return h, hxy, codes, hist
+                codes = nearest_centre(h.float(), self.hog_centres, 2048)
+                if not histograms:
+                    return codes, None
+                t = time.perf_counter()
+                hist = region_histograms(codes, hxy, b, kh).reshape(d, -1)
+                times["hog"] = time.perf_counter() - t
+                return codes, hist
 
+        if profile is not None and rgb.device.type == "cuda":
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
         if parallel:
             n = torch.get_num_threads()
             pool = _branch_pool()
             torch.set_num_threads(1)
             try:
                 future = pool.submit(hog)
-                lab, tex, pxy, ct_codes, ct_hist = colour_texture()
-                h, hxy, h_codes, h_hist = future.result()
+                ct_codes, ct_hist = colour_texture()
+                h_codes, h_hist = future.result()
             finally:
                 torch.set_num_threads(n)
         else:
-            lab, tex, pxy, ct_codes, ct_hist = colour_texture()
-            h, hxy, h_codes, h_hist = hog()
+            ct_codes, ct_hist = colour_texture()
+            h_codes, h_hist = hog()
         if profile is not None:
-            for part in (ct_prof, hog_prof):
-                for k, v in part.items():
-                    profile[k] = profile.get(k, 0.0) + v
+            if rgb.device.type == "cuda":
+                torch.cuda.synchronize()
+            wall = time.perf_counter() - t0
+            hist_time = max(times.values()) if parallel else sum(times.values())
+            profile["quantise"] = profile.get("quantise", 0.0) + wall - hist_time
+            if histograms:
+                profile["histograms"] = profile.get("histograms", 0.0) + hist_time
         out = (FrameSamples(lab, tex, pxy, h, hxy), (*ct_codes, h_codes))
         return out + (torch.cat([ct_hist, h_hist], 1),) if histograms else out
 

@@ -122,13 +122,13 @@ def test_float64_input_is_kept_in_float64_until_quantisation(feats):
 def test_profile_reports_every_stage(feats):
     prof = {}
     feats.extract(random_image(), [[10, 10, 100, 100]], prof)
-    assert set(prof) == {"grid", "lab", "texton", "hog", "quantise", "histograms", "cpu colour+texture", "cpu hog"}
+    assert set(prof) == {"grid", "lab", "texton", "hog", "quantise", "histograms"}
     assert all(v >= 0.0 for v in prof.values())
 
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_two_branch_threads_give_the_same_features_and_codes_and_restore_the_thread_count(feats, threads):
-    # the HOG branch in a worker thread beside colour and texture: bit-identical results, and
+    # HOG quantised in a worker thread beside colour and texture: bit-identical results, and
     # the caller's intra-op thread count is what it was (the worker keeps its own count of 1)
     img = as_image(random_image(120, 160, seed=5))
     boxes = as_boxes([[5, 5, 60, 70], [100, 40, 158, 118], [62, 80, 90, 110]], 160, 120)
@@ -151,10 +151,14 @@ def test_two_branch_threads_give_the_same_features_and_codes_and_restore_the_thr
 def test_a_failing_branch_raises_in_the_caller_and_leaves_the_thread_count(feats, monkeypatch):
     import aom_torch.features.extractor as ex
 
-    def broken(*a, **k):
-        raise RuntimeError("hog branch failed")
+    real = ex.nearest_centre
 
-    monkeypatch.setattr(ex, "_hog_samples", broken)
+    def broken(x, centres, *a, **k):
+        if centres.shape[1] == 36:
+            raise RuntimeError("hog branch failed")
+        return real(x, centres, *a, **k)
+
+    monkeypatch.setattr(ex, "nearest_centre", broken)
     before = torch.get_num_threads()
     img = as_image(random_image(60, 80, seed=1))
     with pytest.raises(RuntimeError, match="hog branch failed"):
