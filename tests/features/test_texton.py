@@ -82,3 +82,22 @@ def test_bad_input_raises_with_the_expected_shape_in_the_message():
 
     with pytest.raises(InputError, match=r"expected shape \(B, 1, H, W\)"):
         mr8_responses(torch.rand(1, 3, 10, 10))
+
+
+@pytest.mark.parametrize("dtype,shape", [(torch.float32, (2, 1, 70, 90)), (torch.float64, (1, 1, 40, 50))])
+def test_joint_basis_gives_the_per_scale_responses_bit_for_bit(dtype, shape, monkeypatch):
+    # one vertical and one depthwise horizontal convolution for all scales (zero-padded kernels)
+    # must give exactly the values of two convolutions per scale
+    import aom_torch.features.texton as texton
+
+    x = torch.rand(*shape, generator=torch.Generator().manual_seed(3), dtype=dtype)
+    joint = texton.mr8_responses(x, (0.5, 1.0, 2.0), 5.0)
+    monkeypatch.setattr(texton, "_joint_basis", lambda *a, **k: None)
+    assert torch.equal(joint, texton.mr8_responses(x, (0.5, 1.0, 2.0), 5.0))
+
+
+def test_joint_basis_declines_images_too_small_for_reflect_padding():
+    from aom_torch.features.texton import _joint_basis
+
+    assert _joint_basis(torch.rand(1, 1, 12, 40), [(1.0, [(0, 1)]), (5.0, [(0, 0)])]) is None   # radius 15
+    assert len(_joint_basis(torch.rand(1, 1, 20, 40), [(1.0, [(0, 1)]), (5.0, [(0, 0)])])) == 2
