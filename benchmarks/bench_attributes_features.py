@@ -111,7 +111,7 @@ def bench_frame(img: np.ndarray, repeats: int, model_dir) -> None:
 
     f = model.features
     threads = torch.get_num_threads()
-    modes = [("quantisation in two threads (default)", None), ("quantisation in one thread", False)] if threads >= 2 \
+    modes = [("quantisation in one thread (default)", False), ("quantisation in two threads", True)] if threads >= 2 \
         else [("one thread", None)]
     totals_by_mode = {}
     for name, parallel in modes:
@@ -134,10 +134,12 @@ def bench_frame(img: np.ndarray, repeats: int, model_dir) -> None:
               f"{threads} threads, {name}:")
         for k in profiles[0]:
             print(f"  {k:18s} {1000 * statistics.median(p[k] for p in profiles):6.1f} ms")
-        print(f"  {'total (wall)':18s} {totals_by_mode[name]:6.1f} ms (median of {repeats})")
+        q = sorted(totals)
+        print(f"  {'total (wall)':18s} {totals_by_mode[name]:6.1f} ms (median of {repeats}; 10th percentile "
+              f"{1000 * q[len(q) // 10]:.1f}, min {1000 * q[0]:.1f})")
     if len(totals_by_mode) == 2:
         a, b = totals_by_mode.values()
-        print(f"quantisation in two threads vs one: {b / a:.2f}x")
+        print(f"quantisation in two threads vs one: {a / b:.2f}x")
 
 
 def main(argv=None) -> int:

@@ -237,10 +237,17 @@ def _branch_pool():
     return _BRANCH_POOL
 
 
+PARALLEL_QUANTISATION = False
+"""Default of :meth:`AttributeFeatures.samples_and_codes`'s ``parallel``. Off: on the 2-vCPU
+machine of the benchmarks the two threads gained between -7 % and +7 % in different runs (the
+vCPUs share a core's resources); on machines with independent cores, set it True."""
+
+
 def parallel_branches_default(device: torch.device) -> bool:
-    """Whether :meth:`AttributeFeatures.samples_and_codes` splits its work over two threads by
-    default: on the CPU when the calling thread may use at least two cores, outside tracing."""
-    return device.type == "cpu" and not torch.jit.is_tracing() and torch.get_num_threads() >= 2
+    """Whether :meth:`AttributeFeatures.samples_and_codes` quantises in two threads by default:
+    :data:`PARALLEL_QUANTISATION`, on the CPU when the calling thread may use two cores, outside tracing."""
+    return (PARALLEL_QUANTISATION and device.type == "cpu" and not torch.jit.is_tracing()
+            and torch.get_num_threads() >= 2)
 
 
 def _texton_cropped(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Tensor, sigmas, iso: float) -> torch.Tensor:
