@@ -95,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
         from aom_torch.apps.query import format_table, search
 
         print()
-        print(format_table(*search(mapper.amap, "shiny clear bottle", top=3)))
+        # the stored map, as `aom query OUT/map.db` reads it (modeled objects only; the mapper's
+        # in-memory map also holds tentative objects with too few observations)
+        print(format_table(*search(out / "map.db", "shiny clear bottle", top=3)))
     report = None
     if not args.no_report:
         from aom_torch.viz.report import write_report

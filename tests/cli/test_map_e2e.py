@@ -54,6 +54,10 @@ def test_aom_demo_runs_end_to_end_on_a_small_scene(tmp_path, capsys):
     with MapStore(tmp_path / "d" / "map.db", readonly=True) as st:
         stored = st.load_map()
     assert sorted(o.id for o in stored.objects) == sorted(o["id"] for o in data["objects"])
+    # the demo's search ranks the stored map's objects (not the mapper's tentative ones)
+    lines = out.split("query: ", 1)[1].splitlines()[2:] if "query: " in out else []
+    ranked = [int(ln.split()[1]) for ln in lines if ln.split() and ln.split()[0].isdigit()]
+    assert ranked and set(ranked) <= {o["id"] for o in data["objects"]}
 
 
 def test_prefetched_attributes_give_the_same_map_as_the_plain_loop(seq, tmp_path):
