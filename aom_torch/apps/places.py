@@ -72,6 +72,7 @@ TRIAL_NAMES: dict[str, str] = {
 """Row names of Table A.2 (the keys of ``table_a_2_place_categorization`` in seed-tables.json)."""
 
 FORMAT = "aom_torch.places"
+OA_FORMAT = "aom_torch.places_oa"
 VERSION = 1
 
 
@@ -432,7 +433,8 @@ class ObjectAttributeNB:
 
     Attributes (after :meth:`fit`): ``class_count (P,)`` training bags per place,
     ``object_count (P, C)`` objects per place and class, ``attr_sum (P, G, K)`` summed evidence,
-    ``attr_n (P, G)`` objects with an OAD.
+    ``attr_n (P, G)`` objects with an OAD. Saved as ``NAME.npz`` (these counts) plus ``NAME.yaml``
+    (:meth:`save` / :meth:`load`, no pickles).
 
     >>> bags = [PlaceBag(("chair",), np.array([[0.9]]), ("wood",)), PlaceBag(("chair",), np.array([[0.1]]), ("wood",))]
     >>> m = ObjectAttributeNB(make_dictionary("pairs", classes=("chair",), regular=("wood",), colour=()), 1.0)
@@ -598,6 +600,73 @@ class ObjectAttributeNB:
 
     def predict(self, bags: Sequence[PlaceBag]) -> list[str]:
         return [self.places[i] for i in self.predict_index(bags)]
+
+    def save(self, path: PathLike) -> tuple[Path, Path]:
+        """Write ``path.npz`` (counts) and ``path.yaml`` (dictionary, places, settings); ``path`` without suffix."""
+        import yaml
+
+        self._need_fit()
+        stem = Path(path)
+        if stem.suffix in (".npz", ".yaml"):
+            stem = stem.with_suffix("")
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        npz, yml = stem.with_suffix(".npz"), stem.with_suffix(".yaml")
+        meta = {"format": OA_FORMAT, "version": VERSION, "places": list(self.places),
+                "dictionary": self.dictionary.describe(),
+                "object_attribute_nb": {"attribute_weight": float(self.attribute_weight), "alpha": float(self.alpha),
+                                        "beta": float(self.beta), "fit_prior": bool(self.fit_prior)}}
+        tmp = npz.with_name(npz.name + ".tmp.npz")
+        np.savez(tmp, class_count=self.class_count, object_count=self.object_count, attr_sum=self.attr_sum,
+                 attr_n=self.attr_n)
+        os.replace(tmp, npz)
+        yml.write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+        return npz, yml
+
+    @classmethod
+    def load(cls, path: PathLike) -> "ObjectAttributeNB":
+        """Read a model written by :meth:`save` (no pickles, safe YAML)."""
+        import yaml
+
+        stem = Path(path)
+        if stem.suffix in (".npz", ".yaml"):
+            stem = stem.with_suffix("")
+        npz, yml = stem.with_suffix(".npz"), stem.with_suffix(".yaml")
+        for f in (npz, yml):
+            if not f.is_file():
+                raise ModelFileError("object-attribute place classifier file missing", f)
+        try:
+            meta = yaml.safe_load(yml.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise ModelFileError(f"not readable YAML ({str(exc).splitlines()[0]})", yml) from None
+        if not isinstance(meta, dict) or meta.get("format") != OA_FORMAT:
+            raise ModelFileError(f"not an object-attribute place classifier (format must be {OA_FORMAT!r})", yml)
+        if meta.get("version") != VERSION:
+            raise ModelFileError(f"unsupported version {meta.get('version')!r} (expected {VERSION})", yml)
+        try:
+            d, m = meta["dictionary"], meta["object_attribute_nb"]
+            dictionary = Dictionary(d["kind"], tuple(d["classes"]), tuple(d["attributes"]), float(d["threshold"]),
+                                    d["mode"])
+            model = cls(dictionary, float(m["attribute_weight"]), float(m["alpha"]), float(m["beta"]),
+                        bool(m["fit_prior"]), tuple(str(p) for p in meta["places"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"missing or bad key {exc}", yml) from None
+        except InputError as exc:
+            raise ModelFileError(str(exc), yml) from None
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                arrays = {k: np.asarray(z[k], np.float64)
+                          for k in ("class_count", "object_count", "attr_sum", "attr_n")}
+        except (OSError, KeyError, ValueError) as exc:
+            raise ModelFileError(f"not a readable classifier npz ({exc})", npz) from None
+        P, C, K = len(model.places), len(dictionary.classes), len(dictionary.attributes)
+        G = C if model.per_class else 1
+        want = {"class_count": (P,), "object_count": (P, max(C, 1)), "attr_sum": (P, G, K), "attr_n": (P, G)}
+        bad = {k: a.shape for k, a in arrays.items() if a.shape != want[k]}
+        if bad:
+            raise ModelFileError(f"arrays have shapes {bad}; expected {({k: want[k] for k in bad})}", npz)
+        model.class_count, model.object_count = arrays["class_count"], arrays["object_count"]
+        model.attr_sum, model.attr_n = arrays["attr_sum"], arrays["attr_n"]
+        return model
 
 
 # ---------------------------------------------------------------------------------------------- classifier

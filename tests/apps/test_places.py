@@ -641,3 +641,34 @@ def test_bench_leave_one_room_out_oa_with_attributes_from_the_maps():
     y = [places.index(o.place) for o in rooms]
     assert cv["regular_pairs"][0.5][0].accuracy == pytest.approx(score_predictions(y, pred, 2).accuracy)
     assert cv["regular_pairs"][0.5][0].accuracy == 1.0
+
+
+def test_object_attribute_nb_round_trips_through_npz_and_yaml(tmp_path):
+    rng = np.random.default_rng(13)
+    bags = [random_bag(rng, int(rng.integers(0, 4))) for _ in range(15)]
+    labels = [("office", "kitchen", "lounge")[i % 3] for i in range(15)]
+    maps = [random_bag(rng, 3) for _ in range(3)]
+    tests = [random_bag(rng, n) for n in (0, 1, 4)]
+    for kind in ("regular_pairs", "colour"):
+        m = ObjectAttributeNB(make_dictionary(kind, mode="expected"), 0.4, alpha=0.5, beta=3.0)
+        m.fit(bags, labels, None, maps, ["office", "kitchen", "lounge"])
+        npz, yml = m.save(tmp_path / kind)
+        assert npz.name == f"{kind}.npz" and yml.name == f"{kind}.yaml"
+        back = ObjectAttributeNB.load(tmp_path / f"{kind}.yaml")
+        assert back.places == m.places and back.dictionary == m.dictionary
+        assert (back.attribute_weight, back.alpha, back.beta) == (0.4, 0.5, 3.0)
+        np.testing.assert_array_equal(back.joint_log_likelihood(tests), m.joint_log_likelihood(tests))
+    # not an OA model, a wrong shape, a missing file: ModelFileError naming the file
+    PlaceClassifier(make_dictionary("objects")).fit(bags, labels).save(tmp_path / "bow")
+    with pytest.raises(ModelFileError, match="bow.yaml"):
+        ObjectAttributeNB.load(tmp_path / "bow")
+    with np.load(tmp_path / "colour.npz") as z:
+        arrays = dict(z)
+    arrays["attr_sum"] = arrays["attr_sum"][:, :, :3]
+    np.savez(tmp_path / "colour.npz", **arrays)
+    with pytest.raises(ModelFileError, match="colour.npz"):
+        ObjectAttributeNB.load(tmp_path / "colour")
+    with pytest.raises(ModelFileError, match="missing"):
+        ObjectAttributeNB.load(tmp_path / "nothing")
+    with pytest.raises(InputError, match="not fitted"):
+        ObjectAttributeNB(make_dictionary("objects")).save(tmp_path / "x")
