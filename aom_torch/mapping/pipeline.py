@@ -68,16 +68,38 @@ def iter_readable(frames: Iterable[Frame], stats: RunStats, strict: bool = False
     if not (hasattr(frames, "__len__") and hasattr(frames, "__getitem__")):
         yield from frames
         return
-    for i in range(len(frames)):  # type: ignore[arg-type]
-        try:
-            frame = frames[i]  # type: ignore[index]
-        except InputError as exc:
-            if strict:
-                raise
-            stats.bad_frames += 1
-            log.warning("skipping frame %d: %s", i, exc)
-            continue
-        yield frame
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = len(frames)  # type: ignore[arg-type]
+    # read (PNG decoding releases the GIL) the next READ_AHEAD frames in a worker thread while
+    # the frame loop works on this one; results and errors come back in order
+    reader = ThreadPoolExecutor(1, thread_name_prefix="aom-reader")
+    queue: deque = deque()
+    try:
+        nxt = 0
+        for i in range(n):
+            while nxt < n and nxt <= i + READ_AHEAD:
+                queue.append(reader.submit(frames.__getitem__, nxt))  # type: ignore[attr-defined]
+                nxt += 1
+            fut = queue.popleft()
+            try:
+                frame = fut.result()
+            except InputError as exc:
+                if strict:
+                    raise
+                stats.bad_frames += 1
+                log.warning("skipping frame %d: %s", i, exc)
+                continue
+            yield frame
+    finally:
+        for fut in queue:
+            fut.cancel()
+        reader.shutdown(wait=True, cancel_futures=True)
+
+
+READ_AHEAD = 2
+"""Frames that :func:`iter_readable` reads ahead in its reader thread."""
 
 
 class FrameLog:
@@ -157,9 +179,12 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     neighbour's model (Alg. 5.1). Then only the main 3D connected component is kept
     (``view_component_voxel``), and the points are voxel-downsampled with weights (``view_voxel``).
     ``segments``: :func:`frame_segments` of the frame's masks, shared by the lifts of its detections
-    (computed here when None).
+    (computed here when None). A box that is a thin strip along the image border
+    (:func:`border_strip`, ``view_border_strip``) is not lifted at all.
     """
     if cfg is not None:
+        if border_strip(det.box, frame.intrinsics.width, frame.intrinsics.height, cfg.mapping.view_border_strip):
+            return None
         mask = clean_view_mask(frame, det, mask, others, cfg, segments)
     pts_cam, _ = backproject(frame.depth, frame.intrinsics.K, mask)
     if len(pts_cam) < max(1, min_points) or frame.T_world_cam is None:
@@ -178,6 +203,35 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box))
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
+
+
+def border_strip(box, width: int, height: int, fraction: float) -> bool:
+    """The box touches the image border and, across that border, is narrower than ``fraction`` of
+    its other side: the object lies mostly outside the image (``mapping.view_border_strip``).
+
+    Such a view shows a slice of the object (a chair's leg, the edge of its back) next to what
+    stands beside it, and the cleaning has nothing to tell them apart with: the box is not tight
+    on the object across the border, so neither its size (rule 4 of
+    :func:`~aom_torch.reconstruction.clusters.view_pixels`) nor the band around it (rule 3) says
+    anything about the object. Lifted, the slice or the wall beside it starts a model of its own
+    (a "chair" of a few centimetres, see docs/apps/diff.md).
+
+    >>> border_strip((307, 103, 320, 209), 320, 240, 0.25)      # 13 x 106 px at the right border
+    True
+    >>> border_strip((150, 103, 163, 209), 320, 240, 0.25)      # the same box inside the image
+    False
+    >>> border_strip((0, 138, 39, 218), 320, 240, 0.25)         # 39 x 80 px: a part, not a strip
+    False
+    >>> border_strip((40, 0, 200, 30), 320, 240, 0.25)          # 160 x 30 px at the top border
+    True
+    """
+    if fraction <= 0:
+        return False
+    x0, y0, x1, y1 = (float(v) for v in box)
+    w, h = x1 - x0, y1 - y0
+    at_side = x0 <= 0.5 or x1 >= width - 0.5
+    at_top_or_bottom = y0 <= 0.5 or y1 >= height - 0.5
+    return (at_side and w < fraction * h) or (at_top_or_bottom and h < fraction * w)
 
 
 def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequence[np.ndarray],
@@ -220,7 +274,8 @@ def _floor_pixels(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Opt
         return None
     axis = "xyz".index(g.up_axis[-1])
     sign = -1.0 if g.up_axis.startswith("-") else 1.0
-    height = sign * transform_points(frame.T_world_cam, pts)[:, axis] - g.floor_height
+    t = frame.T_world_cam
+    height = sign * (pts @ t[axis, :3] + t[axis, 3]) - g.floor_height       # the up coordinate only
     floor = np.zeros(frame.depth.shape, dtype=bool)
     floor.reshape(-1)[idx[height < m.view_floor_clearance]] = True
     return floor
