@@ -283,6 +283,8 @@ class MappingConfig:
     """Segments besides a view's main (nearest large) one are kept only within this many times the box's metric size (longer side x depth / focal) of its depth."""
     view_claim: float = 0.5
     """A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off)."""
+    view_border_strip: float = 0.25
+    """A detection box that touches the image border and whose in-image part is, across that border, narrower than this fraction of its other side is not lifted: the object lies mostly outside the image, and the strip holds a slice of it beside whatever stands next to it (the wall), which nothing in the view tells apart (0 = off)."""
     max_camera_speed: float = 5.0
     """A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check)."""
     max_camera_turn_deg: float = 540.0
@@ -320,6 +322,7 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_depth_jump", self.view_depth_jump)
         _non_negative(f"{prefix}.view_depth_jump_z2", self.view_depth_jump_z2)
         _non_negative(f"{prefix}.view_claim", self.view_claim)
+        _non_negative(f"{prefix}.view_border_strip", self.view_border_strip)
         _non_negative(f"{prefix}.view_floor_clearance", self.view_floor_clearance)
         _non_negative(f"{prefix}.view_box_margin", self.view_box_margin)
         _non_negative(f"{prefix}.view_box_spill", self.view_box_spill)

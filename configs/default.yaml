@@ -170,6 +170,8 @@ mapping:
   view_depth_spread: 1.0
   # A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off).
   view_claim: 0.5
+  # A detection box that touches the image border and whose in-image part is, across that border, narrower than this fraction of its other side is not lifted: the object lies mostly outside the image, and the strip holds a slice of it beside whatever stands next to it (the wall), which nothing in the view tells apart (0 = off).
+  view_border_strip: 0.25
   # A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check).
   max_camera_speed: 5.0
   # Same for rotation, degrees per second (0 = no check).

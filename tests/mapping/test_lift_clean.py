@@ -67,3 +67,24 @@ def test_occluder_is_left_to_its_own_detection():
     assert np.allclose(obs.points[:, 0], 2.8, atol=0.01)
     near = lift_observation(frame, Detection("chair", near_box), near_mask, 10, cfg=Config(), others=[far_mask])
     assert near is not None and np.allclose(near.points[:, 0], 1.7, atol=0.01)
+
+
+def test_a_thin_strip_along_the_image_border_is_not_lifted():
+    # a chair mostly outside the image: 20 of its columns at the right border, in front of a wall
+    # at 2.6 m; the same plate inside the image, and a wide part at the border, are lifted
+    from aom_torch.config import config_from_dict
+    from aom_torch.mapping.pipeline import border_strip
+
+    depth = _scene([(0, W, 0, 2.6), (W - 20, W, 150, 2.0), (300, 320, 150, 2.0), (0, 120, 150, 2.0)])
+    frame, cfg = _frame(depth), Config()
+    strip, inside, wide = (W - 24, 140, W, 420), (296, 140, 324, 420), (0, 140, 124, 420)
+    assert border_strip(strip, W, H, cfg.mapping.view_border_strip)
+    assert lift_observation(frame, Detection("chair", strip), _box_mask(strip), 10, cfg=cfg) is None
+    for box in (inside, wide):
+        obs = lift_observation(frame, Detection("chair", box), _box_mask(box), 10, cfg=cfg)
+        assert obs is not None and np.allclose(obs.points[:, 0], 2.0, atol=0.01)
+    off = config_from_dict({"mapping": {"view_border_strip": 0.0}})
+    obs = lift_observation(frame, Detection("chair", strip), _box_mask(strip), 10, cfg=off)
+    assert obs is not None and np.allclose(obs.points[:, 0], 2.0, atol=0.01)
+    # without a cfg (no cleaning) nothing is dropped either
+    assert lift_observation(frame, Detection("chair", strip), _box_mask(strip), 10) is not None
