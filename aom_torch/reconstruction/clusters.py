@@ -138,6 +138,17 @@ class SegmentCache:
     def __init__(self, depth: np.ndarray, jump: float, jump_z2: float, exclude: Optional[np.ndarray] = None):
         self.depth, self.jump, self.jump_z2, self.exclude = depth, jump, jump_z2, exclude
         self._items: list[tuple[np.ndarray, np.ndarray, int]] = []
+        self._sizes: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def sizes(self, mask: np.ndarray) -> np.ndarray:
+        """Pixels per segment of ``mask`` (:meth:`get`'s labels), counted once."""
+        for m, sizes in self._sizes:
+            if m is mask:
+                return sizes
+        labels, _ = self.get(mask)
+        sizes = np.bincount(labels[labels >= 0])
+        self._sizes.append((mask, sizes))
+        return sizes
 
     def get(self, mask: np.ndarray) -> tuple[np.ndarray, int]:
         for m, labels, num in self._items:
@@ -206,35 +217,46 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     """
     if cache is None:
         cache = SegmentCache(depth, jump, jump_z2, exclude)
-    labels, num = cache.get(mask)
-    mask = np.asarray(mask, dtype=bool)
-    if exclude is not None:
-        mask = mask & ~exclude
-    keep = np.zeros(labels.shape, dtype=bool)
+    labels_full, num = cache.get(mask)
+    mask_full = np.asarray(mask, dtype=bool)
+    keep_full = np.zeros(labels_full.shape, dtype=bool)
     if num == 0:
-        return keep
+        return keep_full
+    # every labelled pixel lies in the mask, and rule 3's band lies around the box: the rules
+    # run on the window holding both (the same values as on the whole frame, a fraction of the work)
+    win = _window(mask_full, box if spill > 0 else None, margin)
+    if win is None:
+        return keep_full
+    labels = labels_full[win]
+    depth_w = np.asarray(depth)[win]
+    mask = mask_full[win]
+    exclude_w = None if exclude is None else np.asarray(exclude, dtype=bool)[win]
+    if exclude_w is not None:
+        mask = mask & ~exclude_w
+    keep = keep_full[win]                                          # a view: writes go to keep_full
     inside = labels >= 0
     lab = labels[inside]
     sizes = np.bincount(lab, minlength=num)
     alive = sizes > 0
     for other in others:                                           # rule 1
-        shared = inside & np.asarray(other, dtype=bool)
+        shared = inside & np.asarray(other, dtype=bool)[win]
         if not shared.any():
             continue
         overlap = np.bincount(labels[shared], minlength=num)
         contested = np.flatnonzero(alive & (overlap > claim * sizes))
         if len(contested) == 0:
             continue
-        olabels, _ = cache.get(other)
-        osizes = np.bincount(olabels[olabels >= 0])
+        olabels_full, _ = cache.get(other)
+        osizes = cache.sizes(other)
+        olabels = olabels_full[win]
         for c in contested:
             held = olabels[shared & (labels == c)]
             held = held[held >= 0]
             if len(held) and osizes[np.bincount(held).argmax()] > sizes[c]:
                 alive[c] = False
     if not alive.any():
-        return keep
-    zmean = np.bincount(lab, weights=depth[inside], minlength=num) / np.maximum(sizes, 1)
+        return keep_full
+    zmean = np.bincount(lab, weights=depth_w[inside], minlength=num) / np.maximum(sizes, 1)
     big = alive & (sizes >= keep_fraction * sizes[alive].max())     # rule 2
     main = int(np.flatnonzero(big)[np.argmin(zmean[big])])
     ok = alive & (sizes >= keep_fraction * sizes[main])
@@ -244,17 +266,43 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     ok[main] = True
     behind = ok & (zmean > zmean[main])
     if box is not None and spill > 0 and behind.any():            # rule 3
-        ok &= ~(behind & (_spill(depth, mask, labels, num, box, margin, jump, jump_z2, exclude) > spill * sizes))
+        oy, ox = win[0].start, win[1].start
+        wbox = (int(box[0]) - ox, int(box[1]) - oy, int(box[2]) - ox, int(box[3]) - oy)
+        ok &= ~(behind & (_spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w,
+                                 band_size=_band(box, margin)) > spill * sizes))
     keep[inside] = ok[lab]
-    return keep
+    return keep_full
+
+
+def _band(box, margin: float) -> int:
+    """Width in pixels of rule 3's band around ``box``."""
+    x0, y0, x1, y1 = (int(v) for v in box)
+    return int(round(margin * max(x1 - x0, y1 - y0)))
+
+
+def _window(mask: np.ndarray, box, margin: float) -> Optional[tuple[slice, slice]]:
+    """Rows and columns holding ``mask`` and, with a ``box``, the band of :func:`_band` around it."""
+    rows = np.flatnonzero(mask.any(1))
+    cols = np.flatnonzero(mask.any(0))
+    if not len(rows):
+        return None
+    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    if box is not None:
+        h, w = mask.shape
+        bx0, by0, bx1, by1 = (int(v) for v in box)
+        b = _band(box, margin)
+        y0, y1 = min(y0, max(0, by0 - b)), max(y1, min(h, by1 + b))
+        x0, x1 = min(x0, max(0, bx0 - b)), max(x1, min(w, bx1 + b))
+    return slice(y0, y1), slice(x0, x1)
 
 
 def _spill(depth: np.ndarray, mask: np.ndarray, labels: np.ndarray, num: int, box, margin: float,
-           jump: float, jump_z2: float, exclude: Optional[np.ndarray]) -> np.ndarray:
-    """Per segment of ``labels``: pixels of the band around ``box`` that its surface runs on into."""
+           jump: float, jump_z2: float, exclude: Optional[np.ndarray], band_size: Optional[int] = None) -> np.ndarray:
+    """Per segment of ``labels``: pixels of the band around ``box`` that its surface runs on into
+    (``band_size``: the band's width when ``box`` is in window coordinates, clipped by the window)."""
     h, w = depth.shape
     x0, y0, x1, y1 = (int(v) for v in box)
-    b = int(round(margin * max(x1 - x0, y1 - y0)))
+    b = int(round(margin * max(x1 - x0, y1 - y0))) if band_size is None else band_size
     band = np.zeros((h, w), dtype=bool)
     band[max(0, y0 - b):min(h, y1 + b), max(0, x0 - b):min(w, x1 + b)] = True
     band[y0:y1, x0:x1] = False
