@@ -603,49 +603,21 @@ class ObjectAttributeNB:
 
     def save(self, path: PathLike) -> tuple[Path, Path]:
         """Write ``path.npz`` (counts) and ``path.yaml`` (dictionary, places, settings); ``path`` without suffix."""
-        import yaml
-
         self._need_fit()
-        stem = Path(path)
-        if stem.suffix in (".npz", ".yaml"):
-            stem = stem.with_suffix("")
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        npz, yml = stem.with_suffix(".npz"), stem.with_suffix(".yaml")
         meta = {"format": OA_FORMAT, "version": VERSION, "places": list(self.places),
                 "dictionary": self.dictionary.describe(),
                 "object_attribute_nb": {"attribute_weight": float(self.attribute_weight), "alpha": float(self.alpha),
                                         "beta": float(self.beta), "fit_prior": bool(self.fit_prior)}}
-        tmp = npz.with_name(npz.name + ".tmp.npz")
-        np.savez(tmp, class_count=self.class_count, object_count=self.object_count, attr_sum=self.attr_sum,
-                 attr_n=self.attr_n)
-        os.replace(tmp, npz)
-        yml.write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
-        return npz, yml
+        return _write_model(path, meta, class_count=self.class_count, object_count=self.object_count,
+                            attr_sum=self.attr_sum, attr_n=self.attr_n)
 
     @classmethod
     def load(cls, path: PathLike) -> "ObjectAttributeNB":
         """Read a model written by :meth:`save` (no pickles, safe YAML)."""
-        import yaml
-
-        stem = Path(path)
-        if stem.suffix in (".npz", ".yaml"):
-            stem = stem.with_suffix("")
-        npz, yml = stem.with_suffix(".npz"), stem.with_suffix(".yaml")
-        for f in (npz, yml):
-            if not f.is_file():
-                raise ModelFileError("object-attribute place classifier file missing", f)
-        try:
-            meta = yaml.safe_load(yml.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise ModelFileError(f"not readable YAML ({str(exc).splitlines()[0]})", yml) from None
-        if not isinstance(meta, dict) or meta.get("format") != OA_FORMAT:
-            raise ModelFileError(f"not an object-attribute place classifier (format must be {OA_FORMAT!r})", yml)
-        if meta.get("version") != VERSION:
-            raise ModelFileError(f"unsupported version {meta.get('version')!r} (expected {VERSION})", yml)
+        npz, yml, meta = _read_model_meta(path, OA_FORMAT, "object-attribute place classifier")
         try:
             d, m = meta["dictionary"], meta["object_attribute_nb"]
-            dictionary = Dictionary(d["kind"], tuple(d["classes"]), tuple(d["attributes"]), float(d["threshold"]),
-                                    d["mode"])
+            dictionary = _dictionary_from(d)
             model = cls(dictionary, float(m["attribute_weight"]), float(m["alpha"]), float(m["beta"]),
                         bool(m["fit_prior"]), tuple(str(p) for p in meta["places"]))
         except (KeyError, TypeError, ValueError) as exc:
@@ -667,6 +639,55 @@ class ObjectAttributeNB:
         model.class_count, model.object_count = arrays["class_count"], arrays["object_count"]
         model.attr_sum, model.attr_n = arrays["attr_sum"], arrays["attr_n"]
         return model
+
+
+# ------------------------------------------------------------------------------------- model files
+
+
+def _model_paths(path: PathLike) -> tuple[Path, Path]:
+    """``path.npz`` and ``path.yaml`` (``path`` with or without one of those suffixes)."""
+    stem = Path(path)
+    if stem.suffix in (".npz", ".yaml"):
+        stem = stem.with_suffix("")
+    return stem.with_suffix(".npz"), stem.with_suffix(".yaml")
+
+
+def _write_model(path: PathLike, meta: dict, **arrays: np.ndarray) -> tuple[Path, Path]:
+    """The arrays to ``path.npz`` (written to a temporary file, then moved) and ``meta`` to ``path.yaml``."""
+    import yaml
+
+    npz, yml = _model_paths(path)
+    npz.parent.mkdir(parents=True, exist_ok=True)
+    tmp = npz.with_name(npz.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, npz)
+    yml.write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+    return npz, yml
+
+
+def _read_model_meta(path: PathLike, fmt: str, what: str) -> tuple[Path, Path, dict]:
+    """The two files of a model written by :func:`_write_model` and its checked YAML (format ``fmt``, :data:`VERSION`)."""
+    import yaml
+
+    npz, yml = _model_paths(path)
+    for f in (npz, yml):
+        if not f.is_file():
+            raise ModelFileError(f"{what} file missing", f)
+    try:
+        meta = yaml.safe_load(yml.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ModelFileError(f"not readable YAML ({str(exc).splitlines()[0]})", yml) from None
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
+        article = "an" if what[0] in "aeiou" else "a"
+        raise ModelFileError(f"not {article} {what} (format must be {fmt!r})", yml)
+    if meta.get("version") != VERSION:
+        raise ModelFileError(f"unsupported version {meta.get('version')!r} (expected {VERSION})", yml)
+    return npz, yml, meta
+
+
+def _dictionary_from(d: dict) -> Dictionary:
+    """The :class:`Dictionary` of a model file's ``dictionary`` entry (:meth:`Dictionary.describe`)."""
+    return Dictionary(d["kind"], tuple(d["classes"]), tuple(d["attributes"]), float(d["threshold"]), d["mode"])
 
 
 # ---------------------------------------------------------------------------------------------- classifier
@@ -710,49 +731,21 @@ class PlaceClassifier:
 
     def save(self, path: PathLike) -> tuple[Path, Path]:
         """Write ``path.npz`` (arrays) and ``path.yaml`` (settings); ``path`` without suffix."""
-        import yaml
-
         self.nb._need_fit()
-        stem = Path(path)
-        if stem.suffix in (".npz", ".yaml"):
-            stem = stem.with_suffix("")
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        npz, yml = stem.with_suffix(".npz"), stem.with_suffix(".yaml")
         meta = {"format": FORMAT, "version": VERSION, "places": list(self.places),
                 "dictionary": self.dictionary.describe(), "words": len(self.dictionary),
                 "naive_bayes": {"model": self.nb.model, "alpha": float(self.nb.alpha),
                                 "fit_prior": bool(self.nb.fit_prior)}}
-        tmp = npz.with_name(npz.name + ".tmp.npz")
-        np.savez(tmp, class_count=self.nb.class_count, feature_count=self.nb.feature_count,
-                 class_log_prior=self.nb.class_log_prior, feature_log_prob=self.nb.feature_log_prob)
-        os.replace(tmp, npz)
-        yml.write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
-        return npz, yml
+        return _write_model(path, meta, class_count=self.nb.class_count, feature_count=self.nb.feature_count,
+                            class_log_prior=self.nb.class_log_prior, feature_log_prob=self.nb.feature_log_prob)
 
     @classmethod
     def load(cls, path: PathLike) -> "PlaceClassifier":
         """Read a classifier written by :meth:`save` (no pickles, safe YAML)."""
-        import yaml
-
-        stem = Path(path)
-        if stem.suffix in (".npz", ".yaml"):
-            stem = stem.with_suffix("")
-        npz, yml = stem.with_suffix(".npz"), stem.with_suffix(".yaml")
-        for f in (npz, yml):
-            if not f.is_file():
-                raise ModelFileError("place classifier file missing", f)
-        try:
-            meta = yaml.safe_load(yml.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise ModelFileError(f"not readable YAML ({str(exc).splitlines()[0]})", yml) from None
-        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise ModelFileError(f"not a place classifier (format must be {FORMAT!r})", yml)
-        if meta.get("version") != VERSION:
-            raise ModelFileError(f"unsupported version {meta.get('version')!r} (expected {VERSION})", yml)
+        npz, yml, meta = _read_model_meta(path, FORMAT, "place classifier")
         try:
             d, nbm = meta["dictionary"], meta["naive_bayes"]
-            dictionary = Dictionary(d["kind"], tuple(d["classes"]), tuple(d["attributes"]), float(d["threshold"]),
-                                    d["mode"])
+            dictionary = _dictionary_from(d)
             nb = NaiveBayes(nbm["model"], float(nbm["alpha"]), bool(nbm["fit_prior"]))
             places = tuple(str(p) for p in meta["places"])
         except (KeyError, TypeError) as exc:
