@@ -206,18 +206,7 @@ def bootstrap_dictionaries(preds, places, mode: str, kind_a: str, kind_b: str, d
                            seed: int = 0) -> tuple[float, float, float]:
     """Paired bootstrap over test rooms of one map method: share of draws where dictionary ``kind_a`` has the
     higher average precision than ``kind_b`` (same resampled rooms), and the 5 / 95 % quantiles of the difference."""
-    P = len(places)
-    ya, pa = preds[mode][kind_a]
-    yb, pb = preds[mode][kind_b]
-    rng = np.random.default_rng(seed)
-    n = len(ya)
-    diffs = []
-    for _ in range(draws):
-        pick = rng.integers(0, n, n)
-        diffs.append(score_predictions(ya[pick], pa[pick], P).avg_precision
-                     - score_predictions(yb[pick], pb[pick], P).avg_precision)
-    diffs = np.array(diffs)
-    return float(np.mean(diffs > 0)), float(np.quantile(diffs, 0.05)), float(np.quantile(diffs, 0.95))
+    return bootstrap_rooms(preds, places, (mode, kind_a), (mode, kind_b), draws, seed)
 
 
 def bootstrap_rooms(preds, places, a: tuple[str, str], b: tuple[str, str], draws: int = 1000,

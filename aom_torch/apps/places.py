@@ -289,6 +289,14 @@ def make_dictionary(kind: str, classes: Optional[Sequence[str]] = None, regular:
 # ---------------------------------------------------------------------------------------------- naive Bayes
 
 
+def _log_prior(class_count: np.ndarray, fit_prior: bool) -> np.ndarray:
+    """log P(place): from the training counts, or uniform without ``fit_prior``."""
+    if not fit_prior:
+        return np.full(len(class_count), -np.log(len(class_count)))
+    with np.errstate(divide="ignore"):
+        return np.log(class_count) - np.log(class_count.sum())
+
+
 @dataclass
 class NaiveBayes:
     """Naive Bayes over word counts with Laplace (additive) smoothing.
@@ -355,10 +363,7 @@ class NaiveBayes:
     @property
     def class_log_prior(self) -> np.ndarray:
         self._need_fit()
-        if not self.fit_prior:
-            return np.full(len(self.class_count), -np.log(len(self.class_count)))
-        with np.errstate(divide="ignore"):
-            return np.log(self.class_count) - np.log(self.class_count.sum())
+        return _log_prior(self.class_count, self.fit_prior)
 
     @property
     def feature_log_prob(self) -> np.ndarray:
@@ -544,10 +549,7 @@ class ObjectAttributeNB:
     @property
     def class_log_prior(self) -> np.ndarray:
         self._need_fit()
-        if not self.fit_prior:
-            return np.full(len(self.class_count), -np.log(len(self.class_count)))
-        with np.errstate(divide="ignore"):
-            return np.log(self.class_count) - np.log(self.class_count.sum())
+        return _log_prior(self.class_count, self.fit_prior)
 
     @property
     def object_log_prob(self) -> np.ndarray:
