@@ -201,6 +201,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gate", type=float, default=1.0, help="association gate, metres")
     ap.add_argument("--class-eps", type=float, default=None, help="score_objects class_eps (default: the library's)")
+    ap.add_argument("--calibration", metavar="FILE", default=None,
+                    help="also rank with this per-attribute OAD calibration (aom query --calibration) and "
+                         "print its row beside the uncalibrated one")
     ap.add_argument("--rows", action="store_true", help="print every query")
     ap.add_argument("--demo", default="/tmp/demo_ref", help="an `aom demo` output folder to include (if present)")
     args = ap.parse_args(argv)
@@ -209,6 +212,11 @@ def main(argv=None) -> int:
     if not pairs:
         print("no maps: pass --pair MAP GROUNDTRUTH", file=sys.stderr)
         return 2
+    calib = None
+    if args.calibration:
+        from aom_torch.apps.query_calibration import load_calibration
+
+        calib = load_calibration(args.calibration)
     rng = np.random.default_rng(args.seed)
     loaded = []
     for mp, gp in pairs:
@@ -247,17 +255,22 @@ def main(argv=None) -> int:
         n_cls = sum(1 for o in amap.objects if o.class_name == t.cls)
         hit, n_tied = top1_credit(m, assoc, t.gt_id)
         hit_gt, _ = top1_credit(mg, assoc, t.gt_id)
+        mc = score_objects(amap, q, calibration=calib, **kw) if calib is not None else m
+        hit_c, _ = top1_credit(mc, assoc, t.gt_id)
         rows.append(dict(map=mp.parent.name, text=text, gt=t.gt_id, cls=t.cls, rank=rank_of(m, assoc, t.gt_id),
-                         rank_gt=rank_of(mg, assoc, t.gt_id), hit=hit, hit_gt=hit_gt, tied=n_tied, score=m[0].score,
+                         rank_gt=rank_of(mg, assoc, t.gt_id), rank_c=rank_of(mc, assoc, t.gt_id), hit_c=hit_c,
+                         hit=hit, hit_gt=hit_gt, tied=n_tied, score=m[0].score,
                          chance=n_t / len(amap.objects), class_only=min(1.0, n_t / n_cls),
                          colour=any(a in COLOURS for a, _ in terms), competitors=len(comp) > 0))
     n = len(rows)
     if args.rows:
-        print("\n| # | map | query | target (gt id) | rank, map OAD | rank, gt OAD |")
-        print("|---|---|---|---|---|---|")
+        cal_head = (" rank, calibrated |", "---|") if calib is not None else ("", "")
+        print("\n| # | map | query | target (gt id) | rank, map OAD | rank, gt OAD |" + cal_head[0])
+        print("|---|---|---|---|---|---|" + cal_head[1])
         for i, r in enumerate(rows, 1):
             tie = f" (tie of {r['tied']} at the top: {r['hit']:.2f} of a hit)" if r["tied"] > 1 else ""
-            print(f"| {i} | {r['map']} | {r['text']} | {r['cls']} {r['gt']} | {r['rank']}{tie} | {r['rank_gt']} |")
+            cal = f" {r['rank_c']} |" if calib is not None else ""
+            print(f"| {i} | {r['map']} | {r['text']} | {r['cls']} {r['gt']} | {r['rank']}{tie} | {r['rank_gt']} |{cal}")
     top1 = np.mean([r["hit"] for r in rows])
     top3 = np.mean([r["rank"] is not None and r["rank"] <= 3 for r in rows])
     mrr = np.mean([1.0 / r["rank"] if r["rank"] else 0.0 for r in rows])
@@ -269,7 +282,16 @@ def main(argv=None) -> int:
           f"(top-1 counts j/k of a hit there; top-3 and MRR use the library's order)\n")
     print("| ranking | top-1 | top-3 | MRR |")
     print("|---|---|---|---|")
-    print(f"| map OADs (aom query) | {100 * top1:.0f} % | {100 * top3:.0f} % | {mrr:.3f} |")
+    print(f"| map OADs (aom query) | {100 * top1:.1f} % | {100 * top3:.0f} % | {mrr:.3f} |")
+    if calib is not None:
+        c1 = np.mean([r["hit_c"] for r in rows])
+        c3 = np.mean([r["rank_c"] is not None and r["rank_c"] <= 3 for r in rows])
+        cm = np.mean([1.0 / r["rank_c"] if r["rank_c"] else 0.0 for r in rows])
+        print(f"| map OADs, calibrated ({Path(args.calibration).name}) | {100 * c1:.1f} % | {100 * c3:.0f} % | "
+              f"{cm:.3f} |")
+        changed = sum(1 for r in rows if r["hit_c"] != r["hit"])
+        print(f"(calibration changes the top-1 credit of {changed} queries: "
+              f"{sum(1 for r in rows if r['hit_c'] > r['hit'])} up, {sum(1 for r in rows if r['hit_c'] < r['hit'])} down)")
     print(f"| ground-truth attributes as OAD (upper bound) | {100 * g1:.0f} % | {100 * g3:.0f} % | {gm:.3f} |")
     print(f"| class only, uniform within the class | {100 * np.mean([r['class_only'] for r in rows]):.0f} % | - | - |")
     print(f"| random ranking (chance) | {100 * np.mean([r['chance'] for r in rows]):.0f} % | - | - |")

@@ -57,11 +57,14 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Optional, Sequence, Union
 
 from aom_torch.core.classes import ALIASES, CLASSES
 from aom_torch.core.errors import InputError, PathLike
 from aom_torch.mapping.objects import AttributedObjectMap, ObjectModel
+
+if TYPE_CHECKING:
+    from aom_torch.apps.query_calibration import Calibration
 
 __all__ = ["SYNONYMS", "STOP_WORDS", "NEGATIONS", "QueryTerm", "Query", "Match", "parse_query",
            "score_objects", "search", "load_map_any", "format_table", "matches_to_json"]
@@ -291,7 +294,8 @@ def vocabulary_words(attributes: Sequence[str], classes: Sequence[str] = CLASSES
 
 
 # ----------------------------------------------------------------------------------- scoring
-def _object_terms(obj: ObjectModel, query: Query, eps: float, class_eps: float) -> list[tuple[str, float]]:
+def _object_terms(obj: ObjectModel, query: Query, eps: float, class_eps: float,
+                  calibration=None) -> list[tuple[str, float]]:
     out: list[tuple[str, float]] = []
     if query.class_name is not None:
         same = obj.class_name == query.class_name
@@ -301,6 +305,8 @@ def _object_terms(obj: ObjectModel, query: Query, eps: float, class_eps: float) 
     values = oad.as_dict() if oad is not None and oad.count > 0 else {}
     for t in query.terms:
         p = values.get(t.attribute)
+        if p is not None and calibration is not None:
+            p = calibration(t.attribute, min(max(float(p), 0.0), 1.0))
         q = 0.5 if p is None else (1.0 - p if t.negated else p)
         q = min(max(float(q), 0.0), 1.0)                 # an OAD is a mean of probabilities; guard anyway
         out.append((t.label, eps + (1.0 - 2.0 * eps) * q))
@@ -308,7 +314,7 @@ def _object_terms(obj: ObjectModel, query: Query, eps: float, class_eps: float) 
 
 
 def score_objects(amap: AttributedObjectMap, query: Query, eps: float = 0.01, class_eps: float = 0.001,
-                  top: Optional[int] = None) -> list[Match]:
+                  top: Optional[int] = None, calibration: Union[None, "Calibration", PathLike] = None) -> list[Match]:
     """Rank the objects of ``amap`` for ``query`` (see the module docstring for the model).
 
     Args:
@@ -316,6 +322,10 @@ def score_objects(amap: AttributedObjectMap, query: Query, eps: float = 0.01, cl
             in ``[eps, 1 - eps]`` and strictly increasing in ``q`` (no ties at a clip).
         class_eps: probability that an object of another class is the named class.
         top: keep only the best ``top`` matches (None: all).
+        calibration: optional per-attribute monotone map of OAD values to probabilities
+            (:class:`aom_torch.apps.query_calibration.Calibration` or the path of its YAML file),
+            applied to each OAD value before negation and the noise channel. None: the OAD
+            value is used as it is (the default).
     Returns:
         Matches, best first, ranks 1..n.
     """
@@ -323,6 +333,10 @@ def score_objects(amap: AttributedObjectMap, query: Query, eps: float = 0.01, cl
         raise InputError(f"eps must lie in (0, 0.5), got {eps}")
     if not 0 < class_eps < 0.5:
         raise InputError(f"class_eps must lie in (0, 0.5), got {class_eps}")
+    if calibration is not None and not callable(calibration):
+        from aom_torch.apps.query_calibration import load_calibration
+
+        calibration = load_calibration(calibration)
     names = set(amap.attribute_names)
     for o in amap.objects:
         if o.model.oad is not None:
@@ -333,7 +347,7 @@ def score_objects(amap: AttributedObjectMap, query: Query, eps: float = 0.01, cl
     n = max(query.num_terms, 1)
     rows = []
     for o in amap.objects:
-        ev = _object_terms(o, query, eps, class_eps)
+        ev = _object_terms(o, query, eps, class_eps, calibration)
         logp = float(sum(math.log(q) for _, q in ev))
         box = o.current_box()
         rows.append((logp, o, ev, box))
@@ -373,11 +387,12 @@ def load_map_any(path: PathLike) -> AttributedObjectMap:
 
 def search(map_or_path: Union[AttributedObjectMap, PathLike], text: str, lenient: bool = False,
            top: Optional[int] = None, eps: float = 0.01, class_eps: float = 0.001,
-           attributes: Optional[Sequence[str]] = None) -> tuple[Query, list[Match]]:
+           attributes: Optional[Sequence[str]] = None,
+           calibration: Union[None, "Calibration", PathLike] = None) -> tuple[Query, list[Match]]:
     """Parse ``text`` and rank the objects of a map (an object or a path, see :func:`load_map_any`).
 
     ``attributes``: the vocabulary (default: the map's attribute names, else the configured
-    default list).
+    default list). ``calibration``: see :func:`score_objects`.
     """
     amap = map_or_path if isinstance(map_or_path, AttributedObjectMap) else load_map_any(map_or_path)
     if attributes is None:
@@ -387,7 +402,7 @@ def search(map_or_path: Union[AttributedObjectMap, PathLike], text: str, lenient
 
         attributes = Config().general.attributes
     query = parse_query(text, attributes, lenient=lenient)
-    return query, score_objects(amap, query, eps, class_eps, top)
+    return query, score_objects(amap, query, eps, class_eps, top, calibration)
 
 
 # ----------------------------------------------------------------------------------- output

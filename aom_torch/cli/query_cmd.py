@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "[eps, 1 - eps] (default 0.01)")
     p.add_argument("--class-eps", type=float, default=0.001,
                    help="probability that an object of another class is the named one (default 0.001)")
+    p.add_argument("--calibration", metavar="FILE", default=None,
+                   help="per-attribute calibration of OAD values (YAML, e.g. "
+                        "aom_torch/apps/query_calibration_sim.yaml; default: none, OAD values as they are)")
     p.add_argument("--vocabulary", action="store_true", help="list the accepted words of this map and exit")
     p.set_defaults(func=run)
     return p
@@ -51,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     if args.top < 0:
         raise InputError(f"--top must be >= 0, got {args.top}")
     query, matches = search(amap, args.text, lenient=args.lenient, top=args.top or None, eps=args.eps,
-                            class_eps=args.class_eps)
+                            class_eps=args.class_eps, calibration=args.calibration)
     for w in query.ignored:
         print(f"aom query: warning: ignored unknown word {w!r}", file=sys.stderr)
     print(matches_to_json(query, matches) if args.json else format_table(query, matches))
