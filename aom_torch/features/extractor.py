@@ -37,7 +37,7 @@ from torch import nn
 from aom_torch.core.errors import ModelFileError
 from aom_torch.features._checks import BoxesLike, ImageLike, as_boxes, as_image, check_shape
 from aom_torch.features.colour import lab_pixels
-from aom_torch.features.histograms import NUM_REGIONS, inside_boxes, region_histograms
+from aom_torch.features.histograms import NUM_REGIONS, inside_boxes, region_histograms, region_histograms_shared
 from aom_torch.features.hog import HOG_ORIENTATIONS, hog_pyramid, pyramid_scales
 from aom_torch.features.quantize import nearest_centre
 from aom_torch.features.texton import MR8_ISO_SIGMA, MR8_SIGMAS, gaussian_derivative_kernels, mr8_responses
@@ -368,8 +368,7 @@ class AttributeFeatures(nn.Module):
             if not histograms:
                 return codes, None
             t = time.perf_counter()
-            hist = torch.cat([region_histograms(codes[0], pxy, b, kc).reshape(d, -1),
-                              region_histograms(codes[1], pxy, b, kt).reshape(d, -1)], 1)
+            hist = torch.cat([h.reshape(d, -1) for h in region_histograms_shared(codes, pxy, b, (kc, kt))], 1)
             times["colour+texture"] = time.perf_counter() - t
             return codes, hist
 
@@ -416,9 +415,12 @@ class AttributeFeatures(nn.Module):
         kc, kt, kh = self.sizes
         with _Stopwatch(profile, boxes.device)("histograms"):
             b = boxes.float()
-            parts = [region_histograms(codes[0], s.pixel_xy, b, kc),
-                     region_histograms(codes[1], s.pixel_xy, b, kt),
-                     region_histograms(codes[2], s.hog_xy, b, kh)]
+            if torch.jit.is_tracing():
+                parts = [region_histograms(codes[0], s.pixel_xy, b, kc),
+                         region_histograms(codes[1], s.pixel_xy, b, kt)]
+            else:
+                parts = region_histograms_shared(codes[:2], s.pixel_xy, b, (kc, kt))
+            parts.append(region_histograms(codes[2], s.hog_xy, b, kh))
             return torch.cat([p.reshape(p.shape[0], -1) for p in parts], 1)
 
     def from_samples(self, s: FrameSamples, boxes: torch.Tensor, profile: Optional[dict] = None) -> torch.Tensor:

@@ -51,13 +51,32 @@ def region_histograms(codes: torch.Tensor, points: torch.Tensor, boxes: torch.Te
     [[0.333, 0.667], [1.0, 0.0], [0.0, 1.0]]
     """
     check_shape(codes, "N", "codes")
+    return _code_histograms(codes, *_sample_cells(points, boxes), boxes, num_codes)
+
+
+def region_histograms_shared(codes: tuple[torch.Tensor, ...], points: torch.Tensor, boxes: torch.Tensor,
+                             num_codes: tuple[int, ...]) -> list[torch.Tensor]:
+    """:func:`region_histograms` of several codings of the same samples (colour and texture words
+    of the same pixels): the samples' boxes and cells are found once. Same values."""
+    for c in codes:
+        check_shape(c, "N", "codes")
+    inside, cell = _sample_cells(points, boxes)
+    return [_code_histograms(c, inside, cell, boxes, k) for c, k in zip(codes, num_codes)]
+
+
+def _sample_cells(points: torch.Tensor, boxes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(D, N)`` bool: sample in box; ``(D, N)`` int64: its cell of the box's 3 x 2 grid."""
     inside = inside_boxes(points, boxes)
     x, y = points[:, 0][None], points[:, 1][None]
     w = (boxes[:, 2:3] - boxes[:, 0:1])
     h = (boxes[:, 3:4] - boxes[:, 1:2])
     col = torch.floor((x - boxes[:, 0:1]) * GRID_COLS / w).clamp(0, GRID_COLS - 1)
     row = torch.floor((y - boxes[:, 1:2]) * GRID_ROWS / h).clamp(0, GRID_ROWS - 1)
-    cell = (row * GRID_COLS + col).to(torch.int64)                       # (D, N)
+    return inside, (row * GRID_COLS + col).to(torch.int64)
+
+
+def _code_histograms(codes: torch.Tensor, inside: torch.Tensor, cell: torch.Tensor, boxes: torch.Tensor,
+                     num_codes: int) -> torch.Tensor:
     index = cell * num_codes + codes[None].to(torch.int64)
     cells = GRID_ROWS * GRID_COLS
     hist = torch.zeros_like(boxes[:, :1], dtype=torch.float32).repeat(1, cells * num_codes)
