@@ -18,7 +18,6 @@ import json
 import os
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import torch
@@ -27,17 +26,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_attributes_features import BOXES, test_image  # noqa: E402
+from bench_attributes_features import BOXES, median_ms, test_image  # noqa: E402
 
 
 def _median_s(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
+    return median_ms(fn, repeats) / 1000.0
 
 
 def machine_rates(repeats: int = 5) -> tuple[float, float]:
