@@ -107,39 +107,22 @@ def bench_frame(img: np.ndarray, repeats: int, model_dir) -> None:
         model, what = AttributeModel.load(path), str(path)
     else:
         model, what = random_model((128, 256, 1000), names=[f"a{i}" for i in range(30)], density=0.01), "random codebooks"
-    import aom_torch.features.extractor as extractor
-
     f = model.features
-    threads = torch.get_num_threads()
-    modes = [("quantisation in one thread (default)", False), ("quantisation in two threads", True)] if threads >= 2 \
-        else [("one thread", None)]
-    totals_by_mode = {}
-    for name, parallel in modes:
-        default = extractor.parallel_branches_default
-        if parallel is not None:
-            extractor.parallel_branches_default = lambda device, _p=parallel: _p
-        try:
-            profiles, totals = [], []
-            model.predict(img, BOXES)
-            for _ in range(repeats):
-                prof: dict = {}
-                t = time.perf_counter()
-                model.predict(img, BOXES, prof)
-                totals.append(time.perf_counter() - t)
-                profiles.append(prof)
-        finally:
-            extractor.parallel_branches_default = default
-        totals_by_mode[name] = 1000 * statistics.median(totals)
-        print(f"frame 640x480, 5 boxes, {f.feature_size}-d features, {len(model.names)} attributes ({what}), "
-              f"{threads} threads, {name}:")
-        for k in profiles[0]:
-            print(f"  {k:18s} {1000 * statistics.median(p[k] for p in profiles):6.1f} ms")
-        q = sorted(totals)
-        print(f"  {'total (wall)':18s} {totals_by_mode[name]:6.1f} ms (median of {repeats}; 10th percentile "
-              f"{1000 * q[len(q) // 10]:.1f}, min {1000 * q[0]:.1f})")
-    if len(totals_by_mode) == 2:
-        a, b = totals_by_mode.values()
-        print(f"quantisation in two threads vs one: {a / b:.2f}x")
+    profiles, totals = [], []
+    model.predict(img, BOXES)
+    for _ in range(repeats):
+        prof: dict = {}
+        t = time.perf_counter()
+        model.predict(img, BOXES, prof)
+        totals.append(time.perf_counter() - t)
+        profiles.append(prof)
+    print(f"frame 640x480, 5 boxes, {f.feature_size}-d features, {len(model.names)} attributes ({what}), "
+          f"{torch.get_num_threads()} threads:")
+    for k in profiles[0]:
+        print(f"  {k:18s} {1000 * statistics.median(p[k] for p in profiles):6.1f} ms")
+    q = sorted(totals)
+    print(f"  {'total (wall)':18s} {1000 * statistics.median(totals):6.1f} ms (median of {repeats}; 10th percentile "
+          f"{1000 * q[len(q) // 10]:.1f}, min {1000 * q[0]:.1f})")
 
 
 def main(argv=None) -> int:

@@ -125,7 +125,8 @@ def box_stage(features: AttributeFeatures, image, boxes) -> BoxStage:
     if d == 0:
         return BoxStage(rgb, b, None, (), torch.zeros(0, features.feature_size))
     with torch.no_grad():
-        s, codes, box = features.samples_and_codes(rgb, b, histograms=True)
+        s, codes = features.samples_and_codes(rgb, b)
+        box = features.histograms(s, codes, b)
     return BoxStage(rgb, b, s, codes, box.cpu().float())
 
 

@@ -23,7 +23,6 @@ Notes:
 
 from __future__ import annotations
 
-import threading
 import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -211,45 +210,6 @@ def _hog_samples(rgb: torch.Tensor, boxes: torch.Tensor, settings: FeatureSettin
     return hog, hog_xy
 
 
-_BRANCH_POOL = None
-_BRANCH_LOCK = threading.Lock()
-
-
-def _branch_pool():
-    """The one worker thread that runs the HOG branch beside the caller's colour and texture
-    branch; its torch intra-op thread count is 1 (set after torch's lazy per-thread set-up,
-    which would otherwise reset it from the process-wide count)."""
-    global _BRANCH_POOL
-    with _BRANCH_LOCK:
-        if _BRANCH_POOL is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            n = torch.get_num_threads()
-
-            def one_thread() -> None:
-                torch.get_num_threads()
-                torch.set_num_threads(1)
-
-            pool = ThreadPoolExecutor(1, thread_name_prefix="aom-features", initializer=one_thread)
-            pool.submit(lambda: None).result()
-            torch.set_num_threads(n)       # the process-wide count that new threads start from
-            _BRANCH_POOL = pool
-    return _BRANCH_POOL
-
-
-PARALLEL_QUANTISATION = False
-"""Default of :meth:`AttributeFeatures.samples_and_codes`'s ``parallel``. Off: on the 2-vCPU
-machine of the benchmarks the two threads gained between -7 % and +7 % in different runs (the
-vCPUs share a core's resources); on machines with independent cores, set it True."""
-
-
-def parallel_branches_default(device: torch.device) -> bool:
-    """Whether :meth:`AttributeFeatures.samples_and_codes` quantises in two threads by default:
-    :data:`PARALLEL_QUANTISATION`, on the CPU when the calling thread may use two cores, outside tracing."""
-    return (PARALLEL_QUANTISATION and device.type == "cpu" and not torch.jit.is_tracing()
-            and torch.get_num_threads() >= 2)
-
-
 def _texton_cropped(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Tensor, sigmas, iso: float) -> torch.Tensor:
     """MR8 at the kept samples, filtering only the union's bounding rectangle plus the filters'
     reach: inside it the responses equal those on the whole image."""
@@ -331,83 +291,22 @@ class AttributeFeatures(nn.Module):
         Returns:
             ``(D, feature_size)`` float32.
         """
-        if torch.jit.is_tracing():
-            s = frame_samples(rgb, boxes, self.settings, profile)
-            return self.from_samples(s, boxes, profile)
-        return self.samples_and_codes(rgb, boxes, profile, histograms=True)[2]
+        s, codes = self.samples_and_codes(rgb, boxes, profile)
+        return self.histograms(s, codes, boxes, profile)
 
-    def samples_and_codes(self, rgb: torch.Tensor, boxes: torch.Tensor, profile: Optional[dict] = None,
-                          parallel: Optional[bool] = None, histograms: bool = False) -> tuple:
-        """Stages 1-5: the :class:`FrameSamples` and their ``(colour, texton, hog)`` codes; with
-        ``histograms`` also stage 6, the ``(D, feature_size)`` features.
+    def samples_and_codes(self, rgb: torch.Tensor, boxes: torch.Tensor,
+                          profile: Optional[dict] = None) -> tuple[FrameSamples, tuple[torch.Tensor, ...]]:
+        """Stages 1-5: the :class:`FrameSamples` and their ``(colour, texton, hog)`` codes."""
+        s = frame_samples(rgb, boxes, self.settings, profile)
+        return s, self.codes(s, profile)
 
-        Args:
-            parallel: quantise (and histogram) HOG in a worker thread while this thread does
-                colour and texture, one intra-op thread each. Quantisation is large matrix
-                products and numpy's argmax, which release the GIL and use a second core well
-                this way, unlike the many small ops of stages 1-4, which keep this thread's
-                intra-op threads. Default :func:`parallel_branches_default`. The values are the
-                same either way.
-        Notes:
-            With ``parallel`` the profile's "quantise" is the wall time of the parallel section
-            less its "histograms", the longer branch's histogram time.
-        """
-        if parallel is None:
-            parallel = parallel_branches_default(rgb.device)
-        clock = _Stopwatch(profile, rgb.device)
-        lab, tex, pxy = _colour_texture_samples(rgb, boxes, self.settings, clock)
-        h, hxy = _hog_samples(rgb, boxes, self.settings, clock)
-        kc, kt, kh = self.sizes
-        b = boxes.float()
-        d = int(boxes.shape[0])
-        times = {"colour+texture": 0.0, "hog": 0.0}
-
-        def colour_texture() -> tuple:
-            codes = (nearest_centre(lab.float(), self.colour_centres, 2048),
-                     nearest_centre(tex.float(), self.texton_centres, 2048))
-            if not histograms:
-                return codes, None
-            t = time.perf_counter()
-            hist = torch.cat([h.reshape(d, -1) for h in region_histograms_shared(codes, pxy, b, (kc, kt))], 1)
-            times["colour+texture"] = time.perf_counter() - t
-            return codes, hist
-
-        def hog() -> tuple:
-            with torch.no_grad():
-                codes = nearest_centre(h.float(), self.hog_centres, 2048)
-                if not histograms:
-                    return codes, None
-                t = time.perf_counter()
-                hist = region_histograms(codes, hxy, b, kh).reshape(d, -1)
-                times["hog"] = time.perf_counter() - t
-                return codes, hist
-
-        if profile is not None and rgb.device.type == "cuda":
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        if parallel:
-            n = torch.get_num_threads()
-            pool = _branch_pool()
-            torch.set_num_threads(1)
-            try:
-                future = pool.submit(hog)
-                ct_codes, ct_hist = colour_texture()
-                h_codes, h_hist = future.result()
-            finally:
-                torch.set_num_threads(n)
-        else:
-            ct_codes, ct_hist = colour_texture()
-            h_codes, h_hist = hog()
-        if profile is not None:
-            if rgb.device.type == "cuda":
-                torch.cuda.synchronize()
-            wall = time.perf_counter() - t0
-            hist_time = max(times.values()) if parallel else sum(times.values())
-            profile["quantise"] = profile.get("quantise", 0.0) + wall - hist_time
-            if histograms:
-                profile["histograms"] = profile.get("histograms", 0.0) + hist_time
-        out = (FrameSamples(lab, tex, pxy, h, hxy), (*ct_codes, h_codes))
-        return out + (torch.cat([ct_hist, h_hist], 1),) if histograms else out
+    def codes(self, s: FrameSamples, profile: Optional[dict] = None) -> tuple[torch.Tensor, ...]:
+        """Stage 5: the ``(colour, texton, hog)`` nearest-centre codes of :class:`FrameSamples`."""
+        chunk = None if torch.jit.is_tracing() else 2048
+        with _Stopwatch(profile, s.lab.device)("quantise"):
+            return (nearest_centre(s.lab.float(), self.colour_centres, chunk),
+                    nearest_centre(s.texton.float(), self.texton_centres, chunk),
+                    nearest_centre(s.hog.float(), self.hog_centres, chunk))
 
     def histograms(self, s: FrameSamples, codes: tuple[torch.Tensor, ...], boxes: torch.Tensor,
                    profile: Optional[dict] = None) -> torch.Tensor:
@@ -415,23 +314,13 @@ class AttributeFeatures(nn.Module):
         kc, kt, kh = self.sizes
         with _Stopwatch(profile, boxes.device)("histograms"):
             b = boxes.float()
-            if torch.jit.is_tracing():
-                parts = [region_histograms(codes[0], s.pixel_xy, b, kc),
-                         region_histograms(codes[1], s.pixel_xy, b, kt)]
-            else:
-                parts = region_histograms_shared(codes[:2], s.pixel_xy, b, (kc, kt))
+            parts = region_histograms_shared(codes[:2], s.pixel_xy, b, (kc, kt))
             parts.append(region_histograms(codes[2], s.hog_xy, b, kh))
             return torch.cat([p.reshape(p.shape[0], -1) for p in parts], 1)
 
     def from_samples(self, s: FrameSamples, boxes: torch.Tensor, profile: Optional[dict] = None) -> torch.Tensor:
         """Quantise and histogram :class:`FrameSamples` (stages 5 and 6)."""
-        clock = _Stopwatch(profile, boxes.device)
-        chunk = None if torch.jit.is_tracing() else 2048
-        with clock("quantise"):
-            codes = (nearest_centre(s.lab.float(), self.colour_centres, chunk),
-                     nearest_centre(s.texton.float(), self.texton_centres, chunk),
-                     nearest_centre(s.hog.float(), self.hog_centres, chunk))
-        return self.histograms(s, codes, boxes, profile)
+        return self.histograms(s, self.codes(s, profile), boxes, profile)
 
     def extract(self, image: ImageLike, boxes: BoxesLike, profile: Optional[dict] = None) -> torch.Tensor:
         """Checked entry point: any accepted image (uint8/float, HWC array or CHW tensor) and

@@ -268,8 +268,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     if box is not None and spill > 0 and behind.any():            # rule 3
         oy, ox = win[0].start, win[1].start
         wbox = (int(box[0]) - ox, int(box[1]) - oy, int(box[2]) - ox, int(box[3]) - oy)
-        ok &= ~(behind & (_spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w,
-                                 band_size=_band(box, margin)) > spill * sizes))
+        ok &= ~(behind & (_spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w) > spill * sizes))
     keep[inside] = ok[lab]
     return keep_full
 
@@ -297,12 +296,11 @@ def _window(mask: np.ndarray, box, margin: float) -> Optional[tuple[slice, slice
 
 
 def _spill(depth: np.ndarray, mask: np.ndarray, labels: np.ndarray, num: int, box, margin: float,
-           jump: float, jump_z2: float, exclude: Optional[np.ndarray], band_size: Optional[int] = None) -> np.ndarray:
-    """Per segment of ``labels``: pixels of the band around ``box`` that its surface runs on into
-    (``band_size``: the band's width when ``box`` is in window coordinates, clipped by the window)."""
+           jump: float, jump_z2: float, exclude: Optional[np.ndarray]) -> np.ndarray:
+    """Per segment of ``labels``: pixels of the band around ``box`` that its surface runs on into."""
     h, w = depth.shape
     x0, y0, x1, y1 = (int(v) for v in box)
-    b = int(round(margin * max(x1 - x0, y1 - y0))) if band_size is None else band_size
+    b = _band(box, margin)
     band = np.zeros((h, w), dtype=bool)
     band[max(0, y0 - b):min(h, y1 + b), max(0, x0 - b):min(w, x1 + b)] = True
     band[y0:y1, x0:x1] = False

@@ -126,41 +126,11 @@ def test_profile_reports_every_stage(feats):
     assert all(v >= 0.0 for v in prof.values())
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_two_branch_threads_give_the_same_features_and_codes_and_restore_the_thread_count(feats, threads):
-    # HOG quantised in a worker thread beside colour and texture: bit-identical results, and
-    # the caller's intra-op thread count is what it was (the worker keeps its own count of 1)
+def test_samples_and_codes_then_histograms_equal_the_features(feats):
+    # the box stage's split (samples and codes, then histograms) gives what forward gives
     img = as_image(random_image(120, 160, seed=5))
     boxes = as_boxes([[5, 5, 60, 70], [100, 40, 158, 118], [62, 80, 90, 110]], 160, 120)
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        seq = feats.samples_and_codes(img, boxes, parallel=False, histograms=True)
-        par = feats.samples_and_codes(img, boxes, parallel=True, histograms=True)
-        assert torch.get_num_threads() == threads
-    finally:
-        torch.set_num_threads(before)
-    for a, b in zip(seq[1], par[1]):
-        assert torch.equal(a, b)
-    assert torch.equal(seq[2], par[2])
-    assert torch.equal(seq[0].hog, par[0].hog) and torch.equal(seq[0].texton, par[0].texton)
-    # and the module's forward (the default path) gives the same features
-    assert torch.equal(feats(img, boxes), seq[2])
-
-
-def test_a_failing_branch_raises_in_the_caller_and_leaves_the_thread_count(feats, monkeypatch):
-    import aom_torch.features.extractor as ex
-
-    real = ex.nearest_centre
-
-    def broken(x, centres, *a, **k):
-        if centres.shape[1] == 36:
-            raise RuntimeError("hog branch failed")
-        return real(x, centres, *a, **k)
-
-    monkeypatch.setattr(ex, "nearest_centre", broken)
-    before = torch.get_num_threads()
-    img = as_image(random_image(60, 80, seed=1))
-    with pytest.raises(RuntimeError, match="hog branch failed"):
-        feats.samples_and_codes(img, as_boxes([[0, 0, 40, 40]], 80, 60), parallel=True)
-    assert torch.get_num_threads() == before
+    s, codes = feats.samples_and_codes(img, boxes)
+    assert [int(c.shape[0]) for c in codes] == [s.lab.shape[0], s.texton.shape[0], s.hog.shape[0]]
+    assert torch.equal(feats.histograms(s, codes, boxes), feats(img, boxes))
+    assert torch.equal(feats.from_samples(s, boxes), feats(img, boxes))
