@@ -53,6 +53,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except AomError as exc:
         print(f"aom {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:  # an optional package (torch in the robot runtime, an extra)
+        from aom_torch.core.optional import missing_package_message
+
+        msg = missing_package_message(exc)
+        if msg is None:
+            raise
+        print(f"aom {args.command}: error: {msg}", file=sys.stderr)
+        return 2
     except OSError as exc:  # an output we cannot write: full disk, read-only folder, no permission
         if exc.errno not in _WRITE_ERRNOS:
             raise
