@@ -12,14 +12,26 @@
 - :mod:`.overlay`: pictures of masks over the image.
 """
 
-from aom_torch.segmentation.baselines import (BoxSegmenter, GrabCutSegmenter, LabelSegmenter, Segmenter,
-                                              WholeBoxSegmenter)
-from aom_torch.segmentation.mrf import MRFSegmenter, Segmentation, segment_frame
-from aom_torch.segmentation.osh import ObjectScaleHistograms, OSHAccumulator, load_osh, save_osh
-from aom_torch.segmentation.potentials import MRFPotentials, mrf_potentials
+from __future__ import annotations
 
-__all__ = [
-    "BoxSegmenter", "GrabCutSegmenter", "LabelSegmenter", "MRFPotentials", "MRFSegmenter",
-    "ObjectScaleHistograms", "OSHAccumulator", "Segmentation", "Segmenter", "WholeBoxSegmenter",
-    "load_osh", "mrf_potentials", "save_osh", "segment_frame",
-]
+import importlib
+
+# imported on first use (PEP 562): the numpy CPU path (baselines, cpu_terms, graphcut, osh, mrf on
+# the CPU) loads without torch, which only the tensor terms (potentials) need
+_WHERE = {"BoxSegmenter": "baselines", "GrabCutSegmenter": "baselines", "LabelSegmenter": "baselines",
+          "Segmenter": "baselines", "WholeBoxSegmenter": "baselines", "MRFSegmenter": "mrf",
+          "Segmentation": "mrf", "segment_frame": "mrf", "ObjectScaleHistograms": "osh",
+          "OSHAccumulator": "osh", "load_osh": "osh", "save_osh": "osh", "MRFPotentials": "potentials",
+          "mrf_potentials": "potentials"}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

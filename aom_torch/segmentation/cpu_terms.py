@@ -29,10 +29,9 @@ from functools import lru_cache
 from typing import Optional
 
 import numpy as np
-import torch
 
 from aom_torch.core.errors import InputError
-from aom_torch.segmentation.potentials import METHOD_TERMS, gaussian_unary
+from aom_torch.segmentation.methods import GAUSSIAN_SIGMA_FRACTION, METHOD_TERMS
 
 _F32 = np.float32
 
@@ -102,9 +101,7 @@ class BoxTerms:
         """``(h, w)`` float64 t-links of the Gaussian prior (GCS) for an ``h x w`` box."""
         t = self._gauss.get((h, w))
         if t is None:
-            u = gaussian_unary(torch.tensor([[w, h]], dtype=torch.float32), h, w, self.alpha,
-                               self.empty_bin_probability, torch.float32)[0].numpy()
-            t = u[1].astype(np.float64) - u[0]
+            t = gaussian_tlinks(h, w, self.alpha, self.empty_bin_probability)
             t.flags.writeable = False  # shared by every box of that size
             if len(self._gauss) >= 64:
                 self._gauss.clear()
@@ -265,3 +262,34 @@ def _norm3(p: tuple[np.ndarray, np.ndarray, np.ndarray], a: tuple, b: tuple) -> 
     d *= d
     acc += d
     return np.sqrt(acc, out=acc)
+
+
+def gaussian_tlinks(h: int, w: int, alpha: float, floor: float) -> np.ndarray:
+    """``(h, w)`` float64 t-links (background minus foreground unary) of the GCS Gaussian prior.
+
+    With torch installed, those of :func:`~.potentials.gaussian_unary` (bitwise the tensor
+    path); without it (the robot runtime, docs/robot.md) the same float32 operations in numpy,
+    which differ in the last bits of ``exp`` / ``log`` (up to 1e-4 of the largest t-link where
+    ``1 - p_f`` cancels; tests/segmentation/test_cpu_terms.py).
+    """
+    try:
+        import torch
+    except ImportError:
+        torch = None
+    if torch is not None:
+        from aom_torch.segmentation.potentials import gaussian_unary
+
+        u = gaussian_unary(torch.tensor([[w, h]], dtype=torch.float32), h, w, alpha, floor, torch.float32)[0].numpy()
+    else:
+        u = gaussian_unary_numpy(h, w, alpha, floor)
+    return u[1].astype(np.float64) - u[0]
+
+
+def gaussian_unary_numpy(h: int, w: int, alpha: float, floor: float = 1e-6) -> np.ndarray:
+    """``(2, h, w)`` float32: :func:`~.potentials.gaussian_unary` of one ``h x w`` box with numpy."""
+    wf, hf, frac = _F32(w), _F32(h), _F32(GAUSSIAN_SIGMA_FRACTION)
+    x = (np.arange(w, dtype=_F32)[None, :] + _F32(0.5) - wf / _F32(2)) / (wf * frac)
+    y = (np.arange(h, dtype=_F32)[:, None] + _F32(0.5) - hf / _F32(2)) / (hf * frac)
+    pf = np.exp(_F32(-0.5) * (x * x + y * y))
+    p = np.maximum(np.stack([pf, _F32(1) - pf]), _F32(floor))
+    return _F32(alpha) * -np.log(p)

@@ -34,20 +34,25 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Literal, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Literal, Optional, Sequence, Union
 
 import numpy as np
-import torch
 
 from aom_torch.config import SegmentationConfig
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 from aom_torch.core.geometry import backproject, transform_points
+from aom_torch.core.optional import require
 from aom_torch.core.types import Detection, Frame, clamp_box
 from aom_torch.segmentation.cpu_terms import BoxTerms
 from aom_torch.segmentation.graphcut import grid_recut, lattice_cut, lattice_recut
+from aom_torch.segmentation.methods import METHOD_TERMS, METHODS, Method
 from aom_torch.segmentation.osh import ObjectScaleHistograms, load_osh
-from aom_torch.segmentation.potentials import METHOD_TERMS, METHODS, Method, MRFPotentials
 from aom_torch.segmentation.refine import appearance_codes, appearance_tlinks, appearance_unary, ring_pixels
+
+if TYPE_CHECKING:
+    import torch
+
+    from aom_torch.segmentation.potentials import MRFPotentials
 
 Status = Literal["ok", "no_osh", "no_depth", "too_small"]
 
@@ -117,13 +122,15 @@ class MRFSegmenter:
 
     def __init__(self, osh: Union[ObjectScaleHistograms, PathLike, None] = None,
                  config: Optional[SegmentationConfig] = None, method: Optional[Method] = None,
-                 device: Union[str, torch.device] = "cpu", strict: bool = False):
+                 device: Union[str, "torch.device"] = "cpu", strict: bool = False):
         self.config = config if config is not None else SegmentationConfig()
         self.config.validate("segmentation")
         self.method: str = method or self.config.method
         if self.method not in METHODS:
             raise InputError(f"method must be one of {list(METHODS)}, got {self.method!r}")
-        self.device = torch.device(device)
+        #: ``"cpu"`` or ``"cuda"``: the numpy terms run on the CPU for every variant but HCSN
+        self.device_type = str(getattr(device, "type", device)).split(":")[0]
+        self._device = device
         self.strict = strict
         if not isinstance(osh, ObjectScaleHistograms):
             path = osh if osh is not None else (self.config.osh_file or None)
@@ -136,27 +143,51 @@ class MRFSegmenter:
                 osh = ObjectScaleHistograms((), np.zeros((0, 2, 2, 2, 2)))
         self.osh = osh
         c = self.config
-        tables = (None, None)
+        tables: tuple[Optional[np.ndarray], Optional[np.ndarray]] = (None, None)
         if len(osh.classes) and self.method != "gcs":
-            t3, t2 = osh.neg_log_tables(c.empty_bin_probability, c.osh_smoothing)
-            tables = (torch.from_numpy(t3), torch.from_numpy(t2))
-        self.potentials = MRFPotentials(
-            self.method, tables[0], tables[1], osh.scale_max, alpha=c.alpha, beta=c.beta, gamma=c.gamma,
-            kappa=c.kappa, hsv_scale=c.hsv_scale, xyz_floor=c.xyz_distance_floor,
-            colour_floor=c.colour_distance_floor, lam=c.hcsn_lambda, eps=c.hcsn_epsilon,
-            empty_bin_probability=c.empty_bin_probability).to(self.device)
+            tables = osh.neg_log_tables(c.empty_bin_probability, c.osh_smoothing)
+        self._tables = tables
+        self._potentials = None
         #: the numpy terms of :mod:`.cpu_terms`, used on the CPU for every variant but HCSN
         #: (None: the tensor terms of :attr:`potentials`; setting it to None forces them).
         self.box_terms: Optional[BoxTerms] = None
-        if self.device.type == "cpu" and not METHOD_TERMS[self.method][2]:
+        if self.device_type == "cpu" and not METHOD_TERMS[self.method][2]:
             self.box_terms = BoxTerms(
-                self.method, None if tables[0] is None else tables[0].numpy(),
-                None if tables[1] is None else tables[1].numpy(), osh.scale_max, alpha=c.alpha, beta=c.beta,
+                self.method, tables[0], tables[1], osh.scale_max, alpha=c.alpha, beta=c.beta,
                 gamma=c.gamma, kappa=c.kappa, hsv_scale=c.hsv_scale, xyz_floor=c.xyz_distance_floor,
                 colour_floor=c.colour_distance_floor, empty_bin_probability=c.empty_bin_probability)
+        else:  # the tensor terms: check now, before any data, that torch is there
+            require("torch", f"segmentation method {self.method} on {self.device_type}"
+                    if self.device_type != "cpu" else f"segmentation method {self.method} (its normal term)",
+                    instead="segmentation.method: hcs (numpy on the CPU)")
         self._warned: set[str] = set()
         #: seconds spent in the last call: potentials (tensor part) and cuts.
         self.last_timing: dict[str, float] = {}
+
+    @property
+    def device(self) -> "torch.device":
+        """Where the tensor terms run (imports torch)."""
+        import torch
+
+        return torch.device(self._device)
+
+    @property
+    def potentials(self) -> "MRFPotentials":
+        """The tensor terms (:class:`~.potentials.MRFPotentials` on :attr:`device`), made on first use:
+        the numpy path (:attr:`box_terms`) needs no torch."""
+        if self._potentials is None:
+            import torch
+
+            from aom_torch.segmentation.potentials import MRFPotentials
+
+            c, (t3, t2) = self.config, self._tables
+            self._potentials = MRFPotentials(
+                self.method, None if t3 is None else torch.from_numpy(t3), None if t2 is None else torch.from_numpy(t2),
+                self.osh.scale_max, alpha=c.alpha, beta=c.beta, gamma=c.gamma,
+                kappa=c.kappa, hsv_scale=c.hsv_scale, xyz_floor=c.xyz_distance_floor,
+                colour_floor=c.colour_distance_floor, lam=c.hcsn_lambda, eps=c.hcsn_epsilon,
+                empty_bin_probability=c.empty_bin_probability).to(self.device)
+        return self._potentials
 
     # ------------------------------------------------------------------ helpers
 
@@ -195,7 +226,6 @@ class MRFSegmenter:
 
     # ------------------------------------------------------------------ API
 
-    @torch.no_grad()
     def segment_frame(self, frame: Frame, detections: Sequence[Detection]) -> list[Segmentation]:
         """Segment every detection of a frame (on CUDA, one tensor call for the terms of all)."""
         boxes = [self._clamp(frame, d) for d in detections]
@@ -256,22 +286,24 @@ class MRFSegmenter:
             return self.cut_box(frame, box, *self.box_terms_of(frame, box, class_index))
         return self._tensor_masks(frame, [box], [class_index])[0][0]
 
-    @torch.no_grad()
     def _tensor_masks(self, frame: Frame, kept: list[tuple[int, int, int, int]], cls: list[int]
                       ) -> tuple[list[np.ndarray], float]:
         """Masks of clamped boxes from one tensor call of :attr:`potentials` (padded batch, any
         device), and the seconds spent in the cuts."""
+        import torch
+
         rgb_np, depth_np = crop_batch(frame, kept)
         dev = self.device
-        rgb = torch.from_numpy(rgb_np).to(dev).permute(0, 3, 1, 2).float().div_(255.0)
-        depth = torch.from_numpy(depth_np).to(dev)[:, None]
         k = frame.intrinsics
-        unary, wr, wd = self.potentials(
-            rgb, depth, torch.tensor(kept, dtype=torch.float32, device=dev),
-            torch.tensor(cls, dtype=torch.int64, device=dev),
-            torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32, device=dev),
-            torch.tensor([frame.width, frame.height], dtype=torch.float32, device=dev))
-        unary, wr, wd = unary.cpu().numpy(), wr.cpu().numpy(), wd.cpu().numpy()
+        with torch.no_grad():
+            rgb = torch.from_numpy(rgb_np).to(dev).permute(0, 3, 1, 2).float().div_(255.0)
+            depth = torch.from_numpy(depth_np).to(dev)[:, None]
+            unary, wr, wd = self.potentials(
+                rgb, depth, torch.tensor(kept, dtype=torch.float32, device=dev),
+                torch.tensor(cls, dtype=torch.int64, device=dev),
+                torch.tensor([k.fx, k.fy, k.cx, k.cy], dtype=torch.float32, device=dev),
+                torch.tensor([frame.width, frame.height], dtype=torch.float32, device=dev))
+            unary, wr, wd = unary.cpu().numpy(), wr.cpu().numpy(), wd.cpu().numpy()
         t1 = time.perf_counter()
         out = []
         for j, (x0, y0, x1, y1) in enumerate(kept):

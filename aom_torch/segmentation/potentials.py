@@ -21,26 +21,14 @@ Ops (each a plain function; :class:`MRFPotentials` is the module that holds the 
 from __future__ import annotations
 
 import math
-from typing import Literal, Optional
+from typing import Optional
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from aom_torch.core.errors import InputError
-
-Method = Literal["hcs", "hc", "hs", "gcs", "hcsn"]
-METHODS: tuple[str, ...] = ("hcs", "hc", "hs", "gcs", "hcsn")
-#: Which pairwise terms each variant of Table 2.1 uses: (colour, spatial, normal).
-METHOD_TERMS: dict[str, tuple[bool, bool, bool]] = {
-    "hs": (False, False, False),
-    "hc": (True, False, False),
-    "hcs": (True, True, False),
-    "gcs": (True, True, False),
-    "hcsn": (True, True, True),
-}
-#: sigma of the GCS Gaussian prior as a fraction of the box width / height (§2.3.2).
-GAUSSIAN_SIGMA_FRACTION = 1.0 / 3.0
+from aom_torch.segmentation.methods import GAUSSIAN_SIGMA_FRACTION, METHOD_TERMS, METHODS, Method  # noqa: F401
 
 
 def check_shape(x: Tensor, spec: str, name: str) -> None:

@@ -234,3 +234,17 @@ def test_the_cuda_batch_gives_the_masks_of_the_cpu_fast_path(scene_maker, tiny_o
     for a, b in zip(gpu.segment_frame(s.frame, dets), cpu.segment_frame(s.frame, dets)):
         assert (a.mask != b.mask).mean() < 1e-3  # CUDA's float32 maths may differ in the last bits
         assert a.status == b.status
+
+
+def test_gaussian_prior_in_numpy_is_the_tensor_prior_up_to_rounding():
+    """Without torch (the robot runtime) the GCS prior comes from numpy: the same float32 formula;
+    ``exp`` / ``log`` and the cancellation in ``1 - p_f`` leave about 1e-4 of the largest value."""
+    from aom_torch.segmentation.cpu_terms import gaussian_unary_numpy
+    from aom_torch.segmentation.potentials import gaussian_unary
+
+    for h, w in [(2, 2), (7, 30), (64, 48), (121, 97)]:
+        ref = gaussian_unary(torch.tensor([[w, h]], dtype=torch.float32), h, w, 500.0, 1e-6, torch.float32)[0].numpy()
+        got = gaussian_unary_numpy(h, w, 500.0, 1e-6)
+        assert got.shape == ref.shape == (2, h, w) and got.dtype == np.float32
+        np.testing.assert_allclose(got, ref, rtol=1e-4, atol=2e-4 * float(np.abs(ref).max()))
+
