@@ -141,7 +141,10 @@ class RgbdOdometry:
 
     def __init__(self, intrinsics: CameraIntrinsics, config: Optional[OdometryConfig] = None,
                  initial_pose: Optional[np.ndarray] = None) -> None:
-        import open3d as o3d
+        from aom_torch.core.optional import require
+
+        o3d = require("open3d", "RGB-D odometry (aom map --poses odometry, or a sequence without poses)",
+                      "pip install open3d", instead="a sequence with poses (groundtruth.txt)")
 
         self._o3d = o3d
         self.config = config or OdometryConfig()

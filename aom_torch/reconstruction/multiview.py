@@ -26,19 +26,22 @@ Notes:
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Sequence, Union
+from typing import TYPE_CHECKING, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
-import torch
 
 from aom_torch.config import ReconstructionConfig
 from aom_torch.core.errors import InputError
-from aom_torch.reconstruction.outliers import statistical_outlier_removal
+from aom_torch.core.optional import require
+from aom_torch.reconstruction.outliers_numpy import cpu_knn_backend, remove_statistical_outliers
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["ObjectCloud", "reconstruct_offline", "reconstruct_online", "remove_outliers_weighted"]
 
-ArrayLike = Union[np.ndarray, torch.Tensor]
+ArrayLike = Union[np.ndarray, "torch.Tensor"]
 
 
 class ObjectCloud(NamedTuple):
@@ -48,8 +51,13 @@ class ObjectCloud(NamedTuple):
     weights: np.ndarray
 
 
+def _numpy(a) -> np.ndarray:
+    """An array of ``a``; a tensor is copied to the CPU (no torch import for arrays)."""
+    return a.detach().cpu().numpy() if hasattr(a, "detach") else np.asarray(a)
+
+
 def _as_points(a: ArrayLike, what: str) -> np.ndarray:
-    arr = a.detach().cpu().numpy() if isinstance(a, torch.Tensor) else np.asarray(a)
+    arr = _numpy(a)
     try:
         arr = arr.astype(np.float64).reshape(-1, 3)
     except (TypeError, ValueError):
@@ -60,15 +68,31 @@ def _as_points(a: ArrayLike, what: str) -> np.ndarray:
 
 
 def remove_outliers_weighted(points: np.ndarray, weights: np.ndarray, cfg: ReconstructionConfig,
-                             device: Union[str, torch.device] = "cpu") -> np.ndarray:
-    """Indices kept by the outlier removal of ``cfg`` (Alg. 5.3 lines 7-9) on weighted points."""
+                             device: Union[str, "torch.device"] = "cpu") -> np.ndarray:
+    """Indices kept by the outlier removal of ``cfg`` (Alg. 5.3 lines 7-9) on weighted points.
+
+    ``reconstruction.knn_backend``: ``auto`` is Open3D's k-NN on the CPU (SciPy's when Open3D is
+    not installed) and the tensor k-NN on CUDA. With a CPU k-NN (``open3d``, ``scipy``) the
+    statistics run in numpy (:mod:`.outliers_numpy`, no torch), with ``torch`` in tensor ops
+    (:mod:`.outliers`).
+    """
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
-    p = torch.from_numpy(np.ascontiguousarray(points)).to(device)
-    w = torch.from_numpy(np.ascontiguousarray(weights, dtype=np.float64)).to(device)
+    on_cpu = str(getattr(device, "type", device)).split(":")[0] == "cpu"
     backend = cfg.knn_backend
     if backend == "auto":
-        backend = "open3d" if torch.device(device).type == "cpu" else "torch"
+        backend = cpu_knn_backend("auto") if on_cpu else "torch"
+    if on_cpu and backend in ("open3d", "scipy"):
+        return remove_statistical_outliers(
+            points, cfg.outlier_k, cfg.outlier_std, np.ascontiguousarray(weights, dtype=np.float64),
+            method=cfg.outlier_method, two_sided=cfg.outlier_two_sided,
+            bins=cfg.outlier_bins if cfg.outlier_bins > 0 else None, backend=backend)
+    torch = require("torch", f"reconstruction.knn_backend: {cfg.knn_backend}" + ("" if on_cpu else f" on {device}"),
+                    instead="reconstruction.knn_backend: scipy")
+    from aom_torch.reconstruction.outliers import statistical_outlier_removal
+
+    p = torch.from_numpy(np.ascontiguousarray(points)).to(device)
+    w = torch.from_numpy(np.ascontiguousarray(weights, dtype=np.float64)).to(device)
     keep = statistical_outlier_removal(p, cfg.outlier_k, cfg.outlier_std, w, method=cfg.outlier_method,
                                        two_sided=cfg.outlier_two_sided,
                                        bins=cfg.outlier_bins if cfg.outlier_bins > 0 else None, backend=backend)
@@ -83,7 +107,7 @@ def _voxels(points: np.ndarray, weights: np.ndarray, voxel: float) -> ObjectClou
 
 
 def reconstruct_offline(observation_clouds: Sequence[ArrayLike], cfg: ReconstructionConfig,
-                        device: Union[str, torch.device] = "cpu") -> ObjectCloud:
+                        device: Union[str, "torch.device"] = "cpu") -> ObjectCloud:
     """Alg. 2.2: all views together, outlier removal, voxel grid.
 
     Args:
@@ -110,7 +134,7 @@ def reconstruct_offline(observation_clouds: Sequence[ArrayLike], cfg: Reconstruc
 
 def reconstruct_online(model_points: Optional[ArrayLike], model_weights: Optional[ArrayLike],
                        observation_clouds: Sequence[ArrayLike], cfg: ReconstructionConfig,
-                       device: Union[str, torch.device] = "cpu",
+                       device: Union[str, "torch.device"] = "cpu",
                        observation_weights: Optional[Sequence[Optional[ArrayLike]]] = None
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Alg. 5.3, one refit: the previous model plus the queued observations -> the new model.
@@ -143,8 +167,7 @@ def reconstruct_online(model_points: Optional[ArrayLike], model_weights: Optiona
     if model_weights is None:
         mw = np.ones(len(mp))
     else:
-        mw = (model_weights.detach().cpu().numpy() if isinstance(model_weights, torch.Tensor)
-              else np.asarray(model_weights)).astype(np.float64).reshape(-1)
+        mw = _numpy(model_weights).astype(np.float64).reshape(-1)
         if len(mw) != len(mp):
             raise InputError(f"{len(mp)} model points but {len(mw)} model weights")
         if not np.all(np.isfinite(mw)) or np.any(mw < 0):
@@ -159,7 +182,7 @@ def reconstruct_online(model_points: Optional[ArrayLike], model_weights: Optiona
         if wo is None:
             wl.append(np.ones(len(o)))
             continue
-        wo = np.asarray(wo.detach().cpu().numpy() if isinstance(wo, torch.Tensor) else wo, dtype=np.float64).reshape(-1)
+        wo = np.asarray(_numpy(wo), dtype=np.float64).reshape(-1)
         if len(wo) != len(o) or not np.all(np.isfinite(wo)) or np.any(wo < 0):
             raise InputError(f"observation cloud {i}: weights must be {len(o)} finite values >= 0")
         wl.append(wo)

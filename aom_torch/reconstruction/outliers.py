@@ -282,35 +282,17 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
 
 def _mean_open3d(points: Tensor, k: int, include_self: bool) -> Tensor:
     """Mean k-NN distance by Open3D's ``core.nns.NearestNeighborSearch`` (CPU, float64)."""
-    import numpy as np
-    import open3d as o3d
+    from aom_torch.reconstruction.outliers_numpy import mean_knn_distance_cpu
 
-    p = o3d.core.Tensor(np.ascontiguousarray(points.detach().cpu().numpy(), dtype=np.float64))
-    n = int(points.shape[0])
-    kk = min(n, k + (0 if include_self else 1))
-    nns = o3d.core.nns.NearestNeighborSearch(p)
-    nns.knn_index()
-    _, d2 = nns.knn_search(p, kk)
-    d = np.sqrt(np.maximum(d2.numpy(), 0.0))
-    if not include_self:
-        d = d[:, 1:]
-    m = d.mean(1) if d.shape[1] else np.zeros(n)
+    m = mean_knn_distance_cpu(points.detach().cpu().numpy(), k, include_self, "open3d")
     return torch.from_numpy(m).to(points.device)
 
 
 def _mean_scipy(points: Tensor, k: int, include_self: bool) -> Tensor:
     """Mean k-NN distance by SciPy's ``cKDTree`` (CPU, float64; the query runs on every core and releases the GIL)."""
-    import numpy as np
-    from scipy.spatial import cKDTree
+    from aom_torch.reconstruction.outliers_numpy import mean_knn_distance_cpu
 
-    p = np.ascontiguousarray(points.detach().cpu().numpy(), dtype=np.float64)
-    n = len(p)
-    kk = min(n, k + (0 if include_self else 1))
-    d, _ = cKDTree(p).query(p, kk, workers=-1)   # queries are independent: the same result on any number of threads
-    d = d.reshape(n, kk)
-    if not include_self:
-        d = d[:, 1:]
-    m = d.mean(1) if d.shape[1] else np.zeros(n)
+    m = mean_knn_distance_cpu(points.detach().cpu().numpy(), k, include_self, "scipy")
     return torch.from_numpy(m).to(points.device)
 
 

@@ -70,8 +70,8 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
 
     Args:
         points: ``(N, 3)`` (``(N, D)`` with the scipy backend).
-        backend: ``"open3d"`` (``remove_statistical_outlier``, about twice as fast) or
-            ``"scipy"`` (a cKDTree; the two keep the same points).
+        backend: ``"open3d"`` (``remove_statistical_outlier``, about twice as fast; the cKDTree
+            when Open3D is not installed) or ``"scipy"`` (a cKDTree; the two keep the same points).
     Returns:
         ``(M,)`` sorted indices of the inliers.
     """
@@ -79,9 +79,13 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
     n = len(pts)
     if n <= k or k <= 0:
         return np.arange(n)
+    o3d = None
     if backend == "open3d" and pts.shape[1] == 3:
-        import open3d as o3d
-
+        try:
+            import open3d as o3d
+        except ImportError:  # the robot runtime without Open3D (docs/robot.md): the cKDTree below
+            o3d = None
+    if o3d is not None:
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
         _, idx = pcd.remove_statistical_outlier(nb_neighbors=int(k), std_ratio=float(std_ratio))
         return np.sort(np.asarray(idx, dtype=np.int64))
