@@ -218,7 +218,7 @@ class ReconstructionConfig:
     outlier_bins: int = 0
     """Histogram bins of the mode method; 0 = Freedman-Diaconis rule."""
     knn_backend: Literal["auto", "torch", "open3d", "scipy"] = "auto"
-    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), auto = open3d on CPU (scipy for refits in a worker thread, mapping.refit_in_background), torch on CUDA."""
+    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), auto = open3d on CPU (scipy for refits in a worker thread, mapping.refit_in_background, and when Open3D is not installed), torch on CUDA; open3d and scipy need no torch (docs/robot.md)."""
 
     def validate(self, prefix: str) -> None:
         _positive(f"{prefix}.voxel_size", self.voxel_size)

@@ -50,6 +50,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--segmentation", choices=SEGMENTERS, default=None,
                    help="segmenter: an MRF variant of Table 2.1 (default: segmentation.method of the "
                         "config, hcs) or a baseline: box (valid-depth pixels of the box), wholebox, grabcut")
+    p.add_argument("--backend", choices=("torch", "onnxruntime"), default=None,
+                   help="runtime of the tensor stages (default: attributes.backend of the config, torch). "
+                        "onnxruntime: the robot runtime, no torch needed (docs/robot.md): the attribute box "
+                        "stage runs the exported ONNX graph (attributes.onnx), the MRF terms numpy + PyMaxflow, "
+                        "the k-NN of the refits SciPy (or Open3D) on the CPU; sets attributes.backend")
     p.add_argument("--no-attributes", action="store_true", help="skip the attribute stage")
     p.add_argument("--no-stairs", action="store_true", help="skip stairway detection and modelling")
     p.add_argument("--all", action="store_true", help="also export tentative (not yet modeled) objects")
@@ -69,10 +74,14 @@ def run(args: argparse.Namespace) -> int:
     from aom_torch.config import load_config, save_config
     from aom_torch.ros.cli import open_sequence_arg
     from aom_torch.mapping.mapper import Mapper
-    from aom_torch.mapping.pipeline import StageTimer, build_map, format_map_table, load_scorer, make_segmenter
+    from aom_torch.mapping.pipeline import (StageTimer, build_map, check_backends, format_map_table, load_scorer,
+                                            make_segmenter)
     from aom_torch.mapping.store import MapStore
 
     cfg = load_config(args.config)
+    if args.backend:
+        apply_backend(cfg, args.backend, args.segmentation or cfg.segmentation.method)
+    check_backends(cfg)
     seq = open_sequence_arg(args, cfg, args.intrinsics)  # a TUM folder or a ROS bag (docs/ros.md)
     poses = choose_poses(args.poses, seq)
     detections_for, det_source = open_detections(args, cfg, seq)
@@ -117,6 +126,30 @@ def run(args: argparse.Namespace) -> int:
     if stats.faults():
         print(stats.faults(), file=sys.stderr)
     return 0
+
+
+def apply_backend(cfg, backend: str, segmentation: str) -> None:
+    """``--backend``: set ``attributes.backend``; with ``onnxruntime`` (no torch) check first that
+    no other setting asks for torch (``reconstruction.knn_backend: torch``, HCSN segmentation, a
+    CUDA device).
+
+    Raises:
+        ConfigError: naming the conflicting key and what to set instead.
+    """
+    from aom_torch.core.errors import ConfigError
+
+    cfg.attributes.backend = backend
+    if backend != "onnxruntime":
+        return
+    if cfg.reconstruction.knn_backend == "torch":
+        raise ConfigError("--backend onnxruntime runs the k-NN on the CPU without torch, but "
+                          "reconstruction.knn_backend is torch; set it to auto, scipy or open3d")
+    if segmentation == "hcsn":
+        raise ConfigError("--backend onnxruntime: segmentation hcsn needs torch (its normal term has no numpy "
+                          "path); use hcs, hc, hs or gcs")
+    if cfg.attributes.device != "cpu":
+        raise ConfigError(f"--backend onnxruntime runs on the CPU, but attributes.device is {cfg.attributes.device!r}; "
+                          "set attributes.device: cpu")
 
 
 # ---------------------------------------------------------------------- poses and detections of a raw sequence

@@ -334,6 +334,7 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     observations (:meth:`~aom_torch.mapping.mapper.Mapper.apply_pending`; the map is the same
     on every run). The ``refit wait`` stage is the time the frame loop waited for them.
     """
+    check_backends(cfg)
     mapper = mapper or Mapper(cfg)
     stats = RunStats()
     timer = timer if timer is not None else StageTimer()
@@ -353,9 +354,12 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         threads = max(1, cores - workers)
     if threads > 0:
-        import torch
-
-        torch.set_num_threads(threads)
+        try:
+            import torch
+        except ImportError:  # the robot runtime (docs/robot.md): no tensor stage to size
+            torch = None
+        if torch is not None:
+            torch.set_num_threads(threads)
     pending: list[tuple[Observation, object]] = []
     merges_seen = len(mapper.merges)
     refitted: list = []
@@ -583,6 +587,16 @@ def make_segmenter(name: str, cfg: Config, device: str = "cpu") -> Segmenter:
     raise InputError(f"unknown segmenter {name!r}; choose from {list(SEGMENTERS)}")
 
 
+def check_backends(cfg: Config) -> None:
+    """Raise :class:`~aom_torch.core.optional.MissingDependencyError` before any frame when the
+    refits' k-NN (``reconstruction.knn_backend: torch``) needs torch and it is not installed (the
+    robot runtime); the segmenter and the scorer check theirs when they are made."""
+    if cfg.reconstruction.knn_backend == "torch":
+        from aom_torch.core.optional import require
+
+        require("torch", "reconstruction.knn_backend: torch", instead="reconstruction.knn_backend: scipy")
+
+
 def load_scorer(cfg: Config, required: bool = False):
     """The attribute scorer of ``cfg.attributes`` (default: the shipped model), or None.
 
@@ -602,6 +616,9 @@ def load_scorer(cfg: Config, required: bool = False):
         from aom_torch.attributes.onnx_scorer import OnnxAttributeScorer
 
         return OnnxAttributeScorer.from_config(cfg)
+    from aom_torch.core.optional import require
+
+    require("torch", "attributes.backend: torch", instead="attributes.backend: onnxruntime (aom map --backend onnxruntime)")
     from aom_torch.attributes.scorer import AttributeScorer
 
     return AttributeScorer.from_config(cfg)
