@@ -241,6 +241,8 @@ class MappingConfig:
     """Observations with fewer 3D points are dropped."""
     tentative_timeout: float = 30.0
     """A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never)."""
+    plausible_size: float = 1 / 3
+    """A non-parametric model is confirmed (modeled, exported) only once its box reaches this fraction of its class's smallest instance on every side (aom_torch.core.classes.MIN_CLASS_SIZE: a chair 0.38 x 0.40 m, 0.75 m high; a third of it: 13 cm, 25 cm high); a smaller model is a piece of something (a chair's leg, a strip of wall beside one) and stays tentative: it takes the observations that intersect its box, is refit every k of them, and is dropped like any tentative model when no longer observed (0 = off)."""
     fitter: Literal["reconstruction", "voxel"] = "reconstruction"
     """Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone."""
     refit_voxel_first: bool = True
@@ -307,6 +309,7 @@ class MappingConfig:
             raise ConfigError(f"{prefix}.fitter must be 'reconstruction' or 'voxel', got {self.fitter!r}")
         _non_negative(f"{prefix}.view_voxel", self.view_voxel)
         _non_negative(f"{prefix}.tentative_timeout", self.tentative_timeout)
+        _non_negative(f"{prefix}.plausible_size", self.plausible_size)
         if not 0.0 <= self.view_consistency <= 1.0:
             raise ConfigError(f"{prefix}.view_consistency: must be in [0, 1], got {self.view_consistency}")
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)

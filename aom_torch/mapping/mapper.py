@@ -17,6 +17,7 @@ import numpy as np
 
 from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.config import Config
+from aom_torch.core.classes import size_implausibility
 from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectModel, Observation, ViewGeometry, box_consistency
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
@@ -242,6 +243,8 @@ class Mapper:
             return False
         if obj.modeled and obj.model.box is not None:
             return obj.model.box.intersects(obs.box)
+        if obj.model.box is not None and obj.model.box.intersects(obs.box):
+            return True     # fitted, not confirmed yet (mapping.plausible_size)
         if any(o.box is not None and o.box.intersects(obs.box) for o in obj.observations):
             return True
         job = self._job(obj) if self._pending else None
@@ -325,10 +328,20 @@ class Mapper:
     def _finish_refit(self, obj: ObjectModel, time: float) -> None:
         if not obj.modeled:
             confirms = getattr(self.fitters.get(obj.class_name), "confirms", None)
-            obj.modeled = confirms is None or bool(confirms(obj))
+            if confirms is not None:
+                obj.modeled = bool(confirms(obj))
+            else:
+                obj.modeled = not self.size_implausibility(obj)
         self.merge_intersecting(time)
         if self.on_refit is not None:
             self.on_refit(obj)
+
+    def size_implausibility(self, obj: ObjectModel) -> str:
+        """Why ``obj``'s box is too small for its class (``mapping.plausible_size``); ``""`` if it is not."""
+        if obj.model.box is None or obj.parametric:
+            return ""
+        return size_implausibility(obj.class_name, obj.model.box.size, self.cfg.mapping.plausible_size,
+                                   "xyz".index(self.cfg.general.up_axis[-1]))
 
     def apply_due(self) -> int:
         """One frame of the frame loop: install, in the order they were started, the background

@@ -5,7 +5,7 @@ from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import Observation
 
 
-def _obs(cls, centre, t, rng, attrs=None, n=100, spread=0.1):
+def _obs(cls, centre, t, rng, attrs=None, n=100, spread=0.25):
     return Observation(cls, t, int(t), (0, 0, 10, 10), np.asarray(centre) + rng.uniform(-spread, spread, size=(n, 3)),
                        attributes=attrs)
 
@@ -36,13 +36,13 @@ def test_models_that_grow_into_each_other_are_merged_with_the_oad_weighted_by_co
     m = Mapper(config_from_dict({"mapping": {"modeling_period": 2},
                                  "general": {"attributes": list(names)}}))
     for t in range(2):
-        m.add(_obs("sofa", [0, 0, 0], t, rng, attrs=[0.9, 0.1], spread=0.2))
+        m.add(_obs("sofa", [0, 0, 0.3], t, rng, attrs=[0.9, 0.1], spread=0.2))
     for t in range(4):
-        m.add(_obs("sofa", [0.6, 0, 0], 10 + t, rng, attrs=[0.3, 0.6], spread=0.2))
+        m.add(_obs("sofa", [0.6, 0, 0.3], 10 + t, rng, attrs=[0.3, 0.6], spread=0.2))
     assert len(m.amap.objects) == 2
     # an observation that bridges both boxes joins the first and, on refit, the two merge
-    m.add(_obs("sofa", [0.3, 0, 0], 20, rng, attrs=[0.5, 0.5], spread=0.25))
-    m.add(_obs("sofa", [0.3, 0, 0], 21, rng, attrs=[0.5, 0.5], spread=0.25))
+    m.add(_obs("sofa", [0.3, 0, 0.3], 20, rng, attrs=[0.5, 0.5], spread=0.25))
+    m.add(_obs("sofa", [0.3, 0, 0.3], 21, rng, attrs=[0.5, 0.5], spread=0.25))
     assert len(m.amap.objects) == 1 and len(m.merges) == 1
     o = m.amap.objects[0]
     assert o.number_of_observations == 8
@@ -246,3 +246,67 @@ def test_install_delay_zero_installs_at_the_next_frame():
         assert m.apply_due() == 1 and m.amap.objects[0].modeled
     finally:
         m.close()
+
+
+def _bar(cls, centre, t, rng, size, n=200):
+    """Points filling a box of ``size`` (x, y, z) around ``centre``: a leg, a strip of wall."""
+    return Observation(cls, t, int(t), (0, 0, 10, 10),
+                       np.asarray(centre) + rng.uniform(-0.5, 0.5, size=(n, 3)) * np.asarray(size))
+
+
+def test_a_model_too_small_for_its_class_stays_tentative_takes_its_views_and_expires():
+    """mapping.plausible_size: a 'chair' of 4 x 4 x 45 cm (a leg) is fitted but not confirmed."""
+    rng = np.random.default_rng(5)
+    m = Mapper(config_from_dict({"mapping": {"modeling_period": 3, "tentative_timeout": 5.0}}))
+    for t in range(7):
+        m.add(_bar("chair", [1.0, 0.0, 0.4], t, rng, (0.04, 0.04, 0.45)))
+    (leg,) = m.amap.objects
+    assert not leg.modeled and leg.model.box is not None          # fitted twice, never confirmed
+    assert "short horizontal side" in m.size_implausibility(leg)
+    assert leg.number_of_observations == 7                       # its views intersect its box: one model
+    assert m.amap.to_json_dict()["objects"] == []                # not exported
+    m.add(_bar("chair", [4.0, 0.0, 0.45], 20.0, rng, (0.5, 0.5, 0.9)))   # 13 s later, elsewhere
+    assert leg not in m.amap.objects and m.expired == 1
+
+
+def test_a_partial_model_is_confirmed_once_it_reaches_the_plausible_size():
+    rng = np.random.default_rng(6)
+    m = Mapper(config_from_dict({"mapping": {"modeling_period": 2}}))
+    for t in range(2):          # the top of a chair's back only: 45 x 5 x 15 cm
+        m.add(_bar("chair", [0.0, 0.0, 0.8], t, rng, (0.45, 0.05, 0.15)))
+    (obj,) = m.amap.objects
+    assert not obj.modeled
+    for t in range(2, 4):       # then the whole chair
+        m.add(_bar("chair", [0.0, 0.15, 0.45], t, rng, (0.45, 0.45, 0.85), n=4000))
+    assert m.amap.objects == [obj] and obj.modeled and obj.number_of_observations == 4
+
+
+def test_plausible_size_zero_confirms_every_fitted_model():
+    rng = np.random.default_rng(7)
+    m = Mapper(config_from_dict({"mapping": {"modeling_period": 2, "plausible_size": 0}}))
+    for t in range(2):
+        m.add(_bar("chair", [1.0, 0.0, 0.4], t, rng, (0.04, 0.04, 0.45)))
+    assert m.amap.objects[0].modeled
+
+
+def test_size_implausibility_uses_the_up_axis_and_leaves_unbounded_classes_alone():
+    from aom_torch.core.classes import MIN_CLASS_SIZE, size_implausibility
+
+    assert size_implausibility("chair", (0.5, 0.5, 0.9), 1 / 3) == ""
+    assert size_implausibility("chair", (0.5, 0.9, 0.5), 1 / 3, up_axis=1) == ""
+    assert size_implausibility("chair", (0.5, 0.5, 0.2), 1 / 3).startswith("height 0.20 m < 0.25 m")
+    assert size_implausibility("tvmonitor", (0.01, 0.7, 0.4), 1 / 3) == ""        # a thin panel
+    assert size_implausibility("tvmonitor", (0.1, 0.1, 0.4), 1 / 3).startswith("long horizontal side")
+    assert size_implausibility("bottle", (0.01, 0.01, 0.02), 1 / 3) == ""
+    assert size_implausibility("stairway", (0.01, 0.01, 0.01), 1 / 3) == ""
+    assert size_implausibility("chair", (0.01, 0.01, 0.01), 0) == ""
+    assert set(MIN_CLASS_SIZE) == {"bottle", "chair", "sofa", "diningtable", "tvmonitor"}
+
+
+def test_plausible_size_must_not_be_negative():
+    import pytest
+
+    from aom_torch.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="plausible_size"):
+        config_from_dict({"mapping": {"plausible_size": -0.1}}).validate()
