@@ -192,6 +192,9 @@ class OnnxAttributeRunner:
         if threads is not None:
             opts.intra_op_num_threads = int(threads)
             opts.inter_op_num_threads = 1
+        # idle pool threads sleep instead of spinning (as the robot scorer's session): a spinning
+        # pool takes the cores from whatever runs next on them, torch in the benchmark included
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self.session = ort.InferenceSession(str(p), opts, providers=list(providers or ["CPUExecutionProvider"]))
         except Exception as exc:  # onnxruntime raises its own exception types
