@@ -1,4 +1,4 @@
-"""Throughput of ``aom map``: this checkout against an earlier revision, torch and onnxruntime backends.
+"""Throughput of ``aom map``: this checkout against an earlier revision, torch and onnxruntime backends, and the torch-free robot runtime.
 
 Each round runs ``aom map SEQ --out DIR --fresh --quiet`` once per variant, the variants
 alternating, so that all see the same load; it prints the frame loop's stage sum (ms a frame),
@@ -6,11 +6,14 @@ frames per second over the process's wall time (start-up, the last refits and ``
 included) and the process's CPU time (user + sys), per run and as medians. ``--baseline REV``
 adds the code of a git revision (checked out with ``git worktree`` into a temporary folder and
 run with the same virtual environment). The onnxruntime variant needs ``aom export attributes``
-first; it is skipped with a note when the graph is missing.
+first; it is skipped with a note when the graph is missing. ``--torch-free`` adds ``aom map --backend
+onnxruntime`` in a torch-free virtual environment (scripts/make_robot_env.py, made in a
+temporary folder from the installed packages: the robot runtime of docs/robot.md).
 
 Usage::
 
     python benchmarks/bench_map_throughput.py --seq /tmp/demo/sequence --rounds 2 --baseline 8613cd3
+    python benchmarks/bench_map_throughput.py --seq /tmp/demo/sequence --rounds 3 --torch-free
 """
 
 from __future__ import annotations
@@ -30,12 +33,12 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN = "import sys; from aom_torch.cli.main import main; sys.exit(main(sys.argv[1:]))"
 
 
-def run_map(code: Path, seq: Path, out: Path, extra: list[str]) -> dict:
-    """One ``aom map`` of ``code`` (a checkout) on ``seq``: stage sum, wall, CPU, objects."""
+def run_map(code: Path, seq: Path, out: Path, extra: list[str], python: str = sys.executable) -> dict:
+    """One ``aom map`` of ``code`` (a checkout) on ``seq`` with ``python``: stage sum, wall, CPU, objects."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     # run from a neutral folder: python -c puts the working directory first on sys.path
-    r = subprocess.run([sys.executable, "-c", RUN, "map", str(seq), "--out", str(out), "--fresh", "--quiet", *extra],
+    r = subprocess.run([python, "-c", RUN, "map", str(seq), "--out", str(out), "--fresh", "--quiet", *extra],
                        cwd=tempfile.gettempdir(), env={**os.environ, "PYTHONPATH": str(code)},
                        capture_output=True, text=True)
     wall = time.perf_counter() - t
@@ -55,31 +58,41 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--baseline", help="git revision to compare with (run from a temporary worktree)")
     ap.add_argument("--no-onnxruntime", action="store_true", help="skip the onnxruntime backend")
+    ap.add_argument("--torch-free", action="store_true",
+                    help="also run --backend onnxruntime in a torch-free virtual environment (scripts/make_robot_env.py)")
+    ap.add_argument("--no-torch-baseline", action="store_true", help="skip this checkout's torch backend")
     args = ap.parse_args(argv)
     seq = Path(args.seq)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        variants: list[tuple[str, Path, list[str]]] = []
+        variants: list[tuple[str, Path, list[str], str]] = []
         if args.baseline:
             wt = tmp / "baseline"
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), args.baseline],
                            check=True, capture_output=True)
-            variants.append((f"baseline {args.baseline}", wt, []))
-        variants.append(("this checkout, torch", ROOT, []))
+            variants.append((f"baseline {args.baseline}", wt, [], sys.executable))
+        if not args.no_torch_baseline:
+            variants.append(("this checkout, torch", ROOT, [], sys.executable))
         from aom_torch.attributes.files import ONNX_FILE, default_model_dir
 
         if not args.no_onnxruntime:
             if (default_model_dir() / ONNX_FILE).is_file():
                 cfg = tmp / "ort.yaml"
                 cfg.write_text("attributes:\n  backend: onnxruntime\n")
-                variants.append(("this checkout, onnxruntime", ROOT, ["--config", str(cfg)]))
+                variants.append(("this checkout, onnxruntime", ROOT, ["--config", str(cfg)], sys.executable))
             else:
                 print("note: no onnxruntime graph (run `aom export attributes`): backend skipped")
-        results: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
+        if args.torch_free:
+            sys.path.insert(0, str(ROOT / "scripts"))
+            from make_robot_env import make_robot_env
+
+            variants.append(("torch-free env, onnxruntime", ROOT, ["--backend", "onnxruntime"],
+                             str(make_robot_env(tmp / "robot_env"))))
+        results: dict[str, list[dict]] = {name: [] for name, _, _, _ in variants}
         try:
             for r in range(args.rounds):
-                for i, (name, code, extra) in enumerate(variants):
-                    res = run_map(code, seq, tmp / f"out{i}", extra)
+                for i, (name, code, extra, python) in enumerate(variants):
+                    res = run_map(code, seq, tmp / f"out{i}", extra, python)
                     results[name].append(res)
                     print(f"round {r + 1}  {name:<28} {res['ms']:6.1f} ms a frame  {res['frames'] / res['wall']:5.2f} fps "
                           f"(wall {res['wall']:.1f} s)  CPU {res['cpu']:.1f} s  {res['objects']} objects  [{res['stages']}]",

@@ -1,28 +1,26 @@
 """The robot runtime (docs/robot.md): ``aom map --backend onnxruntime`` without torch.
 
-The slow test builds a real torch-free virtual environment: ``python -m venv`` plus links to the
-distributions of requirements/robot.txt (and what they depend on) as they are installed in this
-environment — nothing is downloaded — so ``import torch`` fails there; it maps a small simulated
+The slow test builds a real torch-free virtual environment (scripts/make_robot_env.py: ``python -m
+venv`` plus links to the distributions of requirements/robot.txt and what they depend on, as they
+are installed in this environment — nothing is downloaded), where ``import torch`` fails; it maps a small simulated
 sequence in it and compares the map with the torch backend's. The others block torch, kornia and
 lightning in ``sys.modules`` and check the one-line errors of the settings that need them.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
-import re
 import subprocess
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-ROBOT_REQUIREMENTS = ROOT / "requirements" / "robot.txt"
 TORCH_STACK = ("torch", "kornia", "lightning", "open3d")
 """Packages the robot runtime must never import (Open3D included: a 400 MB wheel it does not need)."""
 
@@ -56,60 +54,22 @@ for name, sub in parser._subparsers._group_actions[0].choices.items():
 
 # ---------------------------------------------------------------------- the torch-free environment
 
-def requirement_names(path: Path) -> list[str]:
-    """Distribution names of a requirements file (versions and comments dropped)."""
-    names = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        line = line.split("#", 1)[0].strip()
-        if line:
-            names.append(re.split(r"[<>=!~;\[ ]", line, maxsplit=1)[0])
-    return names
+def _robot_env_script():
+    spec = importlib.util.spec_from_file_location("make_robot_env", ROOT / "scripts" / "make_robot_env.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
-def dependency_closure(names: list[str]) -> set[str]:
-    """``names`` and every distribution they require (markers evaluated, no extras), as installed here."""
-    from packaging.requirements import Requirement
-
-    seen: set[str] = set()
-    todo = list(names)
-    while todo:
-        name = todo.pop()
-        dist = metadata.distribution(name)
-        key = dist.metadata["Name"].lower().replace("_", "-")
-        if key in seen:
-            continue
-        seen.add(key)
-        for spec in dist.requires or []:
-            req = Requirement(spec)
-            if req.marker is None or req.marker.evaluate({"extra": ""}):
-                todo.append(req.name)
-    return seen
-
-
-def make_robot_env(where: Path) -> Path:
-    """A virtual environment with the robot runtime's packages (links into this environment's
-    site-packages) and this checkout on its path; returns its python."""
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(where / "venv")], check=True)
-    python = where / "venv" / "bin" / "python"
-    site = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                               check=True, capture_output=True, text=True).stdout.strip())
-    links = where / "site"
-    links.mkdir()
-    for name in sorted(dependency_closure(requirement_names(ROBOT_REQUIREMENTS))):
-        dist = metadata.distribution(name)
-        for top in sorted({Path(str(f)).parts[0] for f in dist.files or []}):
-            src = Path(str(dist.locate_file(top)))
-            if top in ("..", "__pycache__") or top.endswith(".pth") or not src.exists() or (links / top).exists():
-                continue
-            (links / top).symlink_to(src)
-    (site / "aom_robot.pth").write_text(f"{links}\n{ROOT}\n", encoding="utf-8")
-    return python
+robot_env = _robot_env_script()
+requirement_names, dependency_closure, make_robot_env = (robot_env.requirement_names, robot_env.dependency_closure,
+                                                         robot_env.make_robot_env)
 
 
 def test_requirements_of_the_robot_runtime_name_no_torch_stack():
-    names = {n.lower() for n in requirement_names(ROBOT_REQUIREMENTS)}
+    names = {n.lower() for n in requirement_names()}
     assert {"onnxruntime", "pymaxflow", "numpy", "scipy"} <= names
-    closure = dependency_closure(requirement_names(ROBOT_REQUIREMENTS))
+    closure = dependency_closure(requirement_names())
     assert not closure & {"torch", "kornia", "lightning", "torchvision", "triton", "open3d", "sympy"}
 
 
