@@ -128,6 +128,8 @@ mapping:
   min_points: 50
   # A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never).
   tentative_timeout: 30.0
+  # A non-parametric model is confirmed (modeled, exported) only once its box reaches this fraction of its class's smallest instance on every side (aom_torch.core.classes.MIN_CLASS_SIZE: a chair 0.38 x 0.40 m, 0.75 m high; a third of it: 13 cm, 25 cm high); a smaller model is a piece of something (a chair's leg, a strip of wall beside one) and stays tentative: it takes the observations that intersect its box, is refit every k of them, and is dropped like any tentative model when no longer observed (0 = off).
+  plausible_size: 0.3333333333333333
   # Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone.
   fitter: reconstruction
   # Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point).
