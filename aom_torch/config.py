@@ -238,7 +238,7 @@ class MappingConfig:
     stair_join_distance: float = 2.0
     """Stair observations join a model within this distance of its centroid, metres (§3.2.3)."""
     min_points: int = 50
-    """Observations with fewer 3D points are dropped."""
+    """Observations with fewer 3D points are dropped; for object detections the bound is per 640x480 pixels and scales with the frame's pixel count (12 at 320x240: the same object covers a quarter of the points; aom_torch.mapping.pipeline.scaled_min_points); stairway detections: edge points, as is."""
     tentative_timeout: float = 30.0
     """A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never)."""
     plausible_size: float = 1 / 3

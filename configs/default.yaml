@@ -124,7 +124,7 @@ mapping:
   refit_max_period: 40
   # Stair observations join a model within this distance of its centroid, metres (§3.2.3).
   stair_join_distance: 2.0
-  # Observations with fewer 3D points are dropped.
+  # Observations with fewer 3D points are dropped; for object detections the bound is per 640x480 pixels and scales with the frame's pixel count (12 at 320x240: the same object covers a quarter of the points; aom_torch.mapping.pipeline.scaled_min_points); stairway detections: edge points, as is.
   min_points: 50
   # A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never).
   tentative_timeout: 30.0

@@ -162,6 +162,21 @@ class PoseGate:
         return True
 
 
+REFERENCE_PIXELS = 640 * 480
+"""Image size at which ``mapping.min_points`` holds as it is (:func:`scaled_min_points`)."""
+
+
+def scaled_min_points(min_points: int, width: int, height: int) -> int:
+    """``mapping.min_points`` for a ``width`` x ``height`` frame: the same object covers a number
+    of pixels proportional to the image's, so the bound is per 640x480 pixels (50 there, 12 at
+    320x240: a glass bottle 2.5 m away keeps a few dozen pixels with depth at 320x240). At least 1.
+
+    >>> scaled_min_points(50, 640, 480), scaled_min_points(50, 320, 240), scaled_min_points(50, 1280, 960)
+    (50, 12, 200)
+    """
+    return max(1, int(round(min_points * width * height / REFERENCE_PIXELS)))
+
+
 def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points: int,
                      attributes: Optional[np.ndarray] = None, cfg: Optional[Config] = None,
                      others: Sequence[np.ndarray] = (), segments: Optional[SegmentCache] = None) -> Optional[Observation]:
@@ -515,7 +530,8 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
             timer.add("attributes", t2 - t1)
         t3 = time.perf_counter()
         segments = frame_segments(frame, masks, cfg)
-        lifted = [lift_observation(frame, det, mask, cfg.mapping.min_points, None if probs is None else probs[i], cfg,
+        min_points = scaled_min_points(cfg.mapping.min_points, frame.intrinsics.width, frame.intrinsics.height)
+        lifted = [lift_observation(frame, det, mask, min_points, None if probs is None else probs[i], cfg,
                                    others=[mk for k, mk in enumerate(masks) if k != i], segments=segments)
                   for i, (det, mask) in enumerate(zip(dets, masks))]
         t4 = time.perf_counter()

@@ -88,3 +88,13 @@ def test_a_thin_strip_along_the_image_border_is_not_lifted():
     assert obs is not None and np.allclose(obs.points[:, 0], 2.0, atol=0.01)
     # without a cfg (no cleaning) nothing is dropped either
     assert lift_observation(frame, Detection("chair", strip), _box_mask(strip), 10) is not None
+
+
+def test_min_points_is_per_640x480_pixels_and_scales_with_the_frame():
+    from aom_torch.mapping.pipeline import scaled_min_points
+
+    assert scaled_min_points(50, 640, 480) == 50
+    assert scaled_min_points(50, 320, 240) == 12           # a quarter of the pixels (12.5, rounded)
+    assert scaled_min_points(50, 1280, 960) == 200
+    assert scaled_min_points(50, 64, 48) == 1              # never below one point
+    assert scaled_min_points(0, 640, 480) == 1
