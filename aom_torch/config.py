@@ -243,6 +243,8 @@ class MappingConfig:
     """A model not yet fitted (fewer than k observations) is dropped when not observed for this many seconds (false positives; 0 = never)."""
     plausible_size: float = 1 / 3
     """A non-parametric model is confirmed (modeled, exported) only once its box reaches this fraction of its class's smallest instance on every side (aom_torch.core.classes.MIN_CLASS_SIZE: a chair 0.38 x 0.40 m, 0.75 m high; a third of it: 13 cm, 25 cm high); a smaller model is a piece of something (a chair's leg, a strip of wall beside one) and stays tentative: it takes the observations that intersect its box, is refit every k of them, and is dropped like any tentative model when no longer observed (0 = off)."""
+    view_coverage: float = 0.2
+    """A non-parametric model (not a bottle) is confirmed only when, in the median of its latest views (view_consistency_max_views), its points cover at least this fraction of the detection box (the rectangle around their projection, inside the box; aom_torch.mapping.objects.box_coverage): a chair's leg seen alone in a hidden chair's box, or a plant in front of a TV in the TV's box, covers a tenth of it, a real object's model most of it. Bottles are exempt (a clear bottle's model holds only the pixels with depth). Until then the model stays tentative as with plausible_size (0 = off)."""
     fitter: Literal["reconstruction", "voxel"] = "reconstruction"
     """Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone."""
     refit_voxel_first: bool = True
@@ -310,6 +312,8 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_voxel", self.view_voxel)
         _non_negative(f"{prefix}.tentative_timeout", self.tentative_timeout)
         _non_negative(f"{prefix}.plausible_size", self.plausible_size)
+        if not 0 <= self.view_coverage <= 1:
+            raise ConfigError(f"{prefix}.view_coverage: must be in [0, 1], got {self.view_coverage}")
         if not 0.0 <= self.view_consistency <= 1.0:
             raise ConfigError(f"{prefix}.view_consistency: must be in [0, 1], got {self.view_consistency}")
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)

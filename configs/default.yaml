@@ -130,6 +130,8 @@ mapping:
   tentative_timeout: 30.0
   # A non-parametric model is confirmed (modeled, exported) only once its box reaches this fraction of its class's smallest instance on every side (aom_torch.core.classes.MIN_CLASS_SIZE: a chair 0.38 x 0.40 m, 0.75 m high; a third of it: 13 cm, 25 cm high); a smaller model is a piece of something (a chair's leg, a strip of wall beside one) and stays tentative: it takes the observations that intersect its box, is refit every k of them, and is dropped like any tentative model when no longer observed (0 = off).
   plausible_size: 0.3333333333333333
+  # A non-parametric model (not a bottle) is confirmed only when, in the median of its latest views (view_consistency_max_views), its points cover at least this fraction of the detection box (the rectangle around their projection, inside the box; aom_torch.mapping.objects.box_coverage): a chair's leg seen alone in a hidden chair's box, or a plant in front of a TV in the TV's box, covers a tenth of it, a real object's model most of it. Bottles are exempt (a clear bottle's model holds only the pixels with depth). Until then the model stays tentative as with plausible_size (0 = off).
+  view_coverage: 0.2
   # Refit of non-parametric models: Alg. 5.3 (outlier removal + weighted voxel grid) or the voxel grid alone.
   fitter: reconstruction
   # Pool model and queued views in the voxel grid before the outlier removal of a refit (k-NN over the model's voxels, not every view point).

@@ -18,8 +18,13 @@ import numpy as np
 from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.config import Config
 from aom_torch.core.classes import size_implausibility
-from aom_torch.mapping.objects import AttributedObjectMap, Box3D, ObjectModel, Observation, ViewGeometry, box_consistency
+from aom_torch.mapping.objects import (AttributedObjectMap, Box3D, ObjectModel, Observation, ViewGeometry, box_consistency,
+                                       box_coverage)
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
+
+COVERAGE_EXEMPT = ("bottle",)
+"""Classes without the view-coverage test (mapping.view_coverage): a clear bottle's model holds
+only the pixels with depth, so it covers little of its boxes (0.2-0.25 measured)."""
 
 
 class Fitter(Protocol):
@@ -337,11 +342,21 @@ class Mapper:
             self.on_refit(obj)
 
     def size_implausibility(self, obj: ObjectModel) -> str:
-        """Why ``obj``'s box is too small for its class (``mapping.plausible_size``); ``""`` if it is not."""
+        """Why ``obj``'s model is not (yet) an object of its class, ``""`` if it is: its box is too
+        small (``mapping.plausible_size``) or it covers too little of its views' detection boxes
+        (``mapping.view_coverage``)."""
         if obj.model.box is None or obj.parametric:
             return ""
-        return size_implausibility(obj.class_name, obj.model.box.size, self.cfg.mapping.plausible_size,
-                                   "xyz".index(self.cfg.general.up_axis[-1]))
+        m = self.cfg.mapping
+        why = size_implausibility(obj.class_name, obj.model.box.size, m.plausible_size,
+                                  "xyz".index(self.cfg.general.up_axis[-1]))
+        if why or m.view_coverage <= 0 or obj.class_name in COVERAGE_EXEMPT:
+            return why
+        views = obj.views[-max(m.view_consistency_max_views, 1):]
+        if len(views) < 3 or not len(obj.model.points):
+            return ""
+        cover = float(np.median(box_coverage(obj.model.points, views)))
+        return f"covers {cover:.2f} of its views' boxes (median) < {m.view_coverage:g}" if cover < m.view_coverage else ""
 
     def apply_due(self) -> int:
         """One frame of the frame loop: install, in the order they were started, the background

@@ -162,6 +162,36 @@ class ViewGeometry:
     box2d: tuple[int, int, int, int]
 
 
+def box_coverage(points: np.ndarray, views: Sequence[ViewGeometry], min_depth: float = 0.1,
+                 max_points: int = 4096) -> np.ndarray:
+    """Per view: the fraction of its detection box that the model covers, i.e. the area of the
+    rectangle around the projections of ``points`` (those in front of the camera, clipped to
+    the image) inside the box, over the box's area. 0 for a view that sees none of the points.
+    At most ``max_points`` points are projected (an even stride through them).
+
+    >>> v = ViewGeometry(np.eye(4), np.array([[100., 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
+    >>> box_coverage(np.array([[-0.1, -0.1, 1], [0.0, 0.0, 1]]), [v]).round(2).tolist()
+    [0.25]
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) > max_points:
+        pts = pts[:: -(-len(pts) // max_points)]
+    out = np.zeros(len(views))
+    for i, v in enumerate(views):
+        pc = pts @ v.T_cam_world[:3, :3].T + v.T_cam_world[:3, 3]
+        pc = pc[pc[:, 2] > min_depth]
+        if not len(pc):
+            continue
+        u = v.K[0, 0] * pc[:, 0] / pc[:, 2] + v.K[0, 2]
+        w = v.K[1, 1] * pc[:, 1] / pc[:, 2] + v.K[1, 2]
+        u0, u1 = np.clip([u.min(), u.max()], 0.0, float(v.width))
+        w0, w1 = np.clip([w.min(), w.max()], 0.0, float(v.height))
+        x0, y0, x1, y1 = (float(c) for c in v.box2d)
+        iw, ih = max(0.0, min(u1, x1) - max(u0, x0)), max(0.0, min(w1, y1) - max(w0, y0))
+        out[i] = iw * ih / max((x1 - x0) * (y1 - y0), 1.0)
+    return out
+
+
 def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: float = 0.05,
                     min_depth: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """Per point: in how many ``views`` it lies in the image in front of the camera, and in how

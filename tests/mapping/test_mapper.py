@@ -310,3 +310,66 @@ def test_plausible_size_must_not_be_negative():
 
     with pytest.raises(ConfigError, match="plausible_size"):
         config_from_dict({"mapping": {"plausible_size": -0.1}}).validate()
+
+
+def _views_of(points_of_box, n=6, radius=2.5):
+    """Cameras around the origin and the detection box that ``points_of_box`` projects to."""
+    from aom_torch.core.geometry import invert_rigid, look_at
+    from aom_torch.mapping.objects import ViewGeometry
+
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    out = []
+    for ang in np.linspace(0.2, np.pi - 0.2, n):
+        Tcw = invert_rigid(look_at(np.array([radius * np.cos(ang), -radius * np.sin(ang), 0.8]), np.array([0.0, 0.0, 0.45])))
+        c = points_of_box @ Tcw[:3, :3].T + Tcw[:3, 3]
+        u, v = 300 * c[:, 0] / c[:, 2] + 160, 300 * c[:, 1] / c[:, 2] + 120
+        box = (int(u.min()), int(v.min()), int(np.ceil(u.max())), int(np.ceil(v.max())))
+        out.append(ViewGeometry(Tcw, K, 320, 240, box))
+    return out
+
+
+def test_a_model_covering_a_tenth_of_its_detection_boxes_stays_tentative():
+    """mapping.view_coverage: the plant in front of a TV, inside the TV's boxes, is not a TV."""
+    rng = np.random.default_rng(8)
+    tv = np.array([[-0.5, -0.05, 0.8], [0.5, 0.05, 1.4]])                 # the detected object's extent
+    plant = rng.uniform([-0.1, -1.1, 0.8], [0.1, -0.9, 1.0], size=(1500, 3))  # 20 cm, 1 m in front of it
+    for coverage, expect in ((0.2, False), (0.0, True)):
+        m = Mapper(config_from_dict({"mapping": {"modeling_period": 6, "view_coverage": coverage}}))
+        for i, view in enumerate(_views_of(np.array([[x, y, z] for x in tv[:, 0] for y in tv[:, 1] for z in tv[:, 2]]))):
+            m.add(Observation("tvmonitor", float(i), i, view.box2d, plant, view=view))
+        (obj,) = m.amap.objects
+        assert obj.modeled is expect, (coverage, m.size_implausibility(obj))
+        if not expect:
+            assert m.size_implausibility(obj).startswith("covers 0.")
+
+
+def test_a_model_filling_its_detection_boxes_is_confirmed():
+    rng = np.random.default_rng(9)
+    chair = rng.uniform([-0.25, -0.25, 0.0], [0.25, 0.25, 0.9], size=(3000, 3))
+    m = Mapper(config_from_dict({"mapping": {"modeling_period": 6}}))
+    for i, view in enumerate(_views_of(chair)):
+        m.add(Observation("chair", float(i), i, view.box2d, chair, view=view))
+    (obj,) = m.amap.objects
+    assert obj.modeled and m.size_implausibility(obj) == ""
+
+
+def test_box_coverage_is_the_projected_rectangle_inside_the_box():
+    from aom_torch.mapping.objects import ViewGeometry, box_coverage
+
+    v = ViewGeometry(np.eye(4), np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
+    square = np.array([[-0.1, -0.1, 1.0], [0.1, 0.1, 1.0]])                 # projects onto the box exactly
+    behind = np.array([[0.0, 0.0, -1.0]])
+    assert box_coverage(square, [v]).tolist() == [1.0]
+    assert box_coverage(np.concatenate([square * [1, 0.5, 1]]), [v]).tolist() == [0.5]
+    assert box_coverage(behind, [v]).tolist() == [0.0]
+    wide = np.array([[-1.0, -0.1, 1.0], [1.0, 0.1, 1.0]])                  # clipped to the image, then the box
+    assert box_coverage(wide, [v]).tolist() == [1.0]
+
+
+def test_view_coverage_outside_0_1_is_refused():
+    import pytest
+
+    from aom_torch.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="view_coverage"):
+        config_from_dict({"mapping": {"view_coverage": 1.5}}).validate()
