@@ -13,8 +13,23 @@ grid. Against the object's ground-truth surface (``gt/objects/<id>.ply``):
   point of the perfectly segmented views: the instance masks with the same depth) that has a
   reconstruction voxel within ``--tol``.
 
+Beyond the text, the rows with "Clean" use the mapper's per-view mask cleaning
+(``clean_view_mask``), "Views" its multi-view box vote and floor clearance; the rows with
+"(Alg 5.3 weighted)" pool the cleaned views in the 5 mm voxel grid first (per-voxel weights =
+the points it holds), take the mean k-NN distance over the voxel centroids and the mean / mode
+and standard deviation from the weighted histogram of those distances (Alg. 5.3 lines 6-10 in
+the mapper's order, ``mapping.refit_voxel_first``; ``--k-53`` neighbours, threshold
+``--s-53``); "(Alg 2.2, K=30, s=...)" is Alg. 2.2 on the cleaned views with threshold ``--s-22``;
+"(Alg 5.3 online)" (``--k-online``, ``--s-online``) runs the mapper's refit itself (``ReconstructionFitter.compute``:
+views lifted as ``lift_observation`` lifts them, a refit every ``mapping.modeling_period``
+views growing by ``mapping.refit_growth``, the last at the end, the box vote and floor
+clearance inside each refit) over the object's views in order. The defaults of these
+thresholds were chosen on other sequences (default scene seeds 21 and 22, kitchen seed 11;
+docs/mapping/view_cleaning.md); the rows of the text keep K = 30, s = 1.
+
 Fig. 2.6 analog: precision and recall of HCS+Mode and HCS+Mean for a range of thresholds
-``s``, saved as ``docs/reconstruction/fig_2_6_pr_vs_s.png``.
+``s`` (left), and of the cleaned views with the box vote, offline Alg. 2.2 and Alg. 5.3
+weighted (right), saved as ``docs/reconstruction/fig_2_6_pr_vs_s.png``.
 
 Part 2 — the map (``--map``): the same sequence through ``build_map`` (HCS, attributes if a
 model is shipped, stairways), objects against the ground truth (count, duplicates, centre
@@ -29,6 +44,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -102,14 +118,54 @@ def _pr(points: np.ndarray, surface, observed, tol: float) -> tuple[float, float
     return prec, rec
 
 
+def _online(lifted, geometry, cfg) -> np.ndarray:
+    """The mapper's Alg. 5.3 over one object's views in order: its refit (``ReconstructionFitter.compute``)
+    every ``modeling_period`` views (growing by ``refit_growth`` up to ``refit_max_period`` once fitted),
+    the queued rest at the end (``Mapper.finish``); ``lifted``: per view (points, weights) as
+    ``lift_observation`` makes them (empty: not lifted). Returns the model's points."""
+    from aom_torch.mapping.mapper import ReconstructionFitter, RefitInput
+
+    m = cfg.mapping
+    fitter = ReconstructionFitter()
+    mp, mw = np.zeros((0, 3)), np.zeros(0)
+    queue, fused, modeled, nviews = [], 0, False, 0
+    views = []
+
+    def refit():
+        nonlocal mp, mw, queue, fused, modeled
+        r = fitter.compute(RefitInput(mp, mw, queue, views[-m.view_consistency_max_views:], nviews, False), cfg)
+        if r is not None:
+            mp, mw = r
+        fused += len(queue)
+        queue, modeled = [], True
+
+    for (p, w), g in zip(lifted, geometry):
+        if not len(p):
+            continue
+        queue.append((p, w))
+        views.append(g)
+        nviews += 1
+        period = m.modeling_period if not modeled else max(
+            m.modeling_period, min(m.refit_max_period, int(np.ceil(m.refit_growth * fused))))
+        if len(queue) >= period:
+            refit()
+    if queue and (modeled or len(queue) >= m.modeling_period):
+        refit()
+    return mp
+
+
 def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=None,
-              s_table: float = 1.0, max_views: int = 30):
+              s_table: float = 1.0, max_views: int = 30, s_22: float = 1.0, s_53: float = 1.0, k_53: int = 30,
+              s_online: float = 1.0, k_online: int = 30, online: bool = True):
     import torch
     from scipy.spatial import cKDTree
 
     from aom_torch.config import MappingConfig
     from aom_torch.io.ply import read_ply
+    from aom_torch.config import load_config
     from aom_torch.mapping.objects import box_consistency
+    from aom_torch.mapping.pipeline import border_strip
+    from aom_torch.reconstruction.clusters import main_component
     from aom_torch.reconstruction.knn import mean_knn_distance
     from aom_torch.reconstruction.outliers import select_inliers
     from aom_torch.reconstruction.voxel import voxel_downsample_weighted
@@ -117,7 +173,10 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
     gt, views, times = _views(seq_dir, ["hcs", "box"])
     objs = {o["id"]: o for o in gt["objects"]}
     rows = []
-    curves = {"mode": [], "mean": []}
+    curves = {"mode": [], "mean": [], "clean mode": [], "clean mean": [], "5.3w mode": [], "5.3w mean": []}
+    cfg53 = load_config(None)
+    cfg53 = dataclasses.replace(cfg53, reconstruction=dataclasses.replace(
+        cfg53.reconstruction, outlier_std=s_online, outlier_k=k_online, outlier_method="mode"))
     for oid, per in sorted(views.items()):
         if sum(len(v) > 0 for v in per.get("gt", [])) < min_views:
             continue
@@ -162,18 +221,57 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         rec["HCS+Clean+Mean+Views"] = _pr(views(model("hcsclean", "mean", s_table)), surface, observed, tol)
         rec["HCS+Clean+Views"] = _pr(views(model("hcsclean", None, s_table)), surface, observed, tol)
         rec["HCS+Clean"] = _pr(model("hcsclean", None, s_table), surface, observed, tol)
+        # Alg. 5.3 in one pass from an empty model, as the mapper's refit orders it (voxel grid
+        # first): the k-NN over the 5 mm voxel centroids of the cleaned views, weighted statistics
+        cen, cw, _ = voxel_downsample_weighted(recon["hcsclean"][0], 0.005, None, origin=np.zeros(3))
+        md53 = {}
+
+        def model53(outlier, s, k=k_53):
+            if not len(cen):
+                return cen
+            if k not in md53:
+                md53[k] = mean_knn_distance(torch.from_numpy(cen), k)
+            return cen[select_inliers(md53[k], s, torch.from_numpy(cw), method=outlier).numpy()]
+
+        for outlier in ("Mode", "Mean"):
+            rec[f"HCS+Clean+{outlier}(Alg 2.2, K=30, s={s_22:g})+Views"] = _pr(
+                views(model("hcsclean", outlier.lower(), s_22)),
+                surface, observed, tol)
+        for outlier in ("Mode", "Mean"):
+            rec[f"HCS+Clean+{outlier}(Alg 5.3 weighted, K={k_53}, s={s_53:g})+Views"] = _pr(
+                views(model53(outlier.lower(), s_53)), surface, observed, tol)
+        if online:
+            # the mapper's own refits over the views, lifted as lift_observation lifts them
+            lifted = []
+            for g, v in zip(per["geometry"], per["hcsclean"]):
+                if border_strip(g.box2d, g.width, g.height, mcfg.view_border_strip) or len(v) < max(1, mcfg.min_points):
+                    lifted.append((np.zeros((0, 3)), np.zeros(0)))
+                    continue
+                v = v[main_component(v, mcfg.view_component_voxel, mcfg.view_component_min_points)]
+                c, w, _ = voxel_downsample_weighted(v, mcfg.view_voxel, np.ones(len(v)), origin=np.zeros(3))
+                lifted.append((c, w))
+            for outlier in ("mode", "mean"):
+                c53 = dataclasses.replace(cfg53, reconstruction=dataclasses.replace(cfg53.reconstruction, outlier_method=outlier))
+                rec[f"HCS+Clean+{outlier.title()}(Alg 5.3 online, K={k_online}, s={s_online:g})+Views"] = _pr(
+                    _online(lifted, per["geometry"], c53), surface, observed, tol)
         for outlier in ("mode", "mean"):
             curves[outlier].append([_pr(model("hcs", outlier, s), surface, observed, tol) for s in s_values])
+            curves["clean " + outlier].append([_pr(views(model("hcsclean", outlier, s)), surface, observed, tol)
+                                               for s in s_values])
+            curves["5.3w " + outlier].append([_pr(views(model53(outlier, s)), surface, observed, tol) for s in s_values])
         rows.append(rec)
-    methods = ["HCS+Clean+Mode+Views", "HCS+Clean+Mean+Views", "HCS+Clean+Views", "HCS+Clean", "HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
+    new = [f"HCS+Clean+{o}(Alg {v})+Views" for v in (f"2.2, K=30, s={s_22:g}", f"5.3 weighted, K={k_53}, s={s_53:g}")
+           + ((f"5.3 online, K={k_online}, s={s_online:g}",) if online else ()) for o in ("Mode", "Mean")]
+    methods = new + ["HCS+Clean+Mode+Views", "HCS+Clean+Mean+Views", "HCS+Clean+Views", "HCS+Clean", "HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
     classes = sorted({r["class"] for r in rows})
     print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
-          f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g}; {len(rows)} objects with >= {min_views} views")
-    head = f"{'method':<21}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
+          f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g} unless the row says; "
+          f"{len(rows)} objects with >= {min_views} views")
+    head = f"{'method':<52}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
     print(head)
     summary = {}
     for m in methods:
-        line = f"{m:<21}"
+        line = f"{m:<52}"
         for c in classes:
             v = np.array([r[m] for r in rows if r["class"] == c])
             line += f"{100 * v[:, 0].mean():>9.1f}/{100 * v[:, 1].mean():<5.1f}"
@@ -195,9 +293,11 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         import matplotlib
 
         matplotlib.use("Agg")
+        import matplotlib.patches
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(6, 5))
+        fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+        ax = axes[0]
         for outlier, colour in (("mode", "tab:blue"), ("mean", "tab:orange")):
             arr = np.array(curves[outlier])            # (objects, s, 2)
             for inst in arr:
@@ -209,11 +309,38 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
                     ax.annotate(f"s={s:g}", (r, p), fontsize=7, xytext=(3, 3), textcoords="offset points")
         d = summary["DetOnly"]
         ax.plot([d[1] / 100], [d[0] / 100], "ks", label="DetOnly (raw box)")
-        ax.set_xlabel("recall")
-        ax.set_ylabel("precision")
-        ax.set_title("Fig. 2.6 analog: precision/recall vs. outlier threshold s\n(thin: objects, thick: mean)")
-        ax.legend(loc="lower left")
-        ax.grid(alpha=0.3)
+        ax.set_title("Fig. 2.6 analog: precision/recall vs. outlier threshold s\n(thin: objects, thick: mean over objects)",
+                     fontsize=9)
+        ax = axes[1]
+        styles = (("clean mode", "tab:blue", "-", "Clean+Mode(Alg 2.2, K=30)+Views"),
+                  ("clean mean", "tab:orange", "-", "Clean+Mean(Alg 2.2, K=30)+Views"),
+                  ("5.3w mode", "tab:blue", "--", f"Clean+Mode(Alg 5.3 weighted, K={k_53})+Views"),
+                  ("5.3w mean", "tab:orange", "--", f"Clean+Mean(Alg 5.3 weighted, K={k_53})+Views"))
+        for key, colour, ls, label in styles:
+            # overall as in the table: mean over classes of the mean over the class's objects
+            arr = np.array(curves[key])
+            cls_of = [r["class"] for r in rows]
+            mean = np.mean([arr[[i for i, c in enumerate(cls_of) if c == k]].mean(0) for k in classes], 0)
+            ax.plot(mean[:, 1], mean[:, 0], color=colour, ls=ls, lw=2, marker="o", ms=4, label=label)
+            if key in ("clean mode", "5.3w mode"):
+                for s, (p, r) in zip(s_values, mean):
+                    ax.annotate(f"{s:g}", (r, p), fontsize=7, xytext=(3, -9 if ls == "--" else 3),
+                                textcoords="offset points")
+        for name, marker in (("HCS+Clean+Views", "k^"), ("HCS+Clean", "kv")):
+            d = summary[name]
+            ax.plot([d[1] / 100], [d[0] / 100], marker, label=name + " (no outlier removal)")
+        for name in summary:
+            if "online" in name:
+                d = summary[name]
+                ax.plot([d[1] / 100], [d[0] / 100], "*", ms=11, color="tab:blue" if "Mode" in name else "tab:orange",
+                        label=name)
+        ax.add_patch(matplotlib.patches.Rectangle((0.8, 0.9), 0.2, 0.1, color="tab:green", alpha=0.12, label="goal P>=0.9, R>=0.8"))
+        ax.set_title("with the mapper's view cleaning and box vote (overall; labels: s)", fontsize=9)
+        for ax in axes:
+            ax.set_xlabel("recall")
+            ax.set_ylabel("precision")
+            ax.legend(loc="lower left", fontsize=7)
+            ax.grid(alpha=0.3)
         fig.tight_layout()
         Path(out_png).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out_png, dpi=110)
@@ -254,6 +381,13 @@ def main(argv=None) -> int:
     ap.add_argument("--tol", type=float, default=0.02, help="surface tolerance, metres")
     ap.add_argument("--s", default="0.1,0.25,0.5,1,1.5,2,3", help="thresholds s of Fig. 2.6")
     ap.add_argument("--max-views", type=int, default=30, help="views per object (evenly spaced) in Table 2.2")
+    # defaults chosen on default-scene seeds 21, 22 and kitchen seed 11 (docs/mapping/view_cleaning.md)
+    ap.add_argument("--s-22", type=float, default=3.0, help="s of the HCS+Clean+Mode/Mean(Alg 2.2, K=30) rows")
+    ap.add_argument("--s-53", type=float, default=2.0, help="s of the Alg 5.3 weighted rows")
+    ap.add_argument("--k-53", type=int, default=10, help="K of the Alg 5.3 weighted rows")
+    ap.add_argument("--s-online", type=float, default=3.0, help="s of the Alg 5.3 online rows")
+    ap.add_argument("--k-online", type=int, default=30, help="K of the Alg 5.3 online rows")
+    ap.add_argument("--no-online", action="store_true", help="skip the Alg 5.3 online rows (the mapper's refits; slow)")
     ap.add_argument("--map", action="store_true", help="also build the map of the sequence (part 2)")
     ap.add_argument("--seq", help="use this simulated sequence instead of rendering one")
     ap.add_argument("--json", help="write the figures to this file")
@@ -266,12 +400,18 @@ def main(argv=None) -> int:
             Path(tmp) / "seq", scene=args.scene, seed=args.seed, num_frames=args.frames, width=args.width,
             height=args.height, progress=False)
         s_values = [float(v) for v in args.s.split(",")]
-        summary, rows = table_2_2(seq_dir, args.tol, s_values, out_png=args.png,
-                                  max_views=args.max_views)
+        summary, rows = table_2_2(seq_dir, args.tol, s_values, out_png=args.png, max_views=args.max_views,
+                                  s_22=args.s_22, s_53=args.s_53, k_53=args.k_53, s_online=args.s_online,
+                                  k_online=args.k_online, online=not args.no_online)
         if args.map:
             run_map(seq_dir)
         if args.json:
-            Path(args.json).write_text(json.dumps({"table_2_2": summary, "objects": rows}, indent=1, default=float))
+            Path(args.json).write_text(json.dumps({
+                "settings": {"scene": args.scene, "seed": args.seed, "frames": args.frames, "size": [args.width, args.height],
+                             "seq": args.seq, "tol": args.tol, "max_views": args.max_views, "s_table": 1.0, "k_table": 30,
+                             "s_22": args.s_22, "k_22": 30, "s_53": args.s_53, "k_53": args.k_53,
+                             "s_online": args.s_online, "k_online": args.k_online, "s_curve": s_values},
+                "table_2_2": summary, "objects": rows}, indent=1, default=float))
     return 0
 
 
