@@ -247,3 +247,27 @@ def test_aom_export_attributes_writes_and_checks_a_graph(folder, tmp_path, capsy
     assert OnnxAttributeScorer(folder, out).names == NAMES
     assert main(["export", "markers"]) == 2
     assert "--out FILE is required" in capsys.readouterr().err
+
+
+def test_the_shipped_graph_is_the_box_stage_of_the_shipped_model():
+    """The robot runtime reads aom_torch/models/attributes_sim/attributes_box_stage.onnx as it ships
+    (it cannot export one without torch): it must be the export of the shipped model by this code.
+    If this fails after retraining or changing a feature stage, re-export it with
+    `aom export attributes --model aom_torch/models/attributes_sim`."""
+    from aom_torch.attributes.files import ONNX_FILE
+    from aom_torch.config import Config
+
+    path = _shipped() / ONNX_FILE
+    assert path.is_file(), f"{path} is missing from the package"
+    cfg = Config()
+    ours = OnnxAttributeScorer(onnx=path, names=cfg.general.attributes, threads=1)
+    ref = AttributeScorer.from_config(cfg)
+    img = random_image(480, 640, seed=4)
+    k = CameraIntrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
+    fr = Frame(img, np.full((480, 640), 1.5, np.float32), k, None, 0.0)
+    boxes = [(100, 120, 300, 400), (250, 60, 520, 300), (10.5, 300.2, 200, 479), (400, 200, 640, 480)]
+    dets = [Detection(c, b) for c, b in zip(("chair", "sofa", "bottle", "tvmonitor"), boxes)]
+    got, want = ours.prepare(fr, dets), P.box_stage(ref.model.features, fr.rgb, boxes)
+    for a, b in zip(got.codes, want.codes):
+        np.testing.assert_array_equal(a, b.numpy())
+    np.testing.assert_allclose(ours(fr, dets, None), ref(fr, dets, None), atol=1e-5, rtol=0)
