@@ -296,7 +296,7 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         import matplotlib.patches
         import matplotlib.pyplot as plt
 
-        fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+        fig, axes = plt.subplots(1, 2, figsize=(12, 6.6))
         ax = axes[0]
         for outlier, colour in (("mode", "tab:blue"), ("mean", "tab:orange")):
             arr = np.array(curves[outlier])            # (objects, s, 2)
@@ -336,10 +336,11 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
                         label=name)
         ax.add_patch(matplotlib.patches.Rectangle((0.8, 0.9), 0.2, 0.1, color="tab:green", alpha=0.12, label="goal P>=0.9, R>=0.8"))
         ax.set_title("with the mapper's view cleaning and box vote (overall; labels: s)", fontsize=9)
+        axes[0].legend(loc="lower left", fontsize=7)
+        axes[1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=7)
         for ax in axes:
             ax.set_xlabel("recall")
             ax.set_ylabel("precision")
-            ax.legend(loc="lower left", fontsize=7)
             ax.grid(alpha=0.3)
         fig.tight_layout()
         Path(out_png).parent.mkdir(parents=True, exist_ok=True)
