@@ -6,7 +6,7 @@ The names below are imported on first use (PEP 562), so that the onnxruntime sco
 
 from __future__ import annotations
 
-import importlib
+from aom_torch.core.optional import lazy_exports
 
 _WHERE = {"AttributeModel": "model", "attribute_probabilities": "model", "default_model_dir": "files",
           "load_attribute_model": "model", "ObjectAttributeDescriptor": "oad", "AttributeScorer": "scorer",
@@ -15,11 +15,4 @@ _WHERE = {"AttributeModel": "model", "attribute_probabilities": "model", "defaul
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(list(globals()) + __all__)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

@@ -75,3 +75,23 @@ def have(module: str) -> bool:
     except ImportError:
         return False
     return True
+
+
+def lazy_exports(package: str, where: dict[str, str], namespace: dict):
+    """``(__getattr__, __dir__)`` for a package whose names load their submodule on first use
+    (PEP 562): ``where`` maps each exported name to its submodule of ``package``. So importing
+    the package loads none of its submodules (and none of torch).
+
+    >>> getattr_, dir_ = lazy_exports("aom_torch.core", {"InputError": "errors"}, {})
+    >>> getattr_("InputError").__name__, dir_()
+    ('InputError', ['InputError'])
+    """
+    def __getattr__(name: str):
+        if name in where:
+            return getattr(importlib.import_module(f"{package}.{where[name]}"), name)
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+
+    def __dir__() -> list[str]:
+        return sorted(set(namespace) | set(where))
+
+    return __getattr__, __dir__

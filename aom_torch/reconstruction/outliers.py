@@ -58,13 +58,13 @@ from torch import Tensor, nn
 
 from aom_torch.core.errors import InputError
 from aom_torch.reconstruction.knn import _flatten, _mean_flat
+from aom_torch.reconstruction.outliers_numpy import histogram_bins
 
 __all__ = ["OutlierStats", "HistogramMode", "weighted_quantile", "weighted_mean_std", "histogram_mode",
            "outlier_stats", "select_inliers", "statistical_outlier_removal", "StatisticalOutlierRemoval"]
 
 Method = Literal["mean", "mode"]
 Convention = Literal["open3d", "pcl"]
-_MAX_BINS = 4096
 
 
 class OutlierStats(NamedTuple):
@@ -162,16 +162,7 @@ def histogram_mode(values: Tensor, weights: Optional[Tensor] = None, bins: Optio
     hi = min(float(v.max()), q3 + 3 * iqr) if iqr > 0 else float(v.max())
     if hi <= lo:
         return HistogramMode(lo, torch.tensor([lo, lo], dtype=torch.float64), torch.tensor([W], dtype=torch.float64))
-    if bins is None:
-        if iqr > 0:
-            width = 2 * iqr / W ** (1 / 3)
-            nb = int(min(_MAX_BINS, max(1, math.ceil((hi - lo) / width))))
-        else:
-            nb = int(math.ceil(math.log2(max(W, 1.0)))) + 1
-    else:
-        if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
-            raise InputError(f"bins must be a positive integer, got {bins!r}")
-        nb = bins
+    nb = histogram_bins(lo, hi, iqr, W, bins)
     edges = torch.linspace(lo, hi, nb + 1, dtype=torch.float64, device=v.device)
     inside = v <= hi
     idx = torch.clamp(((v[inside] - lo) / (hi - lo) * nb).floor().to(torch.int64), 0, nb - 1)

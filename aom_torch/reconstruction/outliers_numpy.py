@@ -119,6 +119,20 @@ def _mean_std(v: np.ndarray, w: np.ndarray, convention: str) -> tuple[float, flo
     return mean, math.sqrt(var) if var >= 0 else float("nan")
 
 
+def histogram_bins(lo: float, hi: float, iqr: float, total: float, bins: Optional[int]) -> int:
+    """Bins of the mode's histogram over ``[lo, hi]``: ``bins``, or with None the Freedman-Diaconis
+    rule on the weighted ``iqr`` and ``total`` weight (Sturges' rule when the IQR is 0), at most
+    4096. Shared by the numpy and the tensor histogram."""
+    if bins is None:
+        if iqr > 0:
+            width = 2 * iqr / total ** (1 / 3)
+            return int(min(_MAX_BINS, max(1, math.ceil((hi - lo) / width))))
+        return int(math.ceil(math.log2(max(total, 1.0)))) + 1
+    if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
+        raise InputError(f"bins must be a positive integer, got {bins!r}")
+    return bins
+
+
 def _histogram_mode(v: np.ndarray, w: np.ndarray, bins: Optional[int]) -> float:
     """:func:`~.outliers.histogram_mode` (its ``mode``) on arrays."""
     pos = w > 0
@@ -132,16 +146,7 @@ def _histogram_mode(v: np.ndarray, w: np.ndarray, bins: Optional[int]) -> float:
     hi = min(float(v.max()), q3 + 3 * iqr) if iqr > 0 else float(v.max())
     if hi <= lo:
         return lo
-    if bins is None:
-        if iqr > 0:
-            width = 2 * iqr / W ** (1 / 3)
-            nb = int(min(_MAX_BINS, max(1, math.ceil((hi - lo) / width))))
-        else:
-            nb = int(math.ceil(math.log2(max(W, 1.0)))) + 1
-    else:
-        if isinstance(bins, bool) or not isinstance(bins, int) or bins < 1:
-            raise InputError(f"bins must be a positive integer, got {bins!r}")
-        nb = bins
+    nb = histogram_bins(lo, hi, iqr, W, bins)
     edges = np.linspace(lo, hi, nb + 1)
     inside = v <= hi
     idx = np.clip(np.floor((v[inside] - lo) / (hi - lo) * nb).astype(np.int64), 0, nb - 1)

@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-import importlib
+from aom_torch.core.optional import lazy_exports
 
 # imported on first use (PEP 562): the numpy CPU path (baselines, cpu_terms, graphcut, osh, mrf on
 # the CPU) loads without torch, which only the tensor terms (potentials) need
@@ -27,11 +27,4 @@ _WHERE = {"BoxSegmenter": "baselines", "GrabCutSegmenter": "baselines", "LabelSe
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(list(globals()) + __all__)
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
