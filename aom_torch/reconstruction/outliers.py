@@ -58,7 +58,7 @@ from torch import Tensor, nn
 
 from aom_torch.core.errors import InputError
 from aom_torch.reconstruction.knn import _flatten, _mean_flat
-from aom_torch.reconstruction.outliers_numpy import histogram_bins
+from aom_torch.reconstruction.outliers_numpy import _check, histogram_bins
 
 __all__ = ["OutlierStats", "HistogramMode", "weighted_quantile", "weighted_mean_std", "histogram_mode",
            "outlier_stats", "select_inliers", "statistical_outlier_removal", "StatisticalOutlierRemoval"]
@@ -169,15 +169,6 @@ def histogram_mode(values: Tensor, weights: Optional[Tensor] = None, bins: Optio
     counts = torch.zeros(nb, dtype=torch.float64, device=v.device).index_add_(0, idx, w[inside])
     top = int(torch.argmax(counts))   # first maximum
     return HistogramMode(float(edges[top] + edges[top + 1]) / 2, edges, counts)
-
-
-def _check(std_ratio: float, method: str, convention: str) -> None:
-    if not (isinstance(std_ratio, (int, float)) and std_ratio > 0 and math.isfinite(std_ratio)):
-        raise InputError(f"std_ratio must be a finite number > 0, got {std_ratio!r}")
-    if method not in ("mean", "mode"):
-        raise InputError(f"method must be 'mean' or 'mode', got {method!r}")
-    if convention not in ("open3d", "pcl"):
-        raise InputError(f"convention must be 'open3d' or 'pcl', got {convention!r}")
 
 
 def outlier_stats(mean_dist: Tensor, std_ratio: float, weights: Optional[Tensor] = None, *,
