@@ -336,12 +336,12 @@ class Mapper:
             if confirms is not None:
                 obj.modeled = bool(confirms(obj))
             else:
-                obj.modeled = not self.size_implausibility(obj)
+                obj.modeled = not self.implausibility(obj)
         self.merge_intersecting(time)
         if self.on_refit is not None:
             self.on_refit(obj)
 
-    def size_implausibility(self, obj: ObjectModel) -> str:
+    def implausibility(self, obj: ObjectModel) -> str:
         """Why ``obj``'s model is not (yet) an object of its class, ``""`` if it is: its box is too
         small (``mapping.plausible_size``) or it covers too little of its views' detection boxes
         (``mapping.view_coverage``)."""

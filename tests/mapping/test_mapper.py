@@ -262,7 +262,7 @@ def test_a_model_too_small_for_its_class_stays_tentative_takes_its_views_and_exp
         m.add(_bar("chair", [1.0, 0.0, 0.4], t, rng, (0.04, 0.04, 0.45)))
     (leg,) = m.amap.objects
     assert not leg.modeled and leg.model.box is not None          # fitted twice, never confirmed
-    assert "short horizontal side" in m.size_implausibility(leg)
+    assert "short horizontal side" in m.implausibility(leg)
     assert leg.number_of_observations == 7                       # its views intersect its box: one model
     assert m.amap.to_json_dict()["objects"] == []                # not exported
     m.add(_bar("chair", [4.0, 0.0, 0.45], 20.0, rng, (0.5, 0.5, 0.9)))   # 13 s later, elsewhere
@@ -338,9 +338,9 @@ def test_a_model_covering_a_tenth_of_its_detection_boxes_stays_tentative():
         for i, view in enumerate(_views_of(np.array([[x, y, z] for x in tv[:, 0] for y in tv[:, 1] for z in tv[:, 2]]))):
             m.add(Observation("tvmonitor", float(i), i, view.box2d, plant, view=view))
         (obj,) = m.amap.objects
-        assert obj.modeled is expect, (coverage, m.size_implausibility(obj))
+        assert obj.modeled is expect, (coverage, m.implausibility(obj))
         if not expect:
-            assert m.size_implausibility(obj).startswith("covers 0.")
+            assert m.implausibility(obj).startswith("covers 0.")
 
 
 def test_a_model_filling_its_detection_boxes_is_confirmed():
@@ -350,7 +350,7 @@ def test_a_model_filling_its_detection_boxes_is_confirmed():
     for i, view in enumerate(_views_of(chair)):
         m.add(Observation("chair", float(i), i, view.box2d, chair, view=view))
     (obj,) = m.amap.objects
-    assert obj.modeled and m.size_implausibility(obj) == ""
+    assert obj.modeled and m.implausibility(obj) == ""
 
 
 def test_box_coverage_is_the_projected_rectangle_inside_the_box():
