@@ -7,6 +7,7 @@ Stages that later issues replace are passed in: the segmenter (chapter 2 MRF, or
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Iterator, Optional, Sequence
@@ -368,13 +369,13 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
 
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         threads = max(1, cores - workers)
-    if threads > 0:
-        try:
-            import torch
-        except ImportError:  # the robot runtime (docs/robot.md): no tensor stage to size
-            torch = None
-        if torch is not None:
-            torch.set_num_threads(threads)
+    # size torch's thread pool only where a tensor stage runs: the torch scorer or tensor MRF terms
+    # (they have imported torch by now) or the refits' torch k-NN; with --backend onnxruntime
+    # nothing here uses torch, and importing it only to size it would cost ~2.5 s of start-up
+    if threads > 0 and ("torch" in sys.modules or cfg.reconstruction.knn_backend == "torch"):
+        import torch
+
+        torch.set_num_threads(threads)
     pending: list[tuple[Observation, object]] = []
     merges_seen = len(mapper.merges)
     refitted: list = []

@@ -189,3 +189,14 @@ def test_auto_knn_backend_falls_back_to_scipy_without_open3d(monkeypatch):
     monkeypatch.setitem(sys.modules, "open3d", None)
     assert cpu_knn_backend("auto") == "scipy"
     np.testing.assert_array_equal(remove_outliers_weighted(pts, w, cfg), with_o3d)
+
+
+def test_the_onnxruntime_backend_does_not_import_torch_where_torch_is_installed(small_seq, tmp_path):
+    """`aom map --backend onnxruntime` runs no tensor stage, so it must not pay torch's import (~2.5 s)."""
+    code = RUN_MAP.format(names={"torch", "kornia"})
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = subprocess.run([sys.executable, "-c", code, "map", str(small_seq), "--out", str(tmp_path / "o"),
+                          "--backend", "onnxruntime", "--quiet"], capture_output=True, text=True, cwd=ROOT,
+                         env=env, timeout=240)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert json.loads(run.stderr.split("LOADED ", 1)[1].splitlines()[0]) == []
