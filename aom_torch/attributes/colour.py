@@ -38,20 +38,68 @@ SOFTNESS = 0.04
 
 def colour_fractions(pixels: np.ndarray) -> np.ndarray:
     """``(10,)`` fractions of ``(N, 3)`` sRGB pixels in [0, 1] falling in each hue / value bin."""
-    c = np.clip(np.asarray(pixels, dtype=np.float32).reshape(-1, 3), 0.0, 1.0)
-    out = np.zeros(10, dtype=np.float64)
+    c = np.asarray(pixels, dtype=np.float32).reshape(-1, 3)
     if len(c) == 0:
+        return np.zeros(10, dtype=np.float64)
+    planes = np.array(c.T, order="C")  # one contiguous plane per channel: the ops below run far faster
+    np.clip(planes, 0.0, 1.0, out=planes)
+    return plane_fractions(planes[0], planes[1], planes[2])
+
+
+def plane_fractions(r: np.ndarray, g: np.ndarray, b: np.ndarray, mx: Optional[np.ndarray] = None,
+                    chromatic: Optional[np.ndarray] = None) -> np.ndarray:
+    """:func:`colour_fractions` of pixels given as three ``(N,)`` float32 channels in [0, 1].
+
+    ``mx`` (``max(r, g, b)``) and ``chromatic`` (saturation >= :data:`HUE_MIN_SATURATION` and
+    value >= :data:`HUE_MIN_VALUE`) may be passed when the caller has them.
+
+    The hue sector of each pixel is that of the textbook formula ``h = 60 * ((g - b) / d mod 6)``
+    (max red), ``60 * ((b - r) / d + 2)`` (green), ``60 * ((r - g) / d + 4)`` (blue), sector
+    ``floor(((h mod 360 + 30) mod 360) / 60) mod 6``, with the same float32 operations, taken
+    only at the chromatic pixels and with the ``mod`` of values known to lie within one period
+    done as a compare and a subtract (what ``mod`` computes there, exactly).
+    """
+    n = len(r)
+    out = np.zeros(10, dtype=np.float64)
+    if n == 0:
         return out
-    r, g, b = c[:, 0], c[:, 1], c[:, 2]
-    mx, mn = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)   # = max/min(axis=1), faster
-    s = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-12), 0.0)
-    d = np.maximum(mx - mn, 1e-12)
-    h = np.where(mx == r, ((g - b) / d) % 6.0, np.where(mx == g, (b - r) / d + 2.0, (r - g) / d + 4.0)) * 60.0
-    chromatic = (s >= HUE_MIN_SATURATION) & (mx >= HUE_MIN_VALUE)
-    sector = (np.floor(((h % 360.0 + 30.0) % 360.0) / 60.0).astype(np.int64)) % 6
-    out[:6] = np.bincount(sector[chromatic], minlength=6)[:6] / len(c)
-    vbin = np.clip(np.floor(mx / 0.25).astype(np.int64), 0, 3)
-    out[6:] = np.bincount(vbin, minlength=4)[:4] / len(c)
+    if mx is None:
+        mx = np.maximum(np.maximum(r, g), b)
+    if chromatic is None:
+        mn = np.minimum(np.minimum(r, g), b)
+        # saturation (mx - mn) / max(mx, 1e-12) where mx > 0; chromatic needs mx >= HUE_MIN_VALUE > 0
+        s = np.subtract(mx, mn)
+        s /= np.maximum(mx, np.float32(1e-12))
+        chromatic = (s >= HUE_MIN_SATURATION) & (mx >= HUE_MIN_VALUE)
+    idx = np.flatnonzero(chromatic)
+    if len(idx):
+        rc, gc, bc, mc = r[idx], g[idx], b[idx], mx[idx]
+        d = np.maximum(mc - np.minimum(np.minimum(rc, gc), bc), np.float32(1e-12))
+        is_r = mc == rc
+        is_g = (mc == gc) & ~is_r
+        is_b = ~(is_r | is_g)
+        # the formula of the max channel, selected by one-hot products (exact: x * 1 + (+-0) = x)
+        q = np.subtract(gc, bc) * is_r
+        t = np.subtract(bc, rc)
+        t *= is_g
+        q += t
+        np.subtract(rc, gc, out=t)
+        t *= is_b
+        q += t
+        q /= d
+        # + 2 (green), + 4 (blue); red: mod 6 of a value in [-1, 1] is + 6 below 0
+        q += is_g.view(np.uint8) * np.float32(2.0) + is_b.view(np.uint8) * np.float32(4.0) \
+            + (is_r & (q < 0)).view(np.uint8) * np.float32(6.0)
+        q *= np.float32(60.0)                                     # h in [0, 360]
+        q -= (q >= 360.0) * np.float32(360.0)                     # h mod 360
+        q += np.float32(30.0)
+        q -= (q >= 360.0) * np.float32(360.0)                     # (h + 30) mod 360, in [0, 360)
+        q /= np.float32(60.0)
+        sec = np.bincount(q.astype(np.intp), minlength=7)         # floor (q >= 0); 6 is sector 0 (mod 6)
+        sec[0] += sec[6]
+        out[:6] = sec[:6] / n
+    vbin = np.clip((mx * np.float32(4.0)).astype(np.intp), 0, 3)  # floor(v / 0.25) (v >= 0; / 0.25 is * 4)
+    out[6:] = np.bincount(vbin, minlength=4)[:4] / n
     return out
 
 

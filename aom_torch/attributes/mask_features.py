@@ -19,7 +19,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from aom_torch.attributes.colour import colour_fractions
+from aom_torch.attributes.colour import HUE_MIN_SATURATION, HUE_MIN_VALUE, colour_fractions, plane_fractions
 from aom_torch.attributes.files import META_FILE, TENSORS_FILE
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 
@@ -62,40 +62,7 @@ def appearance_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]]
     >= 0.9, saturation < 0.2), the fill fraction of the box, and 8 fractions of the
     mask's pixels per octant of the LAB-like opponent plane (hue in coarse octants, any
     saturation above 0.08)."""
-    img = np.asarray(rgb)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise InputError(f"rgb: expected (H, W, 3), got {img.shape}")
-    h, w = img.shape[:2]
-    f = img.astype(np.float32) / (255.0 if img.dtype == np.uint8 else 1.0)
-    vmed = float(np.median(f[::4, ::4].max(axis=2))) if h and w else 0.0
-    out = np.zeros((len(boxes), APPEARANCE_SIZE))
-    for i, box in enumerate(boxes):
-        ys, xs = _box_slices(box, w, h)
-        crop = f[ys, xs]
-        m = masks[i] if i < len(masks) else None
-        mm = np.asarray(m, dtype=bool)[ys, xs] if m is not None else None
-        px = crop[mm] if mm is not None and mm.any() else crop.reshape(-1, 3)
-        area = max(crop.shape[0] * crop.shape[1], 1)
-        fill = float(mm.sum()) / area if mm is not None else 1.0
-        if len(px) == 0:
-            out[i, -9] = fill
-            continue
-        r, g, b = px[:, 0], px[:, 1], px[:, 2]
-        mx, mn = np.maximum(np.maximum(r, g), b), np.minimum(np.minimum(r, g), b)   # = max/min(axis=1), faster
-        sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-6), 0.0)
-        rel = mx / max(vmed, 1e-3)
-        ang = np.arctan2(np.sqrt(3.0) * (g - b), 2.0 * r - g - b)
-        octant = (np.floor((ang + np.pi) / (np.pi / 4)).astype(np.int64)) % 8
-        chroma = sat >= 0.08
-        oct_hist = np.bincount(octant[chroma], minlength=8)[:8] / len(px)
-        k = 0
-        for block in (colour_fractions(px), _hist(mx, VALUE_BINS, 1.0), _hist(sat, SATURATION_BINS, 1.0),
-                      _hist(rel, RELATIVE_BINS, RELATIVE_MAX), [float(((mx >= 0.9) & (sat < 0.2)).mean())],
-                      [fill], oct_hist):
-            block = np.asarray(block, dtype=np.float64)
-            out[i, k:k + len(block)] = block
-            k += len(block)
-    return np.clip(out, 0.0, 1.0)
+    return pixel_statistics(rgb, masks, boxes, material=False)[0]
 
 
 def material_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]],
@@ -117,43 +84,116 @@ def material_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]],
     Reads the pixels inside each box only (like :func:`appearance_statistics`), so the torch scorer
     (masks cut to their boxes) and the onnxruntime scorer (whole masks) give the same values.
     """
+    return pixel_statistics(rgb, masks, boxes, appearance=False)[1]
+
+
+def pixel_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]], boxes: Sequence[Sequence[float]],
+                     appearance: bool = True, material: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`appearance_statistics` and :func:`material_statistics` of the same masks in one pass:
+    each box's pixels are read, converted and gathered once for both.
+
+    Args:
+        rgb: ``(H, W, 3)`` uint8 (``/ 255``) or float image.
+        masks, boxes: per detection (a None mask uses its box).
+        appearance, material: which of the two to compute (the other is returned as zeros).
+    Returns:
+        ``(D, APPEARANCE_SIZE)`` and ``(D, MATERIAL_SIZE)`` float64.
+    """
     img = np.asarray(rgb)
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"rgb: expected (H, W, 3), got {img.shape}")
     h, w = img.shape[:2]
-    out = np.zeros((len(boxes), MATERIAL_SIZE))
+    app = np.zeros((len(boxes), APPEARANCE_SIZE))
+    mat = np.zeros((len(boxes), MATERIAL_SIZE))
+    vmed = 0.0
+    if appearance and h and w:  # the frame's median value, on every 4th pixel
+        sub = _float_pixels(img[::4, ::4], img.dtype)
+        vmed = float(np.median(np.maximum(np.maximum(sub[..., 0], sub[..., 1]), sub[..., 2])))
     for i, box in enumerate(boxes):
         ys, xs = _box_slices(box, w, h)
-        crop = img[ys, xs].astype(np.float32) / (255.0 if img.dtype == np.uint8 else 1.0)
+        planes = _float_pixels(img[ys, xs], img.dtype, planar=True)      # (3, h, w) float32
         m = masks[i] if i < len(masks) else None
         mm = np.asarray(m, dtype=bool)[ys, xs] if m is not None else None
-        if mm is None or not mm.any():
-            mm = np.ones(crop.shape[:2], bool)
-        if mm.sum() < 4:
-            continue
-        r, g, b = crop[..., 0], crop[..., 1], crop[..., 2]
-        val = np.maximum(np.maximum(r, g), b)
-        low = np.minimum(np.minimum(r, g), b)
-        sat = np.where(val > 0, (val - low) / np.maximum(val, 1e-6), 0.0)
-        v, s = val[mm], sat[mm]
-        q = np.percentile(v, [5, 25, 50, 75, 95, 99])
-        med = max(float(q[2]), 1e-3)
-        hi, lo = v >= q[4], v <= q[2]
-        s_hi, s_lo = float(s[hi].mean()), float(s[lo].mean())
-        dx, dy = np.abs(np.diff(val, axis=1)), np.abs(np.diff(val, axis=0))
-        d = np.concatenate([dx[mm[:, 1:] & mm[:, :-1]], dy[mm[1:, :] & mm[:-1, :]]])
-        if len(d) == 0:
-            d = np.zeros(1)
-        grad = np.zeros_like(val)
-        grad[:, 1:] = np.maximum(grad[:, 1:], dx)
-        grad[1:, :] = np.maximum(grad[1:, :], dy)
-        sur = val[~mm]
-        s_med = float(np.median(sur)) if len(sur) >= 4 else med
-        out[i] = [*q, q[5] - q[2], q[2] - q[0], *(float((v > k * med).mean()) for k in (1.3, 1.6, 2.0)),
-                  s_hi, s_lo, min(s_hi / max(s_lo, 0.05), 2.0) / 2.0, min(4 * float(d.mean()), 1.0),
-                  *(float((d > t).mean()) for t in (0.03, 0.1, 0.25)), min(4 * float(grad[mm][hi].mean()), 1.0),
-                  2 * float(v.std()), 2 * float(s.std()), s_med, min(med / max(s_med, 1e-3), 2.0) / 2.0]
-    return np.clip(out, 0.0, 1.0)
+        count = int(np.count_nonzero(mm)) if mm is not None else 0
+        sel = mm if count else None                                       # None: all the box's pixels
+        r, g, b = (planes[c][sel] if sel is not None else planes[c].reshape(-1) for c in range(3))
+        mx = np.maximum(np.maximum(r, g), b)
+        mn = np.minimum(np.minimum(r, g), b)
+        sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-6), 0.0)
+        if appearance:
+            area = max(planes.shape[1] * planes.shape[2], 1)
+            fill = float(count) / area if mm is not None else 1.0
+            _appearance_row(app[i], r, g, b, mx, mn, sat, vmed, fill)
+        if material and len(mx) >= 4:
+            val = np.maximum(np.maximum(planes[0], planes[1]), planes[2])
+            _material_row(mat[i], val, sel if sel is not None else np.ones(val.shape, bool), mx, sat)
+    return np.clip(app, 0.0, 1.0), np.clip(mat, 0.0, 1.0)
+
+
+def _float_pixels(a: np.ndarray, dtype, planar: bool = False) -> np.ndarray:
+    """float32 pixels of ``a`` (``(..., 3)``): ``a.astype(np.float32) / 255.0`` for uint8, else the cast;
+    with ``planar`` as one contiguous ``(3, ...)`` plane per channel."""
+    if planar:
+        out = np.empty((3,) + a.shape[:-1], np.float32)
+        for c in range(3):
+            out[c] = a[..., c]
+    else:
+        out = a.astype(np.float32)
+    if dtype == np.uint8:
+        out /= np.float32(255.0)
+    return out
+
+
+def _appearance_row(out: np.ndarray, r, g, b, mx, mn, sat, vmed: float, fill: float) -> None:
+    """One row of :func:`appearance_statistics` from the ``(N,)`` float32 channels of the pixels, their
+    value ``mx``, minimum ``mn`` and saturation ``sat`` (before the final clip)."""
+    n = len(r)
+    if n == 0:
+        out[-9] = fill
+        return
+    chroma = np.flatnonzero(sat >= 0.08)
+    oct_hist = np.zeros(8)
+    if len(chroma):
+        rc, gc, bc = r[chroma], g[chroma], b[chroma]
+        ang = np.arctan2(np.sqrt(3.0) * (gc - bc), 2.0 * rc - gc - bc)
+        # floor((ang + pi) / (pi / 4)) mod 8: the value is >= 0, so the cast floors; 8 is octant 0
+        octs = np.bincount(((ang + np.pi) / (np.pi / 4)).astype(np.intp), minlength=9)
+        octs[0] += octs[8:].sum()
+        oct_hist = octs[:8] / n
+    if mn.min() >= 0 and mx.max() <= 1:   # in [0, 1]: colour_fractions' clip changes nothing, reuse mx and sat
+        # chromatic needs mx >= HUE_MIN_VALUE, where both saturations' floors (1e-6, 1e-12) do nothing
+        fractions = plane_fractions(r, g, b, mx, (sat >= HUE_MIN_SATURATION) & (mx >= HUE_MIN_VALUE))
+    else:
+        fractions = colour_fractions(np.stack([r, g, b], 1))
+    k = 0
+    for block in (fractions, _hist(mx, VALUE_BINS, 1.0), _hist(sat, SATURATION_BINS, 1.0),
+                  _hist(mx / max(vmed, 1e-3), RELATIVE_BINS, RELATIVE_MAX),
+                  [np.count_nonzero((mx >= 0.9) & (sat < 0.2)) / n], [fill], oct_hist):
+        block = np.asarray(block, dtype=np.float64)
+        out[k:k + len(block)] = block
+        k += len(block)
+
+
+def _material_row(out: np.ndarray, val: np.ndarray, mm: np.ndarray, v: np.ndarray, s: np.ndarray) -> None:
+    """One row of :func:`material_statistics`: ``val`` ``(h, w)`` the box's values, ``mm`` its (non-empty)
+    mask, ``v`` / ``s`` the value and saturation of the mask's pixels (``val[mm]``, row-major)."""
+    q = np.percentile(v, [5, 25, 50, 75, 95, 99])
+    med = max(float(q[2]), 1e-3)
+    hi, lo = v >= q[4], v <= q[2]
+    s_hi, s_lo = float(s[hi].mean()), float(s[lo].mean())
+    dx, dy = np.abs(np.diff(val, axis=1)), np.abs(np.diff(val, axis=0))
+    d = np.concatenate([dx[mm[:, 1:] & mm[:, :-1]], dy[mm[1:, :] & mm[:-1, :]]])
+    if len(d) == 0:
+        d = np.zeros(1)
+    grad = np.zeros_like(val)
+    grad[:, 1:] = np.maximum(grad[:, 1:], dx)
+    grad[1:, :] = np.maximum(grad[1:, :], dy)
+    sur = val[~mm]
+    s_med = float(np.median(sur)) if len(sur) >= 4 else med
+    out[:] = [*q, q[5] - q[2], q[2] - q[0], *(float((v > k * med).mean()) for k in (1.3, 1.6, 2.0)),
+              s_hi, s_lo, min(s_hi / max(s_lo, 0.05), 2.0) / 2.0, min(4 * float(d.mean()), 1.0),
+              *(float((d > t).mean()) for t in (0.03, 0.1, 0.25)), min(4 * float(grad[mm][hi].mean()), 1.0),
+              2 * float(v.std()), 2 * float(s.std()), s_med, min(med / max(s_med, 1e-3), 2.0) / 2.0]
 
 
 def _fit_residuals(xy: np.ndarray) -> tuple[float, float]:
@@ -165,7 +205,9 @@ def _fit_residuals(xy: np.ndarray) -> tuple[float, float]:
         return 0.0, 0.0
     ev = np.linalg.eigvalsh(c.T @ c / len(c))
     line = float(np.sqrt(max(ev[0], 0.0))) / spread
-    a = np.c_[2 * c, np.ones(len(c))]
+    a = np.empty((len(c), 3))
+    np.multiply(c, 2, out=a[:, :2])
+    a[:, 2] = 1.0
     sol, *_ = np.linalg.lstsq(a, (c ** 2).sum(1), rcond=None)
     rad = float(np.sqrt(max(sol[2] + sol[0] ** 2 + sol[1] ** 2, 0.0)))
     if rad <= 0:
@@ -202,6 +244,7 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
         rot, up = T[:3, :3], np.array([0.0, 0.0, 1.0])
     else:
         rot, up = np.eye(3), np.array([0.0, -1.0, 0.0])
+    basis = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]  # of the horizontal plane
     for i, box in enumerate(boxes):
         ys, xs = _box_slices(box, w, h)
         m = masks[i] if i < len(masks) else None
@@ -213,12 +256,12 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
             continue
         dd = d[ys, xs]
         ok = sel & (dd > 0) & np.isfinite(dd)
-        r, c = np.nonzero(ok)
-        if len(r) < 10:
+        flat = np.flatnonzero(ok)  # row-major, as np.nonzero, and far faster
+        if len(flat) < 10:
             continue
-        step = max(1, len(r) // MAX_POINTS)
-        r, c = r[::step], c[::step]
-        z = dd[r, c].astype(np.float64)
+        flat = flat[::max(1, len(flat) // MAX_POINTS)]
+        r, c = np.divmod(flat, ok.shape[1])
+        z = dd.reshape(-1)[flat].astype(np.float64)
         u, v = c + xs.start + 0.5, r + ys.start + 0.5
         p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], 1) @ rot.T
         q = p - np.median(p, 0)
@@ -229,7 +272,6 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
         vec = vec[:, ::-1]
         hz = q @ up
         horiz = q - np.outer(hz, up)
-        basis = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]
         xy = horiz @ basis
         hev = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(xy.T) if len(xy) > 2 else np.zeros((2, 2))), 0, None))[::-1]
         line, circ = _fit_residuals(xy)

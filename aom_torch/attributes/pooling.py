@@ -42,8 +42,8 @@ import torch
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, EXTENT_SCALE, HEAD_FORMAT, HEAD_KEY,  # noqa: F401
                                                 HEAD_TENSOR_NAMES, HEAD_VERSION, MATERIAL_SIZE, MAX_POINTS,
                                                 RELATIVE_BINS, RELATIVE_MAX, SATURATION_BINS, SHAPE_SIZE, VALUE_BINS,
-                                                appearance_statistics, material_statistics, read_mask_head,
-                                                shape_statistics)
+                                                appearance_statistics, material_statistics, pixel_statistics,
+                                                read_mask_head, shape_statistics)
 from aom_torch.core.errors import InputError, PathLike
 from aom_torch.features.extractor import AttributeFeatures, FrameSamples
 
@@ -153,9 +153,8 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
     img = rgb[0].permute(1, 2, 0).cpu().numpy()
     bl = b.cpu().tolist()
     ml = [m.numpy() for m in mt.cpu()]
-    app = appearance_statistics(img, ml, bl)
+    app, mat = pixel_statistics(img, ml, bl)  # appearance and material statistics in one pass over the pixels
     shp = shape_statistics(depth, ml, bl, intrinsics, T_world_cam)
-    mat = material_statistics(img, ml, bl)
     extra = torch.from_numpy(np.concatenate([app, shp, mat], 1)).float()
     out = (st.box, torch.cat([pooled, extra], 1))
     return out + (app[:, :10],) if fractions else out
