@@ -22,9 +22,9 @@ Notes:
     The graph skips the same work as the eager path: texture is filtered and HOG computed only on
     the boxes' bounding rectangle (plus the filters' reach), with every window bound a tensor so
     that the sizes stay dynamic. Where onnxruntime has a slow kernel the graph uses other,
-    equal-valued operations: the nearest centre's top two scores by group maxima rather than
-    ArgMax + ScatterElements + ReduceMax, the strongest HOG channel by 0/1 weights rather than
-    Where. The numbers agree with eager PyTorch to float32 rounding. The image must be at least
+    equal-valued operations: the nearest centre in a ``Loop`` over blocks of rows (each block's
+    scores stay in the cache) by group maxima rather than a full-width ArgMax or TopK, the
+    strongest HOG channel by 0/1 weights rather than Where. The numbers agree with eager PyTorch to float32 rounding. The image must be at least
     16x16 (one HOG block); pyramid levels smaller than a block at export time are left out of
     the graph.
 """
@@ -192,9 +192,11 @@ class OnnxAttributeRunner:
         if threads is not None:
             opts.intra_op_num_threads = int(threads)
             opts.inter_op_num_threads = 1
-        # idle pool threads sleep instead of spinning (as the robot scorer's session): a spinning
-        # pool takes the cores from whatever runs next on them, torch in the benchmark included
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        # pool threads spin while a run lasts (a graph of ~1400 mostly small nodes: waking sleeping
+        # threads for each cost 2 threads ~20% of the run) and stop the moment it returns: a pool
+        # left spinning takes the cores from whatever runs next on them, torch in the benchmark included
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "1")
+        opts.add_session_config_entry("session.force_spinning_stop", "1")
         try:
             self.session = ort.InferenceSession(str(p), opts, providers=list(providers or ["CPUExecutionProvider"]))
         except Exception as exc:  # onnxruntime raises its own exception types

@@ -3,12 +3,16 @@
 ``argmin_k ||x - c_k||^2 = argmax_k (2 x . c_k - ||c_k||^2)``: one ``addmm`` per chunk of rows
 and a max over the centres, so the ``(N, K)`` score matrix is never held for all rows at once.
 Rows whose best two centres are too close to call in float32 are decided again in float64.
-In a traced (ONNX) graph the best two scores come from TopK, for large codebooks from the
-maxima of groups of :data:`GROUP` centres (onnxruntime's ArgMax + ScatterElements are slow).
+
+A traced (ONNX) graph runs :func:`_nearest_centre_traced`: the chunks of rows become an ONNX
+``Loop`` (a scripted function), so each ``(rows, K)`` score block stays in the CPU cache, and the
+best centre and the tie check come from ReduceMax / ArgMax over groups of :data:`GROUP` centres
+(onnxruntime's TopK and a full-width ArgMax are several times slower than ReduceMax).
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Optional
 
 import numpy as np
@@ -21,7 +25,9 @@ from aom_torch.features._checks import check_shape
 
 DEFAULT_CHUNK = 2048
 GROUP = 32
-"""Centres per group in the traced graph's top-two search."""
+"""Centres per group in the traced graph's search for the best centre."""
+GRAPH_BLOCK = 2 ** 19
+"""Scores (rows x centres) per iteration of the traced graph's loop: 2 MB of float32, in cache."""
 
 
 TIE_TOLERANCE = 1e-5
@@ -50,78 +56,33 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     if x.shape[1] != centres.shape[1]:
         raise ModelFileError(f"codebook has {centres.shape[1]}-d centres but the features are "
                              f"{x.shape[1]}-d; the model was made with other feature settings")
-    tracing = torch.jit.is_tracing()
-    if not tracing and x.device.type == "cpu" and not x.requires_grad and chunk is not None:
-        return _nearest_centre_cpu(x, centres, chunk, refine_ties and x.dtype != torch.float64)
-    c = centres.to(x.dtype)
-    c2t = (2.0 * c).t()
-    cnorm = (c * c).sum(1)
-    bias = -cnorm
     refine = refine_ties and x.dtype != torch.float64
+    if torch.jit.is_tracing():
+        return _nearest_centre_traced(x, centres, refine)
+    if x.device.type == "cpu" and not x.requires_grad and chunk is not None:
+        return _nearest_centre_cpu(x, centres, chunk, refine)
+    c = centres.to(x.dtype)
+    cnorm = (c * c).sum(1)
     cmax = cnorm.max() if refine and cnorm.numel() else None
-
-    groups = 0
-    top2 = refine and tracing and int(c.shape[0]) > 1
-    if top2 and int(c.shape[0]) >= 8 * GROUP:
-        # the graph's top two: the maxima of groups of GROUP centres (one fast ReduceMax over all
-        # scores), the best two groups, then the best two inside the best group (instead of
-        # ArgMax + ScatterElements, a copy of all scores, + ReduceMax); padded centres score -1e30
-        k = int(c.shape[0])                  # a constant of the graph: the codebook's size
-        groups = -(-k // GROUP)
-        pad = groups * GROUP - k
-        c2t = F.pad(c2t, (0, pad))
-        bias = F.pad(bias, (0, pad), value=-1e30)
-
-    # eager: the bias as one more row of the product ([x, 1] @ [2 c^T; -|c|^2]): one matrix
-    # product instead of addmm's copy of the bias into every row and its second pass (about
-    # half the product's time for small D); the float32 error stays far below TIE_TOLERANCE
-    augmented = not tracing and groups == 0 and not top2
-    if augmented:
-        c_aug = torch.cat([c2t, bias[None]], 0)
+    # the bias as one more row of the product ([x, 1] @ [2 c^T; -|c|^2]): one matrix product
+    # instead of addmm's copy of the bias into every row and its second pass (about half the
+    # product's time for small D); the float32 error stays far below TIE_TOLERANCE
+    c_aug = torch.cat([(2.0 * c).t(), -cnorm[None]], 0)
 
     def codes(rows: torch.Tensor) -> torch.Tensor:
-        if augmented:
-            scores = torch.cat([rows, rows.new_ones(rows.shape[0], 1)], 1) @ c_aug
-        else:
-            scores = torch.addmm(bias, rows, c2t)
-        if groups:
-            # which of two exactly tied scores comes first does not matter: such rows are re-decided
-            grouped = scores.reshape(-1, groups, GROUP)
-            top_groups = grouped.amax(2).topk(min(2, groups), 1)
-            g = top_groups.indices[:, 0]
-            row = torch.ones_like(g).cumsum(0) - 1
-            inner = scores.reshape(-1, GROUP).index_select(0, row * groups + g).topk(2, 1)
-            best_values, best_indices = inner.values[:, 0], g * GROUP + inner.indices[:, 0]
-            runner_up = inner.values[:, 1]
-            if groups > 1:
-                runner_up = torch.maximum(runner_up, top_groups.values[:, 1])
-        elif top2:
-            # small codebooks: one TopK node (onnxruntime's ArgMax + ScatterElements is slower)
-            top = scores.topk(2, 1)
-            best_values, best_indices, runner_up = top.values[:, 0], top.indices[:, 0], top.values[:, 1]
-        else:
-            best = scores.max(1)
-            if not refine:
-                return best.indices
-            best_values, best_indices = best.values, best.indices
-            runner_up = scores.scatter_(1, best_indices[:, None], float("-inf")).amax(1)
+        scores = torch.cat([rows, rows.new_ones(rows.shape[0], 1)], 1) @ c_aug
+        best = scores.max(1)
+        if not refine:
+            return best.indices
+        best_values, best_indices = best.values, best.indices
+        runner_up = scores.scatter_(1, best_indices[:, None], float("-inf")).amax(1)
         # |float32 error| of a score <= ~D eps (|x|^2 + |c|^2): flag rows whose runner-up is that close
         tol = TIE_TOLERANCE * ((rows * rows).sum(1) + cmax)
         amb = (best_values - runner_up <= tol).nonzero()[:, 0]
         out = best_indices
-        if tracing or amb.numel():
-            xd = rows[amb].to(torch.float64)
-            cd = centres.to(torch.float64)
-            if tracing:
-                # one (rows, K) pass per dimension: onnxruntime broadcasts (R, 1, D) - (1, K, D) slowly
-                d = xd[:, :1].new_zeros(1)
-                for j in range(int(cd.shape[1])):
-                    diff = xd[:, j:j + 1] - cd[:, j][None]
-                    d = d + diff * diff
-            else:
-                diff = xd[:, None, :] - cd[None]
-                d = (diff * diff).sum(-1)
-            out = out.index_put((amb,), d.min(1).indices)
+        if amb.numel():
+            diff = rows[amb].to(torch.float64)[:, None, :] - centres.to(torch.float64)[None]
+            out = out.index_put((amb,), (diff * diff).sum(-1).min(1).indices)
         return out
 
     n = x.shape[0]
@@ -131,6 +92,75 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     for i in range(0, n, chunk):
         out[i:i + chunk] = codes(x[i:i + chunk])
     return out
+
+
+def _best_in_blocks(x_aug: torch.Tensor, c_aug: torch.Tensor, tol: torch.Tensor, rows: int, size: int):
+    """The traced graph's loop (scripted, so that it stays an ONNX ``Loop``): per block of ``rows``
+    rows, the scores ``x_aug @ c_aug (rows, G * size)``, the best centre and whether a second score
+    lies within ``tol`` of the best.
+
+    The best of a row comes from the maxima of its ``G`` groups of ``size`` centres (one ReduceMax
+    over all scores), then the best group's ArgMax and, inside it, the best centre's; a second score
+    within ``tol`` exists iff three or more of the group maxima and the best group's scores reach
+    ``best - tol`` (the best counts twice). Exact ties go to the lowest index (first group, first
+    centre); such rows are flagged and re-decided anyway.
+
+    Returns:
+        ``(N,)`` int64 best centres and ``(N,)`` bool flags.
+    """
+    n = x_aug.shape[0]
+    groups = c_aug.shape[1] // size
+    best_idx = [torch.zeros(0, dtype=torch.int64, device=x_aug.device)]   # one item: n = 0 concatenates
+    close = [torch.zeros(0, dtype=torch.bool, device=x_aug.device)]
+    for i in range(0, n, rows):
+        scores = torch.matmul(x_aug[i:i + rows], c_aug)
+        gmax = scores.reshape(-1, groups, size).amax(2)
+        g = gmax.argmax(1)
+        row = torch.ones_like(g).cumsum(0) - 1
+        inner = scores.reshape(-1, size).index_select(0, row * groups + g)
+        best_idx.append(g * size + inner.argmax(1))
+        thr = gmax.amax(1, keepdim=True) - tol[i:i + rows, None]
+        count = (gmax >= thr).to(x_aug.dtype).sum(1) + (inner >= thr).to(x_aug.dtype).sum(1)
+        close.append(count > 2.5)
+    return torch.cat(best_idx), torch.cat(close)
+
+
+@lru_cache(maxsize=1)
+def _scripted_best_in_blocks():
+    return torch.jit.script(_best_in_blocks)
+
+
+def _nearest_centre_traced(x: torch.Tensor, centres: torch.Tensor, refine: bool) -> torch.Tensor:
+    """:func:`nearest_centre` for a traced (ONNX) graph: a loop over blocks of rows (each block's
+    ``(rows, K)`` scores fit in the cache; :func:`_best_in_blocks`), then the float64 re-decision
+    of the flagged rows over their near-best centres only, as :func:`_nearest_centre_cpu`.
+
+    Codes as the eager paths. The codebook's size and the block's rows are constants of the graph;
+    centres are padded to whole groups of :data:`GROUP` (padded centres score -1e30).
+    """
+    c = centres.to(x.dtype)
+    k = int(c.shape[0])
+    size = GROUP if k >= 2 * GROUP else k
+    groups = -(-k // size)
+    pad = groups * size - k
+    cnorm = (c * c).sum(1)
+    c_aug = torch.cat([F.pad((2.0 * c).t(), (0, pad)), F.pad(-cnorm, (0, pad), value=-1e30)[None]], 0)
+    x_aug = torch.cat([x, torch.ones_like(x[:, :1])], 1)
+    # |float32 error| of a score <= ~D eps (|x|^2 + |c|^2): rows whose runner-up is that close
+    tol = TIE_TOLERANCE * ((x * x).sum(1) + cnorm.max())
+    rows = max(64, GRAPH_BLOCK // (groups * size))
+    out, close = _scripted_best_in_blocks()(x_aug, c_aug, tol, rows, size)
+    if not refine:
+        return out
+    amb = close.nonzero()[:, 0]
+    # only the centres whose float32 score is within tol of the best can be the nearest: float64
+    # distances of those (row, centre) pairs, not of all K centres
+    scores = x_aug[amb] @ c_aug[:, :k]
+    near = scores >= (scores.amax(1) - tol[amb])[:, None]
+    r, kk = near.nonzero().unbind(1)
+    diff = x[amb][r].to(torch.float64) - centres.to(torch.float64)[kk]
+    d = torch.full_like(scores, float("inf"), dtype=torch.float64).index_put((r, kk), (diff * diff).sum(1))
+    return out.index_put((amb,), d.min(1).indices)
 
 
 def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refine: bool) -> torch.Tensor:

@@ -14,7 +14,7 @@ from export.attributes_onnx import OnnxAttributeRunner, export_attributes_onnx  
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    # 300 HOG centres: the graph's grouped top-two search (K >= 256, padded to groups of 32) runs
+    # 300 HOG centres: the graph's grouped search (padded to groups of 32) runs; 16 and 32: one group
     model = random_model((16, 32, 300), names=("metal", "wood", "red", "shiny"), density=0.3)
     path = export_attributes_onnx(model, tmp_path_factory.mktemp("onnx") / "attributes.onnx", (48, 64))
     return model, OnnxAttributeRunner(path, threads=1)

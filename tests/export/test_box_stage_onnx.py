@@ -39,7 +39,7 @@ def _head_for(model, use, seed=0, classes=("chair", "bottle")):
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     """A model folder with a mask head and its box-stage graph (300 HOG centres: the graph's grouped
-    top-two search runs)."""
+    search, padded to groups of 32, runs)."""
     root = tmp_path_factory.mktemp("box_stage")
     model = random_model((16, 32, 300), names=NAMES, density=0.3)
     model.save(root / "model")

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from aom_torch.core.errors import InputError, ModelFileError
-from aom_torch.features import Codebook, nearest_centre
+from aom_torch.features import Codebook, nearest_centre, quantize
 
 
 def _loop(x, c):
@@ -41,17 +41,25 @@ def test_dimension_mismatch_is_a_model_file_error():
         nearest_centre(torch.rand(5), torch.rand(4, 3))
 
 
-@pytest.mark.parametrize("k", [2, 100, 300, 1000])
-def test_traced_graph_top_two_search_equals_float64_brute_force(k):
-    # the traced (ONNX) graph finds the top two by group maxima for K >= 256 (padded to groups of
-    # 32) and by TopK below; float32 points with exact and near ties must still get the nearest
-    # centre by float64 distance, lowest index on exact ties
-    g = torch.Generator().manual_seed(k)
+def _tied_points(k, g):
     c = torch.randn(k, 8, generator=g)
     x = torch.randn(500, 8, generator=g)
     x[:50] = c[torch.randint(0, k, (50,), generator=g)]                              # on a centre
     i = torch.arange(50) % k
     x[50:100] = 0.5 * (c[i] + c[(i + 1) % k])                                       # midpoints: near ties
+    return c, x
+
+
+@pytest.mark.parametrize("block", [quantize.GRAPH_BLOCK, 1])
+@pytest.mark.parametrize("k", [2, 100, 300, 1000])
+def test_traced_graph_search_equals_float64_brute_force(k, block, monkeypatch):
+    # the traced (ONNX) graph loops over blocks of rows (block=1: 64 rows, 8 iterations, the last
+    # one short) and finds the best centre by group maxima (K >= 64, padded to groups of 32; one
+    # group below); float32 points with exact and near ties must still get the nearest centre
+    # by float64 distance, lowest index on exact ties
+    monkeypatch.setattr(quantize, "GRAPH_BLOCK", block)
+    g = torch.Generator().manual_seed(k)
+    c, x = _tied_points(k, g)
     traced = torch.jit.trace(lambda pts: nearest_centre(pts, c, None), (torch.randn(7, 8, generator=g),),
                              check_trace=False)
     d = ((x.double()[:, None, :] - c.double()[None]) ** 2).sum(-1)
@@ -78,3 +86,32 @@ def test_cpu_path_equals_general_path_and_float64_on_near_and_exact_ties(k):
         assert torch.equal(nearest_centre(x, c, chunk), ref)
     assert torch.equal(nearest_centre(x, c, None), ref)
     assert (nearest_centre(x[400:450], c) == 0).all()
+
+
+def test_onnx_graph_equals_float64_brute_force_from_0_rows_to_several_blocks(tmp_path, monkeypatch):
+    # the exported Loop under onnxruntime: no rows (the loop does not run), one row, and 500 rows in
+    # blocks of 64 (a short last block); codes as the float64 nearest centre
+    ort = pytest.importorskip("onnxruntime")
+    onnx = pytest.importorskip("onnx")
+    import warnings
+
+    monkeypatch.setattr(quantize, "GRAPH_BLOCK", 1)
+    g = torch.Generator().manual_seed(5)
+    c, x = _tied_points(300, g)
+
+    class Graph(torch.nn.Module):
+        def forward(self, pts):
+            return nearest_centre(pts, c, None)
+
+    path = tmp_path / "q.onnx"
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(Graph(), (x[:7],), str(path), dynamo=False, opset_version=17, input_names=["x"],
+                          output_names=["codes"], dynamic_axes={"x": {0: "n"}, "codes": {0: "n"}})
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert any(n.op_type == "Loop" for n in onnx.load(str(path)).graph.node)
+    ref = ((x.double()[:, None, :] - c.double()[None]) ** 2).sum(-1).argmin(1)
+    for rows in (x[:0], x[:1], x):
+        got = sess.run(None, {"x": rows.numpy()})[0]
+        assert got.shape == (rows.shape[0],)
+        assert (got == ref[:rows.shape[0]].numpy()).all()
