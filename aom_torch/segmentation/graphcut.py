@@ -65,6 +65,35 @@ def lattice_edges(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
+@lru_cache(maxsize=16)
+def _lattice_edges_u32(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`lattice_edges` as the contiguous uint32 vectors PyMaxflow's edge loop reads (read-only)."""
+    i, j = (np.ascontiguousarray(a, dtype=np.uint32) for a in lattice_edges(h, w))
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
+
+
+def _add_edges(g, h: int, w: int, nlinks: np.ndarray) -> None:
+    """``g.add_edges`` of the lattice's edges with symmetric weights ``nlinks``, in that order.
+
+    ``Graph.add_edges`` converts its four arguments (``astype`` + ``flatten``: four copies per
+    call) and hands them to ``_add_edges``; the node pairs are the same for every box of a size,
+    so they are converted once (:func:`_lattice_edges_u32`) and the weights are passed as they
+    are (float64, contiguous). Same edges, same order, so the same graph.
+    """
+    add = getattr(g, "_add_edges", None)
+    if add is None or nlinks.dtype != np.float64 or not nlinks.flags.c_contiguous:  # pragma: no cover - other PyMaxflow
+        i, j = lattice_edges(h, w)
+        g.add_edges(i, j, nlinks, nlinks)
+        return
+    i, j = _lattice_edges_u32(h, w)
+    try:
+        add(i, j, nlinks, nlinks)
+    except (TypeError, ValueError):  # pragma: no cover - a PyMaxflow whose private loop takes other types
+        i, j = lattice_edges(h, w)
+        g.add_edges(i, j, nlinks, nlinks)
+
+
 def lattice_cut(tlinks: np.ndarray, nlinks: np.ndarray, keep_graph: bool = False):
     """Minimum cut of a lattice given as t-links and a flat n-link vector (the fast form).
 
@@ -93,8 +122,7 @@ def lattice_cut(tlinks: np.ndarray, nlinks: np.ndarray, keep_graph: bool = False
     g = _maxflow().Graph[float](h * w, m)
     ids = g.add_grid_nodes((h, w))
     if m:
-        i, j = lattice_edges(h, w)
-        g.add_edges(i, j, nlinks, nlinks)
+        _add_edges(g, h, w, nlinks)
     # t-link weights may be negative (Boykov-Kolmogorov: source minus sink capacity is what counts)
     g.add_grid_tedges(ids, tlinks, _zeros((h, w)))
     g.maxflow()

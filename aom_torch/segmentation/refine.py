@@ -38,12 +38,14 @@ def appearance_codes(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins
     >>> c.tolist(), rng, n
     ([[0, 22]], (1.0, 2.0), 24)
     """
-    mult = levels ** 2 * (depth_bins + 1 if depth_bins > 0 else 1)
-    lut = (np.arange(256, dtype=np.int32) * levels) >> 8  # 0..levels-1
-    # one table per channel that also holds the channel's place in the code: three gathers, two adds
-    colour = np.take(lut * mult, rgb[..., 0])
-    colour += np.take(lut * (mult // levels), rgb[..., 1])
-    colour += np.take(lut * (mult // levels ** 2), rgb[..., 2])
+    # level (channel * levels) >> 8 (0..levels-1) of each channel, in Horner form: int32 arithmetic
+    # on the channels is several times faster than gathers with uint8 indices
+    colour = (rgb[..., 0].astype(np.int32) * levels) >> 8
+    for c in (1, 2):
+        colour *= levels
+        colour += (rgb[..., c].astype(np.int32) * levels) >> 8
+    if depth_bins > 0:
+        colour *= depth_bins + 1
     if depth_bins <= 0:
         return colour, (0.0, 0.0), levels ** 3
     depth = np.asarray(depth)
