@@ -265,8 +265,9 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
         u, v = c + xs.start + 0.5, r + ys.start + 0.5
         p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], 1) @ rot.T
         q = p - np.median(p, 0)
-        keep = np.linalg.norm(q, axis=1) < 5 * np.median(np.linalg.norm(q, axis=1)) + 1e-6   # flying pixels
-        q = q[keep] - q[keep].mean(0)
+        dist = np.linalg.norm(q, axis=1)
+        q = q[dist < 5 * np.median(dist) + 1e-6]                        # flying pixels out
+        q -= q.mean(0)
         ev, vec = np.linalg.eigh(q.T @ q / max(len(q), 1))
         s = 2 * np.sqrt(np.clip(ev[::-1], 0, None))                    # s1 >= s2 >= s3
         vec = vec[:, ::-1]
@@ -275,7 +276,8 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
         xy = horiz @ basis
         hev = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(xy.T) if len(xy) > 2 else np.zeros((2, 2))), 0, None))[::-1]
         line, circ = _fit_residuals(xy)
-        vz = np.percentile(hz, 95) - np.percentile(hz, 5)
+        p95, p5 = np.percentile(hz, [95, 5])
+        vz = p95 - p5
         out[i] = [1.0, *(s / EXTENT_SCALE), s[1] / max(s[0], 1e-9), s[2] / max(s[0], 1e-9),
                   s[2] / max(s[1], 1e-9), abs(vec[:, 0] @ up), abs(vec[:, 2] @ up), vz / EXTENT_SCALE,
                   *(4 * hev / EXTENT_SCALE), line, circ, float(ok.sum()) / float(sel.sum())]

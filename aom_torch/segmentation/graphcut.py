@@ -67,8 +67,19 @@ def lattice_edges(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=16)
 def _lattice_edges_u32(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`lattice_edges` as the contiguous uint32 vectors PyMaxflow's edge loop reads (read-only)."""
-    i, j = (np.ascontiguousarray(a, dtype=np.uint32) for a in lattice_edges(h, w))
+    """:func:`lattice_edges` as the contiguous uint32 vectors PyMaxflow's edge loop reads (read-only).
+
+    Built straight in uint32 (boxes rarely repeat a size, so the cache seldom hits): the right
+    edges start at every node but the last column's and end one further, the lower edges start
+    at the first ``(h - 1) w`` nodes and end ``w`` further.
+    """
+    nr = h * (w - 1)
+    i = np.empty(nr + (h - 1) * w, dtype=np.uint32)
+    if nr:
+        i[:nr].reshape(h, w - 1)[...] = np.arange(h * w, dtype=np.uint32).reshape(h, w)[:, :-1]
+    i[nr:] = np.arange((h - 1) * w, dtype=np.uint32)
+    j = i + np.uint32(1)
+    j[nr:] += np.uint32(w - 1)
     i.flags.writeable = j.flags.writeable = False
     return i, j
 

@@ -75,6 +75,40 @@ def test_lattice_edges_are_the_right_then_the_lower_neighbours_in_row_major_orde
     assert lattice_edges(1, 1)[0].size == 0
 
 
+def test_the_uint32_edges_handed_to_pymaxflow_are_the_lattice_edges():
+    from aom_torch.segmentation.graphcut import _lattice_edges_u32
+
+    for h, w in [(1, 1), (1, 6), (6, 1), (2, 2), (7, 13), (64, 33)]:
+        for a, b in zip(lattice_edges(h, w), _lattice_edges_u32(h, w)):
+            assert b.dtype == np.uint32 and b.flags.c_contiguous and not b.flags.writeable
+            np.testing.assert_array_equal(a.astype(np.int64), b.astype(np.int64))
+
+
+def test_the_direct_edge_loop_builds_the_graph_of_the_public_one():
+    import maxflow
+
+    from aom_torch.segmentation.graphcut import _add_edges
+
+    rng = np.random.default_rng(5)
+    h, w = 9, 11
+    tl = rng.normal(0, 3, (h, w))
+    nl = rng.random(h * (w - 1) + (h - 1) * w) * 2
+    fgs, flows = [], []
+    for direct in (True, False):
+        g = maxflow.Graph[float](h * w, nl.size)
+        ids = g.add_grid_nodes((h, w))
+        if direct:
+            _add_edges(g, h, w, nl)
+        else:
+            g.add_edges(*lattice_edges(h, w), nl, nl)
+        g.add_grid_tedges(ids, tl, np.zeros((h, w)))
+        flows.append(g.maxflow())
+        fgs.append(~g.get_grid_segments(ids))
+    assert flows[0] == flows[1] and 0 < fgs[0].sum() < h * w
+    np.testing.assert_array_equal(fgs[0], fgs[1])
+    np.testing.assert_array_equal(lattice_cut(tl, nl), fgs[1])
+
+
 @pytest.mark.parametrize("seed", range(10))
 def test_lattice_cut_reaches_the_brute_force_minimum_and_equals_grid_cut(seed):
     rng = np.random.default_rng(100 + seed)
