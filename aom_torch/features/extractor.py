@@ -231,7 +231,7 @@ def _texton_cropped_graph(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Te
                           iso: float) -> torch.Tensor:
     """:func:`_texton_cropped` with tensor bounds, for the traced (ONNX) graph: the rectangle
     is widened to more than the filters' reach where the image allows (reflect padding needs it)."""
-    from aom_torch.features.hog import _first_last, _span
+    from aom_torch.features.hog import _crop, _first_last
 
     reach = max((gaussian_derivative_kernels(s).shape[1] - 1) // 2 for s in (*sigmas, iso))
     ones_r, ones_c = torch.ones_like(mask[:, 0], dtype=torch.int64), torch.ones_like(mask[0, :], dtype=torch.int64)
@@ -247,7 +247,7 @@ def _texton_cropped_graph(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Te
 
     r0, r1 = bounds(mask.any(1), h)
     c0, c1 = bounds(mask.any(0), w)
-    crop = gray.index_select(2, _span(r0, r1)).index_select(3, _span(c0, c1))
+    crop = _crop(_crop(gray, 2, r0, r1), 3, c0, c1)
     resp = mr8_responses(crop, sigmas, iso)
     kr, kc = torch.div(keep, w, rounding_mode="floor") - r0, keep % w - c0
     return resp[0][:, kr, kc].t()

@@ -197,8 +197,9 @@ def _cells(g_row: torch.Tensor, g_col: torch.Tensor, magnitude: torch.Tensor, ce
         cols = torch.arange(tw_ * step, device=device)
         tile = (torch.div(rows, step, rounding_mode="floor")[:, None] * tw_
                 + torch.div(cols, step, rounding_mode="floor")[None, :])
-        b = bins[0, 0].index_select(0, rows).index_select(1, cols)
-        m = magnitude[0, 0].index_select(0, rows).index_select(1, cols)
+        zero = torch.zeros_like(th_)
+        b = _crop(_crop(bins[0, 0], 0, zero, th_ * step), 1, zero, tw_ * step)
+        m = _crop(_crop(magnitude[0, 0], 0, zero, th_ * step), 1, zero, tw_ * step)
         index = (b * (th_ * tw_) + tile).reshape(-1)
         sums = torch.zeros_like(grid.reshape(-1)).repeat(orientations).scatter_add(0, index, m.reshape(-1))
         tiles = sums.reshape(1, orientations, -1, 1).reshape_as(grid.expand(-1, orientations, -1, -1))
@@ -527,6 +528,28 @@ def _span(start: torch.Tensor, end: torch.Tensor) -> torch.Tensor:
     return torch.arange(start, end, device=start.device)
 
 
+class _Crop(torch.autograd.Function):
+    """``x`` narrowed to ``[start, end)`` along ``dim``; exported as one ONNX ``Slice`` with tensor
+    bounds (the tracer would freeze them as constants): a copy of contiguous runs, where
+    ``index_select`` over a span is a ``Gather`` of every element (several times slower in
+    onnxruntime, above all along the last axis)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, start: torch.Tensor, end: torch.Tensor, dim: int) -> torch.Tensor:
+        return x.narrow(dim, int(start), int(end) - int(start)).contiguous()
+
+    @staticmethod
+    def symbolic(g, x, start, end, dim: int):
+        zero = g.op("Constant", value_t=torch.tensor([0], dtype=torch.int64))
+        as_1d = [g.op("Unsqueeze", g.op("Cast", t, to_i=7), zero) for t in (start, end)]    # 7: int64
+        return g.op("Slice", x, *as_1d, g.op("Constant", value_t=torch.tensor([dim], dtype=torch.int64)))
+
+
+def _crop(x: torch.Tensor, dim: int, start: torch.Tensor, end: torch.Tensor) -> torch.Tensor:
+    """``x.index_select(dim, _span(start, end))`` (the same values) for the traced graph: a ``Slice``."""
+    return _Crop.apply(x, start, end, dim % x.dim())
+
+
 def _level_in_boxes_graph(image: torch.Tensor, s: float, cell: int, step: int, orientations: int, boxes: torch.Tensor,
                           h: int, w: int) -> HogLevel:
     """:func:`_level_in_boxes` with every window bound a tensor, for the traced (ONNX) graph:
@@ -550,7 +573,7 @@ def _level_in_boxes_graph(image: torch.Tensor, s: float, cell: int, step: int, o
     wy0, wy1 = torch.maximum(y0 - 1, zero), torch.minimum(y1 + 1, hs)
     wx0, wx1 = torch.maximum(x0 - 1, zero), torch.minimum(x1 + 1, ws)
     if s == 1.0:
-        window = image.index_select(2, _span(wy0, wy1)).index_select(3, _span(wx0, wx1))
+        window = _crop(_crop(image, 2, wy0, wy1), 3, wx0, wx1)
     else:
         sigma = _pre_blur(s)
         rad = _blur_radius(sigma)
@@ -559,10 +582,9 @@ def _level_in_boxes_graph(image: torch.Tensor, s: float, cell: int, step: int, o
         hin, win = ones_r.sum().to(torch.int64), ones_c.sum().to(torch.int64)
         a0, a1 = torch.clamp(rr0.min() - rad, min=0), torch.minimum(rr1.max() + 1 + rad, hin)
         b0, b1 = torch.clamp(cc0.min() - rad, min=0), torch.minimum(cc1.max() + 1 + rad, win)
-        blurred = _blur(image.index_select(2, _span(a0, a1)).index_select(3, _span(b0, b1)), sigma)
+        blurred = _blur(_crop(_crop(image, 2, a0, a1), 3, b0, b1), sigma)
         window = _bilinear_gather(blurred, (rr0 - a0, rr1 - a0, fr), (cc0 - b0, cc1 - b0, fc))
-    rows, cols = _span(y0 - wy0, y1 - wy0), _span(x0 - wx0, x1 - wx0)
-    grads = [g.index_select(2, rows).index_select(3, cols) for g in hog_gradients(window)]
+    grads = [_crop(_crop(g, 2, y0 - wy0, y1 - wy0), 3, x0 - wx0, x1 - wx0) for g in hog_gradients(window)]
     blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
     gy, gx = ys.index_select(0, _span(i0, i1)), xs.index_select(0, _span(j0, j1))
     centres = torch.stack([gx[None, :] + torch.zeros_like(gy)[:, None], gy[:, None] + torch.zeros_like(gx)[None, :]],
