@@ -44,9 +44,16 @@ def _box_slices(box, width: int, height: int) -> tuple[slice, slice]:
     return slice(y0, max(y1, y0)), slice(x0, max(x1, x0))
 
 
-def _hist(v: np.ndarray, bins: int, hi: float) -> np.ndarray:
+def _hist(v: np.ndarray, bins: int, hi: float, nonnegative: bool = False) -> np.ndarray:
+    """Fractions of ``v`` in ``bins`` equal bins over ``[0, hi)``, the values beyond in the end bins.
+    ``nonnegative``: the caller knows ``v >= 0`` and finite, so only the top needs folding (the same
+    counts without the clip's pass)."""
     if len(v) == 0:
         return np.zeros(bins)
+    if nonnegative:
+        c = np.bincount((v * (bins / hi)).astype(np.intp), minlength=bins)
+        c[bins - 1] += c[bins:].sum()
+        return c[:bins] / len(v)
     i = np.clip((v * (bins / hi)).astype(np.int64), 0, bins - 1)
     return np.bincount(i, minlength=bins)[:bins] / len(v)
 
@@ -160,14 +167,15 @@ def _appearance_row(out: np.ndarray, r, g, b, mx, mn, sat, vmed: float, fill: fl
         octs = np.bincount(((ang + np.pi) / (np.pi / 4)).astype(np.intp), minlength=9)
         octs[0] += octs[8:].sum()
         oct_hist = octs[:8] / n
-    if mn.min() >= 0 and mx.max() <= 1:   # in [0, 1]: colour_fractions' clip changes nothing, reuse mx and sat
+    unit = bool(mn.min() >= 0 and mx.max() <= 1)  # (NaN fails it)
+    if unit:   # in [0, 1]: colour_fractions' clip changes nothing, reuse mx and sat
         # chromatic needs mx >= HUE_MIN_VALUE, where both saturations' floors (1e-6, 1e-12) do nothing
         fractions = plane_fractions(r, g, b, mx, (sat >= HUE_MIN_SATURATION) & (mx >= HUE_MIN_VALUE))
     else:
         fractions = colour_fractions(np.stack([r, g, b], 1))
     k = 0
-    for block in (fractions, _hist(mx, VALUE_BINS, 1.0), _hist(sat, SATURATION_BINS, 1.0),
-                  _hist(mx / max(vmed, 1e-3), RELATIVE_BINS, RELATIVE_MAX),
+    for block in (fractions, _hist(mx, VALUE_BINS, 1.0, unit), _hist(sat, SATURATION_BINS, 1.0, unit),
+                  _hist(mx / max(vmed, 1e-3), RELATIVE_BINS, RELATIVE_MAX, unit and np.isfinite(vmed)),
                   [np.count_nonzero((mx >= 0.9) & (sat < 0.2)) / n], [fill], oct_hist):
         block = np.asarray(block, dtype=np.float64)
         out[k:k + len(block)] = block
@@ -177,7 +185,9 @@ def _appearance_row(out: np.ndarray, r, g, b, mx, mn, sat, vmed: float, fill: fl
 def _material_row(out: np.ndarray, val: np.ndarray, mm: np.ndarray, v: np.ndarray, s: np.ndarray) -> None:
     """One row of :func:`material_statistics`: ``val`` ``(h, w)`` the box's values, ``mm`` its (non-empty)
     mask, ``v`` / ``s`` the value and saturation of the mask's pixels (``val[mm]``, row-major)."""
-    q = np.percentile(v, [5, 25, 50, 75, 95, 99])
+    # percentiles depend on the values only, not their order: numpy's SIMD sort and a select in the
+    # sorted copy cost less than the six selects in v
+    q = np.percentile(np.sort(v), [5, 25, 50, 75, 95, 99], overwrite_input=True)
     med = max(float(q[2]), 1e-3)
     hi, lo = v >= q[4], v <= q[2]
     s_hi, s_lo = float(s[hi].mean()), float(s[lo].mean())

@@ -156,3 +156,16 @@ def test_appearance_statistics_of_an_image_outside_zero_one_clip_only_the_hsv_fr
     masks, boxes = [rng.random((30, 40)) < 0.5, None], [[2, 3, 30, 28], [0, 0, 40, 30]]
     np.testing.assert_array_equal(M.appearance_statistics(img, masks, boxes), ref_appearance_statistics(img, masks, boxes))
     np.testing.assert_array_equal(M.material_statistics(img, masks, boxes), ref_material_statistics(img, masks, boxes))
+
+
+def test_a_nan_pixel_outside_the_boxes_gives_the_plain_formulas_values_and_no_crash():
+    rng = np.random.default_rng(4)
+    img = rng.random((24, 32, 3)).astype(np.float32)
+    img[0, 0] = np.nan                                             # on the every-4th grid of the median
+    masks, boxes = [rng.random((24, 32)) < 0.5], [[4, 4, 30, 22]]
+    with np.errstate(invalid="ignore"):                            # NaN cast to a bin index, as before
+        np.testing.assert_array_equal(M.appearance_statistics(img, masks, boxes),
+                                      ref_appearance_statistics(img, masks, boxes))
+        img[5, 6] = np.nan                                         # and one inside the box
+        np.testing.assert_array_equal(M.appearance_statistics(img, masks, boxes),
+                                      ref_appearance_statistics(img, masks, boxes))
