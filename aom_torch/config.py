@@ -285,6 +285,8 @@ class MappingConfig:
     """A segment whose surface runs on without a depth step into that band over more than this times its own pixels is background or an occluder cut by the box, not the object (0 = off)."""
     view_depth_spread: float = 1.0
     """Segments besides a view's main (nearest large) one are kept only within this many times the box's metric size (longer side x depth / focal) of its depth."""
+    view_through_spill: float = 1.0
+    """Seen through or past the object: a view's main segment that runs on into the box's band over more than this times its own pixels, and lies more than view_depth_spread box sizes behind a segment in front of it that does not run on (the label of a glass bottle and the wall seen through its glass), is background and dropped with the other such segments (0 = off)."""
     view_claim: float = 0.5
     """A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off)."""
     view_border_strip: float = 0.25
@@ -334,6 +336,7 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_box_margin", self.view_box_margin)
         _non_negative(f"{prefix}.view_box_spill", self.view_box_spill)
         _non_negative(f"{prefix}.view_depth_spread", self.view_depth_spread)
+        _non_negative(f"{prefix}.view_through_spill", self.view_through_spill)
         _positive(f"{prefix}.modeling_period", self.modeling_period)
         _non_negative(f"{prefix}.refit_growth", self.refit_growth)
         if not self.refit_growth < float("inf"):

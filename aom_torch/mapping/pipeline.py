@@ -190,7 +190,9 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     segments that another detection of the frame (``others``: their masks) segments larger are
     left to it (``view_claim``); the nearest large segment is the object, other large ones are
     kept within ``view_depth_spread`` box sizes of its depth, and background behind it that runs
-    on beyond the box is dropped (``view_box_margin``, ``view_box_spill``). An occluder, the wall
+    on beyond the box is dropped (``view_box_margin``, ``view_box_spill``), and so is a main segment
+    that runs on far beyond the box and lies far behind a smaller segment that does not: the wall
+    seen through a glass bottle (``view_through_spill``). An occluder, the wall
     behind or the floor between two chairs would otherwise stretch the view's box into the
     neighbour's model (Alg. 5.1). Then only the main 3D connected component is kept
     (``view_component_voxel``), and the points are voxel-downsampled with weights (``view_voxel``).
@@ -264,7 +266,7 @@ def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequ
     return view_pixels(frame.depth, mask, others, m.view_depth_jump, m.view_depth_jump_z2,
                        claim=m.view_claim, exclude=cache.exclude, box=det.box,
                        focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
-                       depth_spread=m.view_depth_spread, cache=cache)
+                       depth_spread=m.view_depth_spread, cache=cache, through=m.view_through_spill)
 
 
 def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[SegmentCache]:

@@ -165,7 +165,8 @@ class SegmentCache:
 def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.01, jump_z2: float = 0.01,
                 keep_fraction: float = 0.25, claim: float = 0.5, exclude: Optional[np.ndarray] = None,
                 box: Optional[Sequence[int]] = None, focal: float = 0.0, margin: float = 0.1,
-                spill: float = 0.3, depth_spread: float = 1.0, cache: Optional[SegmentCache] = None) -> np.ndarray:
+                spill: float = 0.3, depth_spread: float = 1.0, cache: Optional[SegmentCache] = None,
+                through: float = 1.0) -> np.ndarray:
     """The pixels of a detection's mask that belong to its object: its main depth segment(s).
 
     The mask (less ``exclude``, the floor) is split into :func:`depth_segments`, and segments that
@@ -189,6 +190,14 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
        past an occluder) when their mean depth is within ``depth_spread`` x the box's metric
        size (longer side x depth / focal) of the main segment's (an undetected occluder cut by
        the box, the background seen through a table).
+    5. *What is seen through or past the object is not the object* (``through``): where the
+       object shows in few pixels of valid depth (a glass bottle: its label, and the wall seen
+       through its glass), rule 2's main segment is the background. A main segment that runs on
+       into the band (as in rule 3) over more than ``through`` x its own pixels and lies more than
+       ``depth_spread`` box sizes behind a segment of at least 2 pixels that does not run on
+       (``spill``) is dropped with every other such segment before rules 2-4 pick again; an
+       occluder far in front of a large object (a chair before a sofa) leaves the object alone,
+       since the object's own segment does not run on that far beyond its box.
 
     Args:
         depth: ``(H, W)`` metres, 0 = invalid.
@@ -202,7 +211,8 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         box: the detection box ``(x0, y0, x1, y1)``; None: rules 3 and 4 off.
         focal: focal length in pixels (rule 4; 0: off).
         margin, spill: rule 3 (``spill`` 0: off).
-        depth_spread: rule 4.
+        depth_spread: rule 4 (and rule 5's depth gap).
+        through: rule 5 (0: off).
         cache: a :class:`SegmentCache` of this frame (same depth, thresholds and ``exclude``), to
             segment each mask of a frame once when all its detections are cleaned.
     Returns:
@@ -259,6 +269,21 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     zmean = np.bincount(lab, weights=depth_w[inside], minlength=num) / np.maximum(sizes, 1)
     big = alive & (sizes >= keep_fraction * sizes[alive].max())     # rule 2
     main = int(np.flatnonzero(big)[np.argmin(zmean[big])])
+    spills = None
+    if through > 0 and box is not None and spill > 0 and focal > 0:                   # rule 5
+        side = max(box[2] - box[0], box[3] - box[1]) / focal      # metric size per metre of depth
+        front = alive & (sizes >= 2) & (zmean[main] - zmean > depth_spread * side * zmean)
+        if front.any():
+            spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w)
+            front &= spills <= spill * sizes
+        if front.any():
+            z = zmean[front]
+            nearest = float(z[np.argmin(z)])
+            seen_past = alive & (zmean - nearest > depth_spread * side * nearest) & (spills > through * sizes)
+            if seen_past[main]:
+                alive &= ~seen_past
+                big = alive & (sizes >= keep_fraction * sizes[alive].max())
+                main = int(np.flatnonzero(big)[np.argmin(zmean[big])])
     ok = alive & (sizes >= keep_fraction * sizes[main])
     if box is not None and focal > 0:                              # rule 4
         extent = max(box[2] - box[0], box[3] - box[1]) * zmean[main] / focal
@@ -266,11 +291,18 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     ok[main] = True
     behind = ok & (zmean > zmean[main])
     if box is not None and spill > 0 and behind.any():            # rule 3
-        oy, ox = win[0].start, win[1].start
-        wbox = (int(box[0]) - ox, int(box[1]) - oy, int(box[2]) - ox, int(box[3]) - oy)
-        ok &= ~(behind & (_spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w) > spill * sizes))
+        if spills is None:
+            spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w)
+        ok &= ~(behind & (spills > spill * sizes))
     keep[inside] = ok[lab]
     return keep_full
+
+
+def _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w) -> np.ndarray:
+    """:func:`_spill` of the window ``win`` of :func:`view_pixels` (``box`` in frame pixels)."""
+    oy, ox = win[0].start, win[1].start
+    wbox = (int(box[0]) - ox, int(box[1]) - oy, int(box[2]) - ox, int(box[3]) - oy)
+    return _spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w)
 
 
 def _band(box, margin: float) -> int:

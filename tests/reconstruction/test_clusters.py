@@ -45,3 +45,41 @@ def test_view_pixels_keeps_the_near_object_not_the_wall_behind_it():
     keep = view_pixels(depth, mask, box=(20, 20, 80, 95), focal=525.0)
     assert keep.sum() == 2400 and (depth[keep] == 2.5).all()
     assert view_pixels(depth, mask).sum() == 4500         # without the box: both (in parts past an occluder)
+
+
+def _glass_bottle_view():
+    """A glass bottle's box before a wall: the glass has no depth but where the wall shows through
+    it (the upper third), and the label is a 3 x 4 px patch 0.5 m in front of the wall."""
+    depth = np.full((60, 60), 3.0)                        # the wall, running on around the box
+    box = (25, 10, 35, 40)                                # 10 x 30 px
+    depth[20:40, 25:35] = 0.0                             # the glass: no depth ...
+    depth[26:29, 28:32] = 2.5                             # ... but at the label
+    mask = np.zeros((60, 60), bool)
+    mask[10:40, 25:35] = True
+    return depth, mask, box
+
+
+def test_view_pixels_drops_the_wall_seen_through_a_glass_bottle():
+    from aom_torch.reconstruction.clusters import view_pixels
+
+    depth, mask, box = _glass_bottle_view()
+    keep = view_pixels(depth, mask, box=box, focal=262.0)
+    assert keep.sum() == 12 and (depth[keep] == 2.5).all()   # the label, not the 100 wall pixels
+    # rule 5 off: rule 2 takes the wall (the largest segment), rules 3-4 drop the label
+    old = view_pixels(depth, mask, box=box, focal=262.0, through=0.0)
+    assert old.sum() == 100 and (depth[old] == 3.0).all()
+
+
+def test_view_pixels_keeps_a_large_object_behind_a_small_occluder_far_in_front():
+    from aom_torch.reconstruction.clusters import view_pixels
+
+    depth = np.full((100, 120), 4.0)                      # the wall
+    depth[20:80, 20:90] = 3.0                             # a sofa, its surface running on past the box's right edge
+    depth[40:50, 40:50] = 1.5                             # a small undetected occluder 1.5 m in front of it
+    mask = np.zeros((100, 120), bool)
+    mask[20:80, 20:80] = True
+    box = (20, 20, 80, 80)
+    keep = view_pixels(depth, mask, box=box, focal=525.0)
+    # the sofa runs on into the band over less than its own pixels: not background, kept as before
+    assert keep.sum() == 3500 and (depth[keep] == 3.0).all()
+    assert (keep == view_pixels(depth, mask, box=box, focal=525.0, through=0.0)).all()
