@@ -98,7 +98,7 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     Returns:
         ``(H, W)`` int32 labels (-1 outside the mask or without depth) and the number of components.
     """
-    from scipy.sparse import coo_matrix
+    from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
     depth = np.asarray(depth)
@@ -112,20 +112,21 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     v = valid[y0:y1, x0:x1]
     z = np.where(v, depth[y0:y1, x0:x1], 0).astype(np.float64)
     h, w = v.shape
-    ids = np.full((h, w), -1, dtype=np.int64)
     n = int(v.sum())
-    ids[v] = np.arange(n)
-    src, dst = [], []
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+    ids = np.full((h, w), -1, dtype=np.int32)
+    ids[v] = np.arange(n, dtype=np.int32)
+    # the graph in CSR form directly: 4 slots per pixel (its right, lower and two lower diagonal
+    # neighbours), a slot without an edge a self-loop (which joins nothing): no COO -> CSR sort
+    nbr = np.empty((n, 4), dtype=np.int32)
+    nbr[:] = np.arange(n, dtype=np.int32)[:, None]
+    for k, (dy, dx) in enumerate(((0, 1), (1, 0), (1, 1), (1, -1))):
         a = (slice(0, h - dy), slice(max(0, -dx), w - max(0, dx)))
         b = (slice(dy, h), slice(max(0, dx), w + min(0, dx)))
         za, zb = z[a], z[b]
         zm = np.minimum(za, zb)
         ok = v[a] & v[b] & (np.abs(za - zb) <= jump + jump_z2 * zm * zm)
-        src.append(ids[a][ok])
-        dst.append(ids[b][ok])
-    s, d = np.concatenate(src), np.concatenate(dst)
-    graph = coo_matrix((np.ones(len(s), dtype=np.int8), (s, d)), shape=(n, n))
+        nbr[ids[a][ok], k] = ids[b][ok]
+    graph = csr_matrix((np.ones(4 * n), nbr.reshape(-1), np.arange(0, 4 * n + 1, 4, dtype=np.int32)), shape=(n, n))
     num, lab = connected_components(graph, directed=False)
     labels[y0:y1, x0:x1][v] = lab.astype(np.int32)
     return labels, int(num)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from aom_torch.reconstruction.clusters import main_component
+from aom_torch.reconstruction.clusters import depth_segments, main_component
 
 
 def test_two_touching_blocks_are_one_component_and_a_far_one_is_dropped():
@@ -83,3 +83,46 @@ def test_view_pixels_keeps_a_large_object_behind_a_small_occluder_far_in_front()
     # the sofa runs on into the band over less than its own pixels: not background, kept as before
     assert keep.sum() == 3500 and (depth[keep] == 3.0).all()
     assert (keep == view_pixels(depth, mask, box=box, focal=525.0, through=0.0)).all()
+
+
+def _bfs_segments(depth, mask, jump, jump_z2):
+    """Reference: breadth-first search over 8-neighbours, one pixel at a time."""
+    h, w = depth.shape
+    lab = np.full((h, w), -1)
+    n = 0
+    for sy in range(h):
+        for sx in range(w):
+            if lab[sy, sx] >= 0 or not mask[sy, sx] or depth[sy, sx] <= 0:
+                continue
+            lab[sy, sx] = n
+            todo = [(sy, sx)]
+            while todo:
+                y, x = todo.pop()
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        yy, xx = y + dy, x + dx
+                        if not (0 <= yy < h and 0 <= xx < w) or lab[yy, xx] >= 0 or not mask[yy, xx]:
+                            continue
+                        z1, z2 = depth[y, x], depth[yy, xx]
+                        if z2 > 0 and abs(z1 - z2) <= jump + jump_z2 * min(z1, z2) ** 2:
+                            lab[yy, xx] = n
+                            todo.append((yy, xx))
+            n += 1
+    return lab, n
+
+
+def test_depth_segments_equal_a_breadth_first_search():
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        h, w = rng.integers(1, 25, 2)
+        q = rng.choice([2.0, 10.0, 50.0])                  # coarse depths: many steps near the threshold
+        depth = np.round(rng.uniform(0.5, 4.0, (h, w)) * q) / q
+        depth[rng.random((h, w)) < 0.2] = 0.0
+        mask = rng.random((h, w)) < rng.uniform(0.3, 1.0)
+        labels, num = depth_segments(depth, mask, 0.05, 0.01)
+        ref, ref_num = _bfs_segments(depth, mask, 0.05, 0.01)
+        assert num == ref_num
+        assert ((labels >= 0) == (ref >= 0)).all()
+        # the same partition: a one-to-one map between the two labelings
+        pairs = np.unique(np.stack([labels[ref >= 0], ref[ref >= 0]]), axis=1)
+        assert pairs.shape[1] == num
