@@ -39,9 +39,8 @@ import numpy as np
 from aom_torch.attributes.colour import COLOUR_NAMES, hue_probabilities
 from aom_torch.attributes.files import META_FILE, ONNX_FILE, default_model_dir
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, MATERIAL_SIZE, SHAPE_SIZE, HeadArrays,
-                                                appearance_statistics, material_statistics,
-                                                box_mask_membership, check_masks, code_histograms, read_mask_head,
-                                                shape_statistics)
+                                                box_mask_membership, check_masks, code_histograms, pixel_statistics,
+                                                read_mask_head, shape_statistics)
 from aom_torch.core.errors import ConfigError, InputError, ModelFileError, PathLike
 
 BOX_STAGE_GRAPH = "box_stage"
@@ -248,9 +247,8 @@ class OnnxAttributeScorer:
         bl = boxes.tolist()
         k = frame.intrinsics
         # uint8 / 255 in float32 inside, the same values as the torch path's float image
-        app = appearance_statistics(frame.rgb, sub, bl)
+        app, mat = pixel_statistics(frame.rgb, sub, bl)     # one pass over each box's pixels for both
         shp = shape_statistics(frame.depth, sub, bl, (k.fx, k.fy, k.cx, k.cy), frame.T_world_cam)
-        mat = material_statistics(frame.rgb, sub, bl)
         parts = [st.box[rows], *pooled, np.concatenate([app, shp, mat], 1).astype(np.float32)]
         if self.head.classes:
             onehot = np.zeros((len(rows), len(self.head.classes)), np.float32)
