@@ -42,6 +42,7 @@ from torch import nn
 from aom_torch.attributes.model import AttributeModel
 from aom_torch.attributes.onnx_scorer import as_uint8_image as _as_uint8_hwc
 from aom_torch.attributes.onnx_scorer import clamp_boxes as _clamp_boxes
+from aom_torch.attributes.traced import BoxStageGraph
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 
 OPSET = 17
@@ -63,45 +64,6 @@ class AttributeGraph(nn.Module):
     def forward(self, rgb: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
         x = rgb.permute(2, 0, 1)[None].to(torch.float32) / 255.0
         return self.model(x, boxes)
-
-
-class BoxStageGraph(nn.Module):
-    """The box stage (:func:`aom_torch.attributes.pooling.box_stage`) as a graph, for the onnxruntime
-    scorer (:class:`aom_torch.attributes.onnx_scorer.OnnxAttributeScorer`).
-
-    uint8 ``(H, W, 3)`` image + ``(D, 4)`` clamped boxes ->
-
-    * ``box_features (D, F)`` float32: the 7-region histograms (§4.2.1);
-    * ``box_probabilities (D, K)`` float32: the box model's ``sigmoid(X W^T + b)`` (eq. 4.7);
-    * ``colour_codes (N,)``, ``texton_codes (N,)``, ``hog_codes (M,)`` int64: the samples' codewords;
-    * ``pixel_xy (N, 2)``, ``hog_xy (M, 2)`` float32: the centres of the pixel and HOG samples,
-
-    everything :func:`~aom_torch.attributes.pooling.mask_stage` needs besides the masks.
-    """
-
-    def __init__(self, model: AttributeModel) -> None:
-        super().__init__()
-        self.model = model.eval()
-
-    def forward(self, rgb: torch.Tensor, boxes: torch.Tensor):
-        from aom_torch.attributes.model import attribute_probabilities
-        from aom_torch.features.extractor import frame_samples
-        from aom_torch.features.histograms import region_histograms
-        from aom_torch.features.quantize import nearest_centre
-
-        f = self.model.features
-        x = rgb.permute(2, 0, 1)[None].to(torch.float32) / 255.0
-        s = frame_samples(x, boxes, f.settings)
-        codes = (nearest_centre(s.lab.float(), f.colour_centres, None),
-                 nearest_centre(s.texton.float(), f.texton_centres, None),
-                 nearest_centre(s.hog.float(), f.hog_centres, None))
-        kc, kt, kh = f.sizes
-        d = boxes.shape[0]
-        box = torch.cat([region_histograms(codes[0], s.pixel_xy, boxes, kc).reshape(d, -1),
-                         region_histograms(codes[1], s.pixel_xy, boxes, kt).reshape(d, -1),
-                         region_histograms(codes[2], s.hog_xy, boxes, kh).reshape(d, -1)], 1)
-        probs = attribute_probabilities(box, self.model.weight, self.model.bias)
-        return box, probs, codes[0], codes[1], codes[2], s.pixel_xy, s.hog_xy
 
 
 def export_box_stage_onnx(model: AttributeModel, path: PathLike, example_size: tuple[int, int] = (480, 640),

@@ -43,10 +43,13 @@ class AttributeScorer:
         hue_attributes: ``hsv`` (the six hues from the mask's HSV histogram) or ``learned``.
         mask_head: ``"auto"`` (the head in the model folder, if any), ``"off"`` or None (box model
             only) or a :class:`~aom_torch.attributes.pooling.MaskAttributeHead`.
+        trace_box_stage: on the CPU, :meth:`prepare` runs the box stage as a TorchScript trace
+            (:mod:`aom_torch.attributes.traced`; ``attributes.trace_box_stage``, on in ``aom map``).
     """
 
     def __init__(self, model: AttributeModel | PathLike | None = None, names: Optional[Sequence[str]] = None,
-                 device: str | torch.device = "cpu", hue_attributes: str = "hsv", mask_head="auto") -> None:
+                 device: str | torch.device = "cpu", hue_attributes: str = "hsv", mask_head="auto",
+                 trace_box_stage: bool = False) -> None:
         from aom_torch.attributes.model import default_model_dir
         from aom_torch.attributes.pooling import MaskAttributeHead
 
@@ -75,6 +78,11 @@ class AttributeScorer:
             raise ModelFileError(f"mask_head must be 'auto', 'off', None or a MaskAttributeHead, "
                                  f"got {type(mask_head).__name__}")
         self.head = mask_head
+        self._traced = None
+        if trace_box_stage:
+            from aom_torch.attributes.traced import traced_box_stage
+
+            self._traced = traced_box_stage(self.model, str(device))
         # (output column, column of the head's output) of the attributes the head decides
         self._head_cols = [] if mask_head is None else [
             (i, mask_head.names.index(n)) for i, n in enumerate(self.names) if n in mask_head.use]
@@ -85,7 +93,8 @@ class AttributeScorer:
         ``attributes.hue_attributes``, ``attributes.mask_head``)."""
         cfg.attributes.validate("attributes")
         return cls(cfg.attributes.model, cfg.general.attributes, cfg.attributes.device,
-                   cfg.attributes.hue_attributes, mask_head=cfg.attributes.mask_head)
+                   cfg.attributes.hue_attributes, mask_head=cfg.attributes.mask_head,
+                   trace_box_stage=cfg.attributes.trace_box_stage)
 
     def __call__(self, frame: Frame, detections: Sequence[Detection],
                  masks: Optional[Sequence[np.ndarray]] = None) -> Optional[np.ndarray]:
@@ -102,7 +111,8 @@ class AttributeScorer:
         if self._head_cols:
             from aom_torch.attributes.pooling import box_stage
 
-            return box_stage(self.model.features, frame.rgb, boxes)
+            st = self._traced(frame.rgb, boxes) if self._traced is not None else None
+            return st if st is not None else box_stage(self.model.features, frame.rgb, boxes)
         p = self.model.predict(frame.rgb, boxes)
         return p[:, self._order.to(p.device)].double().cpu().numpy()
 
