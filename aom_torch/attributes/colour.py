@@ -36,6 +36,26 @@ SOFTNESS = 0.04
 """Width of the logistic around each threshold, as a fraction of the pixels."""
 
 
+def hue_numerator(r: np.ndarray, g: np.ndarray, b: np.ndarray, maxc: np.ndarray):
+    """The numerator of the HSV hue in sixths, ``g - b``, ``b - r`` or ``r - g`` as the max channel is
+    red, green or blue (red first, then green), and the three one-hot masks: ``(num, is_r, is_g, is_b)``.
+
+    The formula is picked by one-hot products (exact: ``x * 1 + (+-0) = x``), far faster than
+    masked copies; the caller divides by the chroma and adds 2 (green) or 4 (blue).
+    """
+    is_r = maxc == r
+    is_g = (maxc == g) & ~is_r
+    is_b = ~(is_r | is_g)
+    q = np.subtract(g, b) * is_r
+    t = np.subtract(b, r)
+    t *= is_g
+    q += t
+    np.subtract(r, g, out=t)
+    t *= is_b
+    q += t
+    return q, is_r, is_g, is_b
+
+
 def colour_fractions(pixels: np.ndarray) -> np.ndarray:
     """``(10,)`` fractions of ``(N, 3)`` sRGB pixels in [0, 1] falling in each hue / value bin."""
     c = np.asarray(pixels, dtype=np.float32).reshape(-1, 3)
@@ -75,17 +95,7 @@ def plane_fractions(r: np.ndarray, g: np.ndarray, b: np.ndarray, mx: Optional[np
     if len(idx):
         rc, gc, bc, mc = r[idx], g[idx], b[idx], mx[idx]
         d = np.maximum(mc - np.minimum(np.minimum(rc, gc), bc), np.float32(1e-12))
-        is_r = mc == rc
-        is_g = (mc == gc) & ~is_r
-        is_b = ~(is_r | is_g)
-        # the formula of the max channel, selected by one-hot products (exact: x * 1 + (+-0) = x)
-        q = np.subtract(gc, bc) * is_r
-        t = np.subtract(bc, rc)
-        t *= is_g
-        q += t
-        np.subtract(rc, gc, out=t)
-        t *= is_b
-        q += t
+        q, is_r, is_g, is_b = hue_numerator(rc, gc, bc, mc)
         q /= d
         # + 2 (green), + 4 (blue); red: mod 6 of a value in [-1, 1] is + 6 below 0
         q += is_g.view(np.uint8) * np.float32(2.0) + is_b.view(np.uint8) * np.float32(4.0) \

@@ -30,6 +30,7 @@ from typing import Optional
 
 import numpy as np
 
+from aom_torch.attributes.colour import hue_numerator
 from aom_torch.core.errors import InputError
 from aom_torch.segmentation.methods import GAUSSIAN_SIGMA_FRACTION, METHOD_TERMS
 
@@ -135,18 +136,8 @@ class BoxTerms:
         delta = maxc - np.minimum(np.minimum(r, g), b)
         inv = _F32(1.0) / np.maximum(delta, _F32(1e-12))
         s = delta / np.maximum(maxc, _F32(1e-12))
-        # hue in sixths, the formula picked by the max channel (red first, then green): selects
-        # as products with one-hot masks (exact: x * 1 + 0 = x), far faster than masked copies
-        is_r = maxc == r
-        is_g = (maxc == g) & ~is_r
-        is_b = ~(is_r | is_g)
-        hue = np.subtract(g, b) * is_r
-        t = np.subtract(b, r)
-        t *= is_g
-        hue += t
-        np.subtract(r, g, out=t)
-        t *= is_b
-        hue += t
+        # hue in sixths, the formula picked by the max channel (red first, then green)
+        hue, _, is_g, is_b = hue_numerator(r, g, b, maxc)
         hue *= inv
         hue += is_g.view(np.uint8) * _F32(2.0) + is_b.view(np.uint8) * _F32(4.0)
         # remainder(hue, 6): only the red formula goes below 0 (not below -1)
