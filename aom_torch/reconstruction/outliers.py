@@ -58,7 +58,7 @@ from torch import Tensor, nn
 
 from aom_torch.core.errors import InputError
 from aom_torch.reconstruction.knn import _flatten, _mean_flat
-from aom_torch.reconstruction.outliers_numpy import _check, histogram_bins
+from aom_torch.reconstruction.outliers_numpy import _check, _mean_std, histogram_bins
 
 __all__ = ["OutlierStats", "HistogramMode", "weighted_quantile", "weighted_mean_std", "histogram_mode",
            "outlier_stats", "select_inliers", "statistical_outlier_removal", "StatisticalOutlierRemoval"]
@@ -131,15 +131,7 @@ def weighted_mean_std(values: Tensor, weights: Optional[Tensor] = None, conventi
     """
     v = values.to(torch.float64).reshape(-1)
     w = _weights(v, weights)
-    W = float(w.sum())
-    if W <= 0:
-        return float("nan"), float("nan")
-    mean = float((w * v).sum()) / W
-    dev2 = w * (v - mean) ** 2
-    if convention == "open3d":
-        dev2 = torch.where(v > 0, dev2, torch.zeros_like(dev2))
-    var = float(dev2.sum()) / (W - 1) if W > 1 else float("nan")
-    return mean, math.sqrt(var) if var >= 0 else float("nan")
+    return _mean_std(v.cpu().numpy(), w.cpu().numpy(), convention)   # two sums: the numpy statistics' code
 
 
 def histogram_mode(values: Tensor, weights: Optional[Tensor] = None, bins: Optional[int] = None) -> HistogramMode:
