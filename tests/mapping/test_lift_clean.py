@@ -98,3 +98,23 @@ def test_min_points_is_per_640x480_pixels_and_scales_with_the_frame():
     assert scaled_min_points(50, 1280, 960) == 200
     assert scaled_min_points(50, 64, 48) == 1              # never below one point
     assert scaled_min_points(0, 640, 480) == 1
+
+
+def test_the_wall_seen_through_a_glass_bottle_is_not_lifted_unless_rule_5_is_off():
+    import dataclasses
+
+    # a wall 3.0 m away filling the image; a glass bottle's box (12 x 36 px) has no depth but
+    # where the wall shows through its upper third, and the 4 x 4 px label 0.5 m in front of it
+    depth = np.full((H, W), 3.0, np.float32)
+    box = (300, 200, 312, 236)
+    depth[212:236, 300:312] = 0.0
+    depth[218:222, 304:308] = 2.5
+    frame, det, mask = _frame(depth), Detection("bottle", box), _box_mask(box)
+    cfg = Config()
+    assert cfg.mapping.view_through_spill > 0
+    # on: the wall is dropped, and the label's 16 points are too few for a view
+    assert lift_observation(frame, det, mask, 20, cfg=cfg) is None
+    # off: the wall's 144 pixels are lifted as the bottle
+    off = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_through_spill=0.0))
+    obs = lift_observation(frame, det, mask, 20, cfg=off)
+    assert obs is not None and np.allclose(obs.points[:, 0], 3.0, atol=0.01)
