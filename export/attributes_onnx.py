@@ -42,7 +42,7 @@ from torch import nn
 from aom_torch.attributes.model import AttributeModel
 from aom_torch.attributes.onnx_scorer import as_uint8_image as _as_uint8_hwc
 from aom_torch.attributes.onnx_scorer import clamp_boxes as _clamp_boxes
-from aom_torch.attributes.traced import BoxStageGraph
+from aom_torch.attributes.traced import MIN_TRACE_SIZE, BoxStageGraph, trace_example
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 
 OPSET = 17
@@ -112,11 +112,9 @@ def _export(graph: nn.Module, model: AttributeModel, path: PathLike, example_siz
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     h, w = example_size
-    if h < 16 or w < 16:
-        raise InputError(f"example_size must be at least 16x16, got {h}x{w}")
-    g = torch.Generator().manual_seed(0)
-    rgb = torch.randint(0, 256, (h, w, 3), dtype=torch.uint8, generator=g)
-    boxes = torch.tensor([[0.0, 0.0, float(w // 2), float(h // 2)], [w / 4, h / 4, float(w), float(h)]]).floor()
+    if h < MIN_TRACE_SIZE or w < MIN_TRACE_SIZE:
+        raise InputError(f"example_size must be at least {MIN_TRACE_SIZE}x{MIN_TRACE_SIZE}, got {h}x{w}")
+    rgb, boxes = trace_example(h, w)
     tmp = out.with_name(out.name + ".tmp")
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")     # tracer warnings about shape-dependent Python ints

@@ -82,7 +82,7 @@ class AttributeScorer:
         if trace_box_stage:
             from aom_torch.attributes.traced import traced_box_stage
 
-            self._traced = traced_box_stage(self.model, str(device))
+            self._traced = traced_box_stage(self.model)
         # (output column, column of the head's output) of the attributes the head decides
         self._head_cols = [] if mask_head is None else [
             (i, mask_head.names.index(n)) for i, n in enumerate(self.names) if n in mask_head.use]

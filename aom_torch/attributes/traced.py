@@ -27,6 +27,15 @@ MIN_TRACE_SIZE = 16
 """Smallest image side the graph takes (one HOG block)."""
 
 
+def trace_example(h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The example a graph is traced on (here and by the ONNX export): a seeded random uint8
+    ``(h, w, 3)`` image and two overlapping boxes."""
+    g = torch.Generator().manual_seed(0)
+    rgb = torch.randint(0, 256, (h, w, 3), dtype=torch.uint8, generator=g)
+    boxes = torch.tensor([[0.0, 0.0, float(w // 2), float(h // 2)], [w / 4, h / 4, float(w), float(h)]]).floor()
+    return rgb, boxes
+
+
 class BoxStageGraph(nn.Module):
     """The box stage (:func:`aom_torch.attributes.pooling.box_stage`) as a graph, for the onnxruntime
     scorer (:class:`aom_torch.attributes.onnx_scorer.OnnxAttributeScorer`).
@@ -68,7 +77,7 @@ class BoxStageGraph(nn.Module):
 
 class TracedBoxStage:
     """:func:`~aom_torch.attributes.pooling.box_stage` by a trace of :class:`BoxStageGraph`, one
-    trace per image size (made on the first frame of that size, in a second or two).
+    trace per image size (made on the first frame of that size: 0.7 s at 640x480, 0.3 s at 320x240, 1 thread).
 
     :meth:`__call__` returns None where the trace does not apply (a non-uint8 or non-RGB image, a
     side below :data:`MIN_TRACE_SIZE`), or after a trace failed once (a warning says so): the
@@ -76,7 +85,6 @@ class TracedBoxStage:
     """
 
     def __init__(self, model: AttributeModel) -> None:
-        self.model = model
         self._graph = BoxStageGraph(model)
         self._traces: dict[tuple[int, int], torch.jit.ScriptModule] = {}
         self.failed = False
@@ -84,12 +92,9 @@ class TracedBoxStage:
     def _trace(self, h: int, w: int):
         t = self._traces.get((h, w))
         if t is None:
-            g = torch.Generator().manual_seed(0)
-            rgb = torch.randint(0, 256, (h, w, 3), dtype=torch.uint8, generator=g)
-            boxes = torch.tensor([[0.0, 0.0, float(w // 2), float(h // 2)], [w / 4, h / 4, float(w), float(h)]]).floor()
             with warnings.catch_warnings(), torch.no_grad():
                 warnings.simplefilter("ignore")     # tracer warnings about shape-dependent Python ints
-                t = torch.jit.trace(self._graph, (rgb, boxes), check_trace=False)
+                t = torch.jit.trace(self._graph, trace_example(h, w), check_trace=False)
             self._traces[(h, w)] = t
         return t
 
@@ -121,9 +126,6 @@ class TracedBoxStage:
         return BoxStage(as_image(image), b, samples, (c0, c1, c2), box.float())
 
 
-def traced_box_stage(model: AttributeModel, device: Optional[str] = None) -> Optional[TracedBoxStage]:
-    """A :class:`TracedBoxStage` of ``model`` when it runs on the CPU, else None (CUDA keeps the eager stage)."""
-    dev = model.features.colour_centres.device
-    if dev.type != "cpu" or (device is not None and str(device) != "cpu"):
-        return None
-    return TracedBoxStage(model)
+def traced_box_stage(model: AttributeModel) -> Optional[TracedBoxStage]:
+    """A :class:`TracedBoxStage` of ``model`` when it lies on the CPU, else None (CUDA keeps the eager stage)."""
+    return TracedBoxStage(model) if model.features.colour_centres.device.type == "cpu" else None

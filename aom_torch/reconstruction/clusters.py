@@ -268,8 +268,12 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     if not alive.any():
         return keep_full
     zmean = np.bincount(lab, weights=depth_w[inside], minlength=num) / np.maximum(sizes, 1)
-    big = alive & (sizes >= keep_fraction * sizes[alive].max())     # rule 2
-    main = int(np.flatnonzero(big)[np.argmin(zmean[big])])
+
+    def nearest_large(alive: np.ndarray) -> int:                   # rule 2
+        big = alive & (sizes >= keep_fraction * sizes[alive].max())
+        return int(np.flatnonzero(big)[np.argmin(zmean[big])])
+
+    main = nearest_large(alive)
     spills = None
     if through > 0 and box is not None and spill > 0 and focal > 0:                   # rule 5
         side = max(box[2] - box[0], box[3] - box[1]) / focal      # metric size per metre of depth
@@ -278,13 +282,11 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
             spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w)
             front &= spills <= spill * sizes
         if front.any():
-            z = zmean[front]
-            nearest = float(z[np.argmin(z)])
+            nearest = float(zmean[front].min())
             seen_past = alive & (zmean - nearest > depth_spread * side * nearest) & (spills > through * sizes)
             if seen_past[main]:
                 alive &= ~seen_past
-                big = alive & (sizes >= keep_fraction * sizes[alive].max())
-                main = int(np.flatnonzero(big)[np.argmin(zmean[big])])
+                main = nearest_large(alive)
     ok = alive & (sizes >= keep_fraction * sizes[main])
     if box is not None and focal > 0:                              # rule 4
         extent = max(box[2] - box[0], box[3] - box[1]) * zmean[main] / focal
