@@ -271,6 +271,10 @@ class MappingConfig:
     """Model points closer than this to the floor plane (0 along general.up_axis) are dropped at refits (the floor between legs and under a table is inside every view's box; 0 = off)."""
     view_voxel: float = 0.005
     """Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point)."""
+    view_depth_smoothing: float = 0.0
+    """Before lifting, each pixel of the cleaned view takes the mean depth of the view's pixels in its window of this radius (pixels at 640x480, scaled with the width, at least 1) that lie within view_depth_smoothing_rel of its own depth, against the sensor's noise shell (aom_torch.reconstruction.depth_smoothing; 2 = a 5x5 window: views 5-20 points more precise, models 6-10 points more precise and 3-10 points less complete in Table 2.2, docs/mapping/view_cleaning.md; 0 = off, the default)."""
+    view_depth_smoothing_rel: float = 0.03
+    """Neighbours whose depth differs from the pixel's by more than this fraction of it take no part in its mean (edges inside the view stay sharp)."""
     view_component_voxel: float = 0.04
     """Each view keeps its main 26-connected component on a grid of this edge (drops flying pixels before Alg. 5.1's box test; 0 = off)."""
     view_component_min_points: int = 2
@@ -314,6 +318,8 @@ class MappingConfig:
         if self.fitter not in ("reconstruction", "voxel"):
             raise ConfigError(f"{prefix}.fitter must be 'reconstruction' or 'voxel', got {self.fitter!r}")
         _non_negative(f"{prefix}.view_voxel", self.view_voxel)
+        _non_negative(f"{prefix}.view_depth_smoothing", self.view_depth_smoothing)
+        _positive(f"{prefix}.view_depth_smoothing_rel", self.view_depth_smoothing_rel)
         _non_negative(f"{prefix}.tentative_timeout", self.tentative_timeout)
         _non_negative(f"{prefix}.plausible_size", self.plausible_size)
         if not 0 <= self.view_coverage <= 1:

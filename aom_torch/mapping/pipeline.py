@@ -196,6 +196,9 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     behind or the floor between two chairs would otherwise stretch the view's box into the
     neighbour's model (Alg. 5.1). Then only the main 3D connected component is kept
     (``view_component_voxel``), and the points are voxel-downsampled with weights (``view_voxel``).
+    With ``view_depth_smoothing`` > 0 the cleaned view is lifted from its depth smoothed over the
+    view's own pixels (:func:`view_depth`): an edge-preserving mean against the sensor's noise and
+    disparity steps.
     ``segments``: :func:`frame_segments` of the frame's masks, shared by the lifts of its detections
     (computed here when None). A box that is a thin strip along the image border
     (:func:`border_strip`, ``view_border_strip``) is not lifted at all.
@@ -204,7 +207,8 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
         if border_strip(det.box, frame.intrinsics.width, frame.intrinsics.height, cfg.mapping.view_border_strip):
             return None
         mask = clean_view_mask(frame, det, mask, others, cfg, segments)
-    pts_cam, _ = backproject(frame.depth, frame.intrinsics.K, mask)
+    depth = frame.depth if cfg is None else view_depth(frame, mask, cfg)
+    pts_cam, _ = backproject(depth, frame.intrinsics.K, mask)
     if len(pts_cam) < max(1, min_points) or frame.T_world_cam is None:
         return None
     pts = transform_points(frame.T_world_cam, pts_cam)
@@ -221,6 +225,18 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box))
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
+
+
+def view_depth(frame: Frame, mask: np.ndarray, cfg: Config) -> np.ndarray:
+    """The depth a view is lifted from: ``frame.depth`` smoothed over the view's ``mask``
+    (``mapping.view_depth_smoothing``, :mod:`aom_torch.reconstruction.depth_smoothing`), or as it is."""
+    from aom_torch.reconstruction.depth_smoothing import scaled_radius, smooth_view_depth
+
+    m = cfg.mapping
+    radius = scaled_radius(m.view_depth_smoothing, frame.depth.shape[1])
+    if radius == 0:
+        return frame.depth
+    return smooth_view_depth(frame.depth, mask, radius, m.view_depth_smoothing_rel)
 
 
 def border_strip(box, width: int, height: int, fraction: float) -> bool:
