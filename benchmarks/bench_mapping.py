@@ -57,18 +57,24 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def _views(seq_dir: Path, methods):
-    """Per object id and method, the world points of each view; plus the ground-truth mask views."""
+def _views(seq_dir: Path, methods, depth_smoothing=None):
+    """Per object id and method, the world points of each view; plus the ground-truth mask views.
+
+    The cleaned HCS views ("hcsclean") are lifted as ``lift_observation`` lifts them: from the depth
+    smoothed over the view where ``mapping.view_depth_smoothing`` (or ``depth_smoothing``, pixels at
+    640x480, when given) is > 0, else from the raw depth; every other method from the raw depth."""
     from aom_torch.cli.demo_cmd import GroundTruthSegmenter
     from aom_torch.config import load_config
     from aom_torch.core.geometry import backproject, invert_rigid, transform_points
     from aom_torch.io.detections import DetectionIndex
     from aom_torch.mapping.objects import ViewGeometry
     from aom_torch.io.tum import TumSequence
-    from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter
+    from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter, view_depth
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
     cfg = load_config(None)
+    if depth_smoothing is not None:
+        cfg = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_depth_smoothing=float(depth_smoothing)))
     seq = TumSequence(seq_dir)
     k = seq[0].intrinsics
     index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height)
@@ -82,6 +88,16 @@ def _views(seq_dir: Path, methods):
         if not dets or frame.T_world_cam is None:
             continue
         masks = {"gt": gts.segment(frame, dets)}
+        clean = seq_dir / "gt" / "depth_clean" / f"{frame.timestamp:.6f}.png"
+        if clean.is_file():
+            # the noise-free depth under the ground-truth masks: what the camera sees of each object
+            # (the "observed" surface of the recall); the noisy depth's shell would add surface
+            # within the tolerance of it that no view shows (the far side of a chair's back)
+            from aom_torch.io.images import read_depth
+
+            gt_clean = read_depth(clean)
+        else:
+            gt_clean = None
         for m, seg in segs.items():
             t = time.perf_counter()
             masks[m] = seg.segment(frame, dets)
@@ -97,8 +113,13 @@ def _views(seq_dir: Path, methods):
             views.setdefault(oid, {}).setdefault("geometry", []).append(
                 ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box)))
             for m, ms in masks.items():
-                pc, _ = backproject(frame.depth, frame.intrinsics.K, ms[i])
+                depth = view_depth(frame, ms[i], cfg) if m == "hcsclean" else frame.depth
+                pc, _ = backproject(depth, frame.intrinsics.K, ms[i])
                 views.setdefault(oid, {}).setdefault(m, []).append(
+                    transform_points(frame.T_world_cam, pc) if len(pc) else np.zeros((0, 3)))
+            if gt_clean is not None:
+                pc, _ = backproject(gt_clean, frame.intrinsics.K, masks["gt"][i])
+                views.setdefault(oid, {}).setdefault("gtclean", []).append(
                     transform_points(frame.T_world_cam, pc) if len(pc) else np.zeros((0, 3)))
     return gt, views, times
 
@@ -156,7 +177,7 @@ def _online(lifted, geometry, cfg) -> np.ndarray:
 
 def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=None,
               s_table: float = 1.0, max_views: int = 30, s_22: float = 1.0, s_53: float = 1.0, k_53: int = 30,
-              s_online: float = 1.0, k_online: int = 30, online: bool = True):
+              s_online: float = 1.0, k_online: int = 30, online: bool = True, depth_smoothing=None):
     import torch
     from scipy.spatial import cKDTree
 
@@ -170,7 +191,7 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
     from aom_torch.reconstruction.outliers import select_inliers
     from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
-    gt, views, times = _views(seq_dir, ["hcs", "box"])
+    gt, views, times = _views(seq_dir, ["hcs", "box"], depth_smoothing)
     objs = {o["id"]: o for o in gt["objects"]}
     rows = []
     curves = {"mode": [], "mean": [], "clean mode": [], "clean mean": [], "5.3w mode": [], "5.3w mean": []}
@@ -186,10 +207,12 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         cls = objs[oid]["class"]
         surf_pts, _ = read_ply(seq_dir / "gt" / "objects" / f"{oid}.ply")
         surface = cKDTree(surf_pts)
-        seen = np.concatenate(per["gt"])
+        # observed: the ground-truth surface within the tolerance of what the ground-truth masks show,
+        # from the noise-free depth where the sequence has it (aom sim --clean-depth), else the sensor's
+        seen = np.concatenate(per["gtclean"] if per.get("gtclean") else per["gt"])
         d, _ = cKDTree(seen).query(surf_pts, distance_upper_bound=tol)
         observed = surf_pts[np.isfinite(d)]
-        rec = {"id": oid, "class": cls, "views": len(per["gt"])}
+        rec = {"id": oid, "class": cls, "views": len(per["gt"]), "observed_from": "clean" if per.get("gtclean") else "sensor"}
         # Alg. 2.2 per method: one k-NN pass, then the selection for every (outlier method, s)
         recon = {}
         for method in ("hcs", "hcsclean", "box"):
@@ -266,7 +289,8 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
     classes = sorted({r["class"] for r in rows})
     print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
           f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g} unless the row says; "
-          f"{len(rows)} objects with >= {min_views} views")
+          f"{len(rows)} objects with >= {min_views} views; observed surface from the "
+          f"{'noise-free' if rows and all(r['observed_from'] == 'clean' for r in rows) else 'sensor'} depth")
     head = f"{'method':<52}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
     print(head)
     summary = {}
@@ -358,6 +382,8 @@ def run_map(seq_dir: Path):
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
     cfg = load_config(None)
+    if depth_smoothing is not None:
+        cfg = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_depth_smoothing=float(depth_smoothing)))
     seq = TumSequence(seq_dir)
     k = seq[0].intrinsics
     index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height)
@@ -389,6 +415,9 @@ def main(argv=None) -> int:
     ap.add_argument("--s-online", type=float, default=3.0, help="s of the Alg 5.3 online rows")
     ap.add_argument("--k-online", type=int, default=30, help="K of the Alg 5.3 online rows")
     ap.add_argument("--no-online", action="store_true", help="skip the Alg 5.3 online rows (the mapper's refits; slow)")
+    ap.add_argument("--depth-smoothing", type=float, default=None,
+                    help="radius (pixels at 640x480) of the cleaned views' depth smoothing; 0 = raw depth "
+                         "(default: mapping.view_depth_smoothing)")
     ap.add_argument("--map", action="store_true", help="also build the map of the sequence (part 2)")
     ap.add_argument("--seq", help="use this simulated sequence instead of rendering one")
     ap.add_argument("--json", help="write the figures to this file")
@@ -399,11 +428,12 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         seq_dir = Path(args.seq) if args.seq else generate_sequence(
             Path(tmp) / "seq", scene=args.scene, seed=args.seed, num_frames=args.frames, width=args.width,
-            height=args.height, progress=False)
+            height=args.height, progress=False, clean_depth=True)
         s_values = [float(v) for v in args.s.split(",")]
         summary, rows = table_2_2(seq_dir, args.tol, s_values, out_png=args.png, max_views=args.max_views,
                                   s_22=args.s_22, s_53=args.s_53, k_53=args.k_53, s_online=args.s_online,
-                                  k_online=args.k_online, online=not args.no_online)
+                                  k_online=args.k_online, online=not args.no_online,
+                                  depth_smoothing=args.depth_smoothing)
         if args.map:
             run_map(seq_dir)
         if args.json:
@@ -411,7 +441,8 @@ def main(argv=None) -> int:
                 "settings": {"scene": args.scene, "seed": args.seed, "frames": args.frames, "size": [args.width, args.height],
                              "seq": args.seq, "tol": args.tol, "max_views": args.max_views, "s_table": 1.0, "k_table": 30,
                              "s_22": args.s_22, "k_22": 30, "s_53": args.s_53, "k_53": args.k_53,
-                             "s_online": args.s_online, "k_online": args.k_online, "s_curve": s_values},
+                             "s_online": args.s_online, "k_online": args.k_online, "s_curve": s_values,
+                             "depth_smoothing": args.depth_smoothing},
                 "table_2_2": summary, "objects": rows}, indent=1, default=float))
     return 0
 
