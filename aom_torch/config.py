@@ -272,7 +272,7 @@ class MappingConfig:
     view_voxel: float = 0.005
     """Each view's points are voxel-downsampled with weights on arrival (metres; 0 = keep every point)."""
     view_depth_smoothing: float = 0.0
-    """Before lifting, each pixel of the cleaned view takes the mean depth of the view's pixels in its window of this radius (pixels at 640x480, scaled with the width, at least 1) that lie within view_depth_smoothing_rel of its own depth, against the sensor's noise shell (aom_torch.reconstruction.depth_smoothing; 2 = a 5x5 window: views 5-20 points more precise, models 6-10 points more precise and 3-10 points less complete in Table 2.2, docs/mapping/view_cleaning.md; 0 = off, the default)."""
+    """Before lifting, each pixel of the cleaned view takes the mean depth of the view's pixels in its window of this radius (pixels at 640x480, scaled with the width, at least 1) that lie within view_depth_smoothing_rel of its own depth, against the sensor's noise shell (aom_torch.reconstruction.depth_smoothing; 2 = a 5x5 window: views 5-20 points more precise, models 3-12 points more precise and 4-8 points less complete in Table 2.2, docs/mapping/view_cleaning.md; 0 = off, the default)."""
     view_depth_smoothing_rel: float = 0.03
     """Neighbours whose depth differs from the pixel's by more than this fraction of it take no part in its mean (edges inside the view stay sharp)."""
     view_component_voxel: float = 0.04
