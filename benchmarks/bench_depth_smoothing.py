@@ -27,17 +27,11 @@ sys.path.insert(0, str(ROOT))
 SETTINGS = (None, (1, 0.03), (2, 0.01), (2, 0.03), (2, 0.05), (3, 0.03))
 
 
-def _world(depth, mask, K, T):
-    ys, xs = np.nonzero(mask)
-    z = depth[ys, xs]
-    pc = np.stack([(xs - K[0, 2]) * z / K[0, 0], (ys - K[1, 2]) * z / K[1, 1], z], 1)
-    return pc @ T[:3, :3].T + T[:3, 3]
-
-
 def simulated(seq_dir: Path, step: int) -> None:
     import cv2
     from scipy.spatial import cKDTree
 
+    from aom_torch.core.geometry import backproject, transform_points
     from aom_torch.io.ply import read_ply
     from aom_torch.io.tum import TumSequence
     from aom_torch.reconstruction.depth_smoothing import smooth_view_depth
@@ -56,7 +50,7 @@ def simulated(seq_dir: Path, step: int) -> None:
                 continue
             for s in SETTINGS:
                 d = f.depth if s is None else smooth_view_depth(f.depth, m, *s)
-                dist = tree.query(_world(d, m, f.intrinsics.K, f.T_world_cam))[0]
+                dist = tree.query(transform_points(f.T_world_cam, backproject(d, f.intrinsics.K, m)[0]))[0]
                 r = res[s].setdefault(cls, [0, 0, 0])
                 r[0] += len(dist)
                 r[1] += int((dist <= 0.01).sum())

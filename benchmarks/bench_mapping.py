@@ -67,6 +67,7 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
     from aom_torch.config import load_config
     from aom_torch.core.geometry import backproject, invert_rigid, transform_points
     from aom_torch.io.detections import DetectionIndex
+    from aom_torch.io.images import read_depth
     from aom_torch.mapping.objects import ViewGeometry
     from aom_torch.io.tum import TumSequence
     from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter, view_depth
@@ -93,8 +94,6 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
             # the noise-free depth under the ground-truth masks: what the camera sees of each object
             # (the "observed" surface of the recall); the noisy depth's shell would add surface
             # within the tolerance of it that no view shows (the far side of a chair's back)
-            from aom_torch.io.images import read_depth
-
             gt_clean = read_depth(clean)
         else:
             gt_clean = None
@@ -382,8 +381,6 @@ def run_map(seq_dir: Path):
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
     cfg = load_config(None)
-    if depth_smoothing is not None:
-        cfg = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_depth_smoothing=float(depth_smoothing)))
     seq = TumSequence(seq_dir)
     k = seq[0].intrinsics
     index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height)
