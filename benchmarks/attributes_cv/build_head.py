@@ -1,8 +1,11 @@
-"""Write the model folder: the shipped box model unchanged + the mask head of cv.py's variant."""
+"""Write the model folder: the shipped box model unchanged + the mask head of cv_mask_head.py's variant.
+
+    python benchmarks/attributes_cv/build_head.py CV_DIR all BASE_MODEL_FOLDER OUT [HELD_OUT_SEEDS]
+"""
 import shutil, sys
-sys.path.insert(0, "/work/main")
-import torch
 from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import torch
 from aom_torch.attributes.pooling import MaskAttributeHead, mask_feature_size
 from aom_torch.attributes.model import load_attribute_model
 from aom_torch.config import Config
@@ -15,17 +18,21 @@ m = load_attribute_model(base)
 fb, fm = m.features.feature_size, mask_feature_size(m.features)
 assert r["fb"] == fb and r["fm"] + r["fmat"] == fm, (r["fb"], r["fm"], r["fmat"], fm)
 out.mkdir(parents=True, exist_ok=True)
-for f in ("attributes.safetensors", "attributes.yaml"):
-    shutil.copyfile(base / f, out / f)
+for f in ("attributes.safetensors", "attributes.yaml", "attributes_box_stage.onnx"):
+    if (base / f).is_file():
+        shutil.copyfile(base / f, out / f)
 use = v["use"]
-cmd = ("python benchmarks/attributes_cv/cv_mask_head.py --mat mat --out <dir> (4 grouped folds over seeds 100-111, "
+seeds = r.get("train_seeds", "100-111")
+lo, hi = (int(x) for x in seeds.split("-"))
+held = sys.argv[5] if len(sys.argv) > 5 else r.get("held_out_seeds", "9000-9001")   # of cv_mask_head.py
+cmd = (f"python benchmarks/attributes_cv/cv_mask_head.py --mat mat --train-seeds {seeds} --out <dir> (4 grouped folds over seeds {seeds}, "
        "fit on true masks, validate on HCS masks); benchmarks/attributes_cv/build_head.py <dir> all <base> <out>")
 ok = torch.tensor(m.trained) & ~torch.isnan(v["res"]["true"]) & ~torch.isnan(v["res"]["hcs"])
 head = MaskAttributeHead(v["w_head"], v["b_head"], names, use, fb, fm, classes=CLASSES, meta={
     "training": {"l1_strength": {n: float(v["best_head"][j][1]) for j, n in enumerate(names) if n in use},
                  "features": {n: v["best_head"][j][0] for j, n in enumerate(names) if n in use},
-                 "selection": "per attribute: mean ROC-AUC over 4 folds of the training seeds 100-111 (per room type "
-                              "the 12 seeds dealt to the folds), fitted on the simulator's masks, validated on the HCS "
+                 "selection": f"per attribute: mean ROC-AUC over 4 folds of the training seeds {seeds} (per room type "
+                              f"the {hi - lo + 1} seeds dealt to the folds), fitted on the simulator's masks, validated on the HCS "
                               "segmenter's masks of the left-out fold; refitted on all training boxes (true masks)",
                  "cv_auc": {n: round(float(r["mean_cv"][v["best_head"][j]][j]), 4) for j, n in enumerate(names) if n in use},
                  "command": cmd},
@@ -33,7 +40,7 @@ head = MaskAttributeHead(v["w_head"], v["b_head"], names, use, fb, fm, classes=C
                 "held_out_mean_auc_scorer": round(float(v["res"]["true"][ok].mean()), 4),
                 "held_out_mean_auc_scorer_hcs_masks": round(float(v["res"]["hcs"][ok].mean()), 4),
                 "held_out_mean_auc_definition": f"scorer as aom map uses it (box model, mask head for {len(use)} attributes, "
-                                                f"HSV hues), {int(ok.sum())} attributes with support, seeds 9000-9001",
+                                                f"HSV hues), {int(ok.sum())} attributes with support, seeds {held}",
                 "held_out_auc_scorer_hcs_masks": {n: (None if torch.isnan(v["res"]["hcs"][j]) else round(float(v["res"]["hcs"][j]), 4)) for j, n in enumerate(names)}}})
 head.save(out)
 print("saved", out, "use", len(use), "nonzero", int((v["w_head"] != 0).sum()))

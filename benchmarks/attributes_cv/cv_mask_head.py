@@ -1,14 +1,16 @@
 """Grouped 4-fold cross-validated per-attribute choice over training seeds 100-111 (fit on true masks,
-validate on the HCS masks of the left-out fold), refit on all training seeds, held-out table."""
-import argparse, json, os, sys, time
+validate on the HCS masks of the left-out fold), refit on all training seeds, held-out table.
+
+``--train-seeds 100-127`` takes more seeds (rendered by ``render_extract.py``); default 100-111."""
+import argparse, os, sys, time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, "/work/main")
-import numpy as np, torch; torch.set_num_threads(1)
 from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import numpy as np, torch
+torch.set_num_threads(int(next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--threads=")), 1)))
 from safetensors.numpy import load_file
 from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities
 from aom_torch.attributes.model import load_attribute_model
-from aom_torch.attributes.pooling import MaskAttributeHead
 from aom_torch.config import Config
 from aom_torch.core.classes import CLASSES
 from training.attribute_data import AttributeFeatureSet
@@ -24,6 +26,9 @@ ap.add_argument("--folds", type=int, default=4)
 ap.add_argument("--fold-seed", type=int, default=0, help="generator seed of the fold assignment")
 ap.add_argument("--max-steps", type=int, default=3000)
 ap.add_argument("--out", type=Path, required=True)
+ap.add_argument("--threads", type=int, default=1, help="torch threads (give it as --threads=N)")
+ap.add_argument("--train-seeds", default="100-111", help="A-B (inclusive)")
+ap.add_argument("--held-out-seeds", default="9000-9001", help="A-B (inclusive), reporting only")
 args = ap.parse_args()
 W4, W6 = Path("/tmp/aom_attr_h4"), Path("/tmp/aom_attr_h6")
 names = tuple(Config().general.attributes)
@@ -55,10 +60,13 @@ def load(scenes, seeds, cache, src):
     return AttributeFeatureSet(torch.cat(parts, 1).float(), torch.from_numpy(np.concatenate(L)).float(),
                                torch.from_numpy(np.concatenate(K)), torch.from_numpy(np.concatenate(G)).long(), names)
 
-seeds = list(range(100, 112))
+lo, hi = (int(x) for x in args.train_seeds.split("-"))
+seeds = list(range(lo, hi + 1))
 tr_true = load(TRAIN_SCENES, seeds, "feat", "true")
 tr_hcs = load(TRAIN_SCENES, seeds, "feat_hcs_s1", "hcs")
-te = {"true": load(HELD_OUT_SCENES, [9000, 9001], "feat", "true"), "hcs": load(HELD_OUT_SCENES, [9000, 9001], "feat_hcs", "hcs")}
+ho_lo, ho_hi = (int(x) for x in args.held_out_seeds.split("-"))
+ho = list(range(ho_lo, ho_hi + 1))
+te = {"true": load(HELD_OUT_SCENES, ho, "feat", "true"), "hcs": load(HELD_OUT_SCENES, ho, "feat_hcs", "hcs")}
 assert torch.equal(tr_true.groups, tr_hcs.groups) and torch.equal(tr_true.labels, tr_hcs.labels)
 fm = 1439  # the cached mask features (version-1 pooling: histograms, appearance, shape)
 fmat = tr_true.features.shape[1] - fb - fm - len(CLASSES)
@@ -70,7 +78,7 @@ colsets = {"box": box_c, "head": torch.cat([box_c, mask_c]), "class": torch.cat(
            "classmat": torch.cat([box_c, mask_c, mat_c, cls_c]), "mat": torch.cat([box_c, mask_c, mat_c])}
 print(f"train {len(tr_true)} boxes, F={F} (box {fb}, mask {fm}, mat {fmat}, classes {len(CLASSES)})", flush=True)
 
-# folds: per training scene type, its 12 seeds permuted (fixed rng) and dealt to the folds
+# folds: per training scene type, its seeds permuted (fixed rng) and dealt to the folds
 rng = np.random.default_rng(args.fold_seed)
 # group ids encode scene and seed (object_group); fold by (seed, scene) sequence
 grp = tr_true.groups.numpy()
@@ -145,4 +153,5 @@ for vname, keys in variants.items():
     print(f"CV mean of the per-attribute choice (non-hue attributes): {np.mean(cvsel):.4f}")
     saved[vname] = {"w_head": w_head.clone(), "b_head": b_head.clone(), "use": use, "best_head": best_head, "best_box": best_box, "res": res}
 args.out.mkdir(parents=True, exist_ok=True)
-torch.save({"variants": saved, "mean_cv": mean_cv, "cv": cv, "fb": fb, "fm": fm, "fmat": fmat}, args.out / "result.pt")
+torch.save({"variants": saved, "mean_cv": mean_cv, "cv": cv, "fb": fb, "fm": fm, "fmat": fmat,
+            "train_seeds": args.train_seeds, "held_out_seeds": args.held_out_seeds, "train_boxes": len(tr_true)}, args.out / "result.pt")

@@ -2,8 +2,9 @@
 held-out (9000-9001) sequences, cached as packed bits per sequence (same box order as cached_features)."""
 import json, os, sys, time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, "/work/main")
-import numpy as np, cv2
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import numpy as np
 import torch; torch.set_num_threads(1)
 from pathlib import Path
 from aom_torch.config import Config

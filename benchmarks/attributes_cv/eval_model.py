@@ -1,32 +1,55 @@
-"""Held-out AUC of a model folder as AttributeScorer uses it (box model, mask head for its `use`, HSV hues),
-from the cached features of the held-out sequences: true masks (feat) and HCS masks (feat_hcs)."""
-import sys
-sys.path.insert(0, "/work/main")
-import torch; torch.set_num_threads(1)
+"""Held-out accuracy of model folders as AttributeScorer uses them (box model, mask head for its `use`,
+HSV hues), from the cached features of the held-out sequences: true masks (feat) and HCS masks (feat_hcs).
+
+Per attribute: the box-level ROC-AUC, and two object-level figures closer to what `aom query` needs,
+with each object's OAD taken as the mean of its boxes' probabilities (the map's running mean):
+the object-level AUC, and the same-class pair accuracy -- over every pair of held-out objects of one
+class and one sequence that differ on the attribute, the fraction whose OAD orders them right (a
+tie counts a half).
+
+    python benchmarks/attributes_cv/eval_model.py aom_torch/models/attributes_sim [MORE FOLDERS] \
+        --held-out-seeds 9000-9005
+"""
+import argparse, os, sys
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import numpy as np, torch; torch.set_num_threads(1)
+from safetensors.torch import load_file
 from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities
 from aom_torch.attributes.model import load_attribute_model
 from aom_torch.attributes.pooling import MaskAttributeHead
 from aom_torch.config import Config
-from training.mask_attributes import cached_features, sequence_classes
+from training.mask_attributes import sequence_classes
 from training.metrics import roc_auc
 from training.sim_attributes import HELD_OUT_SCENES
-folder = Path(sys.argv[1]); work = Path("/tmp/aom_attr_h4")
+
+ap = argparse.ArgumentParser()
+ap.add_argument("folders", nargs="+", type=Path)
+ap.add_argument("--held-out-seeds", default="9000-9001", help="A-B (inclusive)")
+args = ap.parse_args()
+lo, hi = (int(x) for x in args.held_out_seeds.split("-"))
+W4, W6 = Path("/tmp/aom_attr_h4"), Path("/tmp/aom_attr_h6")
 names = tuple(Config().general.attributes)
-m = load_attribute_model(folder); head = MaskAttributeHead.load(folder, m.features)
-res = {}
-for cache in ("feat", "feat_hcs"):
-    xb, xm, lab, kn, cls = [], [], [], [], []
-    for d in (9000, 9001):
+
+data = {}
+for cache, src in (("feat", "true"), ("feat_hcs", "hcs")):
+    xb, xm, lab, kn, cls, grp = [], [], [], [], [], []
+    for d in range(lo, hi + 1):
         for sc in HELD_OUT_SCENES:
-            f = work / "sim" / f"{sc}_{d}"
-            from safetensors.torch import load_file as _lf; import numpy as _np
-            p = _lf(str(work / cache / f"{sc}_{d}.safetensors")); p["known"] = p["known"].bool()
-            p["mask"] = torch.cat([p["mask"], torch.from_numpy(_np.load(f"/tmp/aom_attr_h6/mat_{'true' if cache == 'feat' else 'hcs'}/{sc}_{d}.npy"))], 1) if len(p["box"]) else p["mask"]
-            if len(p["box"]):
-                xb.append(p["box"]); xm.append(p["mask"]); lab.append(p["labels"]); kn.append(p["known"])
-                cls += sequence_classes(f)
-    xb, xm, lab, kn = map(torch.cat, (xb, xm, lab, kn))
+            p = W4 / cache / f"{sc}_{d}.safetensors"
+            if not p.is_file():
+                continue
+            t = load_file(str(p))
+            if not len(t["box"]):
+                continue
+            xb.append(t["box"]); lab.append(t["labels"]); kn.append(t["known"].bool()); grp.append(t["groups"])
+            xm.append(torch.cat([t["mask"], torch.from_numpy(np.load(W6 / f"mat_{src}" / f"{sc}_{d}.npy"))], 1))
+            cls += sequence_classes(W4 / "sim" / f"{sc}_{d}")
+    data[src] = (torch.cat(xb), torch.cat(xm), torch.cat(lab), torch.cat(kn), cls, torch.cat(grp))
+
+
+def probabilities(m, head, xb, xm, cls):
     z = torch.sigmoid(xb @ m.weight.t() + m.bias).double()
     if head is not None:
         ph = head.probabilities(xb, xm, cls).double()
@@ -37,13 +60,52 @@ for cache in ("feat", "feat_hcs"):
     for n in COLOUR_NAMES[:6]:
         if n in names:
             z[:, names.index(n)] = hsv[:, COLOUR_NAMES.index(n)]
-    res[cache] = roc_auc(z, lab, kn)
-    n_boxes = len(xb)
-trained = torch.tensor(m.trained)
-ok = trained & ~torch.isnan(res["feat"]) & ~torch.isnan(res["feat_hcs"])
-print(f"{folder}: {n_boxes} held-out boxes; head use: {list(head.use) if head else None}")
-print(f"{'attribute':20s} {'true':>6s} {'hcs':>6s}")
-for j, n in enumerate(names):
-    if ok[j]:
-        print(f"{n:20s} {float(res['feat'][j]):6.3f} {float(res['feat_hcs'][j]):6.3f}")
-print(f"mean over {int(ok.sum())}: true masks {float(res['feat'][ok].mean()):.4f}, hcs masks {float(res['feat_hcs'][ok].mean()):.4f}")
+    return z
+
+
+def object_level(z, lab, kn, cls, grp):
+    """Per object (group): mean probability, label, known, class, sequence key."""
+    g = grp.numpy(); ug, inv = np.unique(g, return_inverse=True)
+    cnt = np.bincount(inv).astype(float)
+    oad = np.stack([np.bincount(inv, weights=z[:, j].numpy()) / cnt for j in range(z.shape[1])], 1)
+    first = np.array([np.flatnonzero(inv == i)[0] for i in range(len(ug))])
+    return oad, lab.numpy()[first], kn.numpy()[first], [cls[i] for i in first], ug // 1000
+
+
+def pair_accuracy(oad, y, k, ocls, seq):
+    acc = np.full(oad.shape[1], np.nan); npairs = np.zeros(oad.shape[1], int)
+    for j in range(oad.shape[1]):
+        s, n = 0.0, 0
+        for a in range(len(oad)):
+            for b in range(len(oad)):
+                if (seq[a] == seq[b] and ocls[a] == ocls[b] and k[a, j] and k[b, j] and y[a, j] == 1 and y[b, j] == 0):
+                    n += 1
+                    s += 1.0 if oad[a, j] > oad[b, j] else 0.5 if oad[a, j] == oad[b, j] else 0.0
+        if n:
+            acc[j], npairs[j] = s / n, n
+    return acc, npairs
+
+
+for folder in args.folders:
+    m = load_attribute_model(folder); head = MaskAttributeHead.load(folder, m.features)
+    res = {}
+    for src, (xb, xm, lab, kn, cls, grp) in data.items():
+        z = probabilities(m, head, xb, xm, cls)
+        oad, y, k, ocls, seq = object_level(z, lab, kn, cls, grp)
+        res[src] = (roc_auc(z, lab, kn), roc_auc(torch.from_numpy(oad), torch.from_numpy(y), torch.from_numpy(k)),
+                    *pair_accuracy(oad, y, k, ocls, seq))
+    ok = torch.tensor(m.trained) & ~torch.isnan(res["true"][0]) & ~torch.isnan(res["hcs"][0])
+    nb, no = len(data["hcs"][0]), len(np.unique(data["hcs"][5].numpy()))
+    print(f"\n{folder}: {nb} held-out boxes, {no} objects (seeds {lo}-{hi}); head use: {len(head.use) if head else 0}")
+    print(f"{'attribute':20s} {'box true':>8s} {'box hcs':>8s} {'obj hcs':>8s} {'pairs hcs':>9s} {'n':>4s}")
+    for j, n in enumerate(names):
+        if ok[j]:
+            pa, npair = res["hcs"][2][j], res["hcs"][3][j]
+            print(f"{n:20s} {float(res['true'][0][j]):8.3f} {float(res['hcs'][0][j]):8.3f} {float(res['hcs'][1][j]):8.3f} "
+                  f"{pa:9.3f} {npair:4d}" if npair else f"{n:20s} {float(res['true'][0][j]):8.3f} {float(res['hcs'][0][j]):8.3f} {float(res['hcs'][1][j]):8.3f} {'-':>9s} {0:4d}")
+    okn = ok.numpy()
+    po = res["hcs"][2][okn]; wpairs = res["hcs"][3][okn]
+    sel = wpairs > 0
+    print(f"mean over {int(ok.sum())}: box AUC true {float(res['true'][0][ok].mean()):.4f}, hcs {float(res['hcs'][0][ok].mean()):.4f}; "
+          f"object AUC hcs {float(np.nanmean(res['hcs'][1][ok].numpy())):.4f}; same-class pairs hcs: mean {po[sel].mean():.4f} "
+          f"over {int(sel.sum())} attributes, pooled {float((po[sel] * wpairs[sel]).sum() / wpairs[sel].sum()):.4f} of {int(wpairs.sum())} pairs")

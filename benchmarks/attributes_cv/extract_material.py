@@ -2,7 +2,8 @@
 against the cached features' fill fraction."""
 import json, os, sys, time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, "/work/main")
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import numpy as np, cv2
 from pathlib import Path
 from safetensors.numpy import load_file

@@ -185,11 +185,13 @@ mask_head:
   - cloth
   - glass
   - wood
+  - wool
   - leather
   - 2d_boxy
   - 3d_boxy
   - round
   - vertical_cylinder
+  - horizontal_cylinder
   - clear
   - shiny
   - text
@@ -214,29 +216,31 @@ mask_head:
   - diningtable
   - tvmonitor
   - stairway
-  nonzero_weights: 1010
+  nonzero_weights: 1595
   training:
     l1_strength:
-      metal: 0.0001
+      metal: 0.0003
       plastic: 0.0003
-      cloth: 0.0001
-      glass: 0.0001
+      cloth: 3.0e-05
+      glass: 0.0003
       wood: 0.0003
-      leather: 0.0001
-      2d_boxy: 0.0003
+      wool: 0.0003
+      leather: 0.0003
+      2d_boxy: 3.0e-05
       3d_boxy: 0.0003
-      round: 0.0003
-      vertical_cylinder: 0.0001
-      clear: 0.0003
+      round: 3.0e-05
+      vertical_cylinder: 3.0e-05
+      horizontal_cylinder: 3.0e-05
+      clear: 0.0001
       shiny: 0.0003
-      text: 0.0001
+      text: 3.0e-05
       furniture_arm: 0.0003
       furniture_leg: 0.0003
       furniture_back: 0.0003
       furniture_seat: 0.0003
       screen: 0.0003
-      black: 0.0001
-      gray: 0.0001
+      black: 0.0003
+      gray: 0.0003
       light: 0.0003
       bright: 0.0003
     features:
@@ -245,117 +249,122 @@ mask_head:
       cloth: class
       glass: class
       wood: classmat
-      leather: class
-      2d_boxy: class
-      3d_boxy: class
+      wool: classmat
+      leather: classmat
+      2d_boxy: classmat
+      3d_boxy: classmat
       round: class
       vertical_cylinder: classmat
-      clear: class
-      shiny: class
+      horizontal_cylinder: classmat
+      clear: classmat
+      shiny: classmat
       text: classmat
-      furniture_arm: classmat
+      furniture_arm: class
       furniture_leg: class
       furniture_back: class
       furniture_seat: class
       screen: class
       black: class
-      gray: class
-      light: classmat
-      bright: class
-    selection: 'per attribute: mean ROC-AUC over 4 folds of the training seeds 100-111
-      (per room type the 12 seeds dealt to the folds), fitted on the simulator''s
+      gray: classmat
+      light: class
+      bright: classmat
+    selection: 'per attribute: mean ROC-AUC over 4 folds of the training seeds 100-159
+      (per room type the 60 seeds dealt to the folds), fitted on the simulator''s
       masks, validated on the HCS segmenter''s masks of the left-out fold; refitted
       on all training boxes (true masks)'
     cv_auc:
-      metal: 0.719
-      plastic: 0.8285
-      cloth: 0.8368
-      glass: 0.908
-      wood: 0.9
-      leather: 0.7541
-      2d_boxy: 0.9525
-      3d_boxy: 0.9241
-      round: 0.9267
-      vertical_cylinder: 0.9999
-      clear: 0.99
-      shiny: 0.7082
-      text: 0.9978
-      furniture_arm: 0.8932
-      furniture_leg: 0.999
+      metal: 0.8202
+      plastic: 0.8829
+      cloth: 0.8786
+      glass: 0.9664
+      wood: 0.9473
+      wool: 0.9917
+      leather: 0.8826
+      2d_boxy: 0.9624
+      3d_boxy: 0.8177
+      round: 0.9311
+      vertical_cylinder: 0.9996
+      horizontal_cylinder: 0.9963
+      clear: 0.9948
+      shiny: 0.8165
+      text: 0.9982
+      furniture_arm: 0.8828
+      furniture_leg: 0.9991
       furniture_back: 1.0
       furniture_seat: 1.0
       screen: 1.0
-      black: 0.9194
-      gray: 0.8651
-      light: 0.731
-      bright: 0.8496
-    command: python benchmarks/attributes_cv/cv_mask_head.py --mat mat --out <dir>
-      (4 grouped folds over seeds 100-111, fit on true masks, validate on HCS masks);
-      benchmarks/attributes_cv/build_head.py <dir> all <base> <out>
+      black: 0.9423
+      gray: 0.8579
+      light: 0.7791
+      bright: 0.8893
+    command: python benchmarks/attributes_cv/cv_mask_head.py --mat mat --train-seeds
+      100-159 --out <dir> (4 grouped folds over seeds 100-159, fit on true masks,
+      validate on HCS masks); benchmarks/attributes_cv/build_head.py <dir> all <base>
+      <out>
   metrics:
     held_out_auc_scorer:
-      metal: 0.7375
-      plastic: 0.7218
-      cloth: 0.8204
-      glass: 0.9347
-      wood: 0.9999
-      wool: null
-      leather: 0.8873
-      2d_boxy: 0.9852
-      3d_boxy: 0.8739
-      round: 0.9973
-      vertical_cylinder: 1.0
+      metal: 0.789
+      plastic: 0.8862
+      cloth: 0.8495
+      glass: 0.9743
+      wood: 0.9909
+      wool: 0.7817
+      leather: 0.9226
+      2d_boxy: 0.9575
+      3d_boxy: 0.9231
+      round: 0.9904
+      vertical_cylinder: 0.9887
       horizontal_cylinder: null
-      clear: 0.9583
-      shiny: 0.7634
-      text: 0.9854
-      furniture_arm: 0.883
-      furniture_leg: 1.0
+      clear: 0.9885
+      shiny: 0.8725
+      text: 0.9995
+      furniture_arm: 0.9104
+      furniture_leg: 0.9997
       furniture_back: 1.0
       furniture_seat: 1.0
       screen: 1.0
-      red: 1.0
-      yellow: 0.9996
-      green: 1.0
-      cyan: null
-      blue: 1.0
+      red: 0.9943
+      yellow: 0.9698
+      green: 0.9745
+      cyan: 0.9971
+      blue: 0.9801
       magenta: 1.0
-      black: 0.98
-      gray: 0.8821
-      light: 0.8228
-      bright: 0.8439
-    held_out_mean_auc_scorer: 0.9288
-    held_out_mean_auc_scorer_hcs_masks: 0.9102
+      black: 0.9686
+      gray: 0.9097
+      light: 0.7652
+      bright: 0.9045
+    held_out_mean_auc_scorer: 0.9467
+    held_out_mean_auc_scorer_hcs_masks: 0.917
     held_out_mean_auc_definition: scorer as aom map uses it (box model, mask head
-      for 22 attributes, HSV hues), 27 attributes with support, seeds 9000-9001
+      for 24 attributes, HSV hues), 28 attributes with support, seeds 9000-9005
     held_out_auc_scorer_hcs_masks:
-      metal: 0.7381
-      plastic: 0.7271
-      cloth: 0.8746
-      glass: 0.8384
-      wood: 0.9423
-      wool: null
-      leather: 0.7414
-      2d_boxy: 0.984
-      3d_boxy: 0.8976
-      round: 0.993
-      vertical_cylinder: 1.0
+      metal: 0.7774
+      plastic: 0.8337
+      cloth: 0.8394
+      glass: 0.862
+      wood: 0.9597
+      wool: 0.6491
+      leather: 0.8873
+      2d_boxy: 0.9371
+      3d_boxy: 0.8527
+      round: 0.8995
+      vertical_cylinder: 0.9883
       horizontal_cylinder: null
-      clear: 0.9298
-      shiny: 0.6939
-      text: 0.9794
-      furniture_arm: 0.8751
-      furniture_leg: 1.0
+      clear: 0.9778
+      shiny: 0.8156
+      text: 0.9991
+      furniture_arm: 0.8233
+      furniture_leg: 0.9997
       furniture_back: 1.0
       furniture_seat: 1.0
       screen: 1.0
-      red: 0.9882
-      yellow: 0.9861
-      green: 0.9854
-      cyan: null
-      blue: 0.9614
-      magenta: 1.0
-      black: 0.9375
-      gray: 0.8855
-      light: 0.7989
-      bright: 0.8167
+      red: 0.9598
+      yellow: 0.9496
+      green: 0.9603
+      cyan: 0.9932
+      blue: 0.9499
+      magenta: 0.9266
+      black: 0.958
+      gray: 0.887
+      light: 0.7651
+      bright: 0.8736
