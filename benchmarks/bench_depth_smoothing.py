@@ -28,10 +28,10 @@ SETTINGS = (None, (1, 0.03), (2, 0.01), (2, 0.03), (2, 0.05), (3, 0.03))
 
 
 def simulated(seq_dir: Path, step: int) -> None:
-    import cv2
     from scipy.spatial import cKDTree
 
     from aom_torch.core.geometry import backproject, transform_points
+    from aom_torch.io.images import read_depth_raw
     from aom_torch.io.ply import read_ply
     from aom_torch.io.tum import TumSequence
     from aom_torch.reconstruction.depth_smoothing import smooth_view_depth
@@ -40,10 +40,11 @@ def simulated(seq_dir: Path, step: int) -> None:
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
     trees = {o["id"]: (o["class"], cKDTree(read_ply(seq_dir / o["points"])[0]))
              for o in gt["objects"] if o["class"] != "stairway"}
+    mask_files = {round(float(fr["timestamp"]), 6): fr["mask"] for fr in gt["frames"]}   # instance labels, id + 1
     res: dict = {s: {} for s in SETTINGS}
     for i in range(0, len(seq), step):
         f = seq[i]
-        lab = cv2.imread(str(seq_dir / "gt" / "masks" / f"{f.timestamp:.6f}.png"), cv2.IMREAD_UNCHANGED).astype(np.int64) - 1
+        lab = read_depth_raw(seq_dir / mask_files[round(f.timestamp, 6)]).astype(np.int64) - 1
         for oid, (cls, tree) in trees.items():
             m = (lab == oid) & (f.depth > 0)
             if m.sum() < 200:

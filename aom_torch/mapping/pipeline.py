@@ -21,6 +21,7 @@ from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
 from aom_torch.mapping.objects import Observation, ViewGeometry
 from aom_torch.reconstruction.clusters import SegmentCache, main_component, view_pixels
+from aom_torch.reconstruction.depth_smoothing import scaled_radius, smooth_view_depth
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 from aom_torch.segmentation.baselines import Segmenter
 
@@ -230,8 +231,6 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
 def view_depth(frame: Frame, mask: np.ndarray, cfg: Config) -> np.ndarray:
     """The depth a view is lifted from: ``frame.depth`` smoothed over the view's ``mask``
     (``mapping.view_depth_smoothing``, :mod:`aom_torch.reconstruction.depth_smoothing`), or as it is."""
-    from aom_torch.reconstruction.depth_smoothing import scaled_radius, smooth_view_depth
-
     m = cfg.mapping
     radius = scaled_radius(m.view_depth_smoothing, frame.depth.shape[1])
     if radius == 0:

@@ -5,6 +5,7 @@
 import shutil, sys
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from benchmarks.attributes_cv.common import seed_range
 import torch
 from aom_torch.attributes.pooling import MaskAttributeHead, mask_feature_size
 from aom_torch.attributes.model import load_attribute_model
@@ -23,7 +24,6 @@ for f in ("attributes.safetensors", "attributes.yaml", "attributes_box_stage.onn
         shutil.copyfile(base / f, out / f)
 use = v["use"]
 seeds = r.get("train_seeds", "100-111")
-lo, hi = (int(x) for x in seeds.split("-"))
 held = sys.argv[5] if len(sys.argv) > 5 else r.get("held_out_seeds", "9000-9001")   # of cv_mask_head.py
 cmd = (f"python benchmarks/attributes_cv/cv_mask_head.py --mat mat --train-seeds {seeds} --out <dir> (4 grouped folds over seeds {seeds}, "
        "fit on true masks, validate on HCS masks); benchmarks/attributes_cv/build_head.py <dir> all <base> <out>")
@@ -32,7 +32,7 @@ head = MaskAttributeHead(v["w_head"], v["b_head"], names, use, fb, fm, classes=C
     "training": {"l1_strength": {n: float(v["best_head"][j][1]) for j, n in enumerate(names) if n in use},
                  "features": {n: v["best_head"][j][0] for j, n in enumerate(names) if n in use},
                  "selection": f"per attribute: mean ROC-AUC over 4 folds of the training seeds {seeds} (per room type "
-                              f"the {hi - lo + 1} seeds dealt to the folds), fitted on the simulator's masks, validated on the HCS "
+                              f"the {len(seed_range(seeds))} seeds dealt to the folds), fitted on the simulator's masks, validated on the HCS "
                               "segmenter's masks of the left-out fold; refitted on all training boxes (true masks)",
                  "cv_auc": {n: round(float(r["mean_cv"][v["best_head"][j]][j]), 4) for j, n in enumerate(names) if n in use},
                  "command": cmd},

@@ -1,4 +1,4 @@
-"""Grouped 4-fold cross-validated per-attribute choice over training seeds 100-111 (fit on true masks,
+"""Grouped 4-fold cross-validated per-attribute choice over the training seeds (fit on true masks,
 validate on the HCS masks of the left-out fold), refit on all training seeds, held-out table.
 
 ``--train-seeds 100-127`` takes more seeds (rendered by ``render_extract.py``); default 100-111."""
@@ -7,8 +7,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import numpy as np, torch
-torch.set_num_threads(int(next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--threads=")), 1)))
-from safetensors.numpy import load_file
 from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities
 from aom_torch.attributes.model import load_attribute_model
 from aom_torch.config import Config
@@ -17,6 +15,7 @@ from training.attribute_data import AttributeFeatureSet
 from training.mask_attributes import class_one_hot, fit_logistic, scores, sequence_classes
 from training.metrics import roc_auc
 from training.sim_attributes import HELD_OUT_SCENES, TRAIN_SCENES
+from benchmarks.attributes_cv.common import W4, W6, cached_sequences, seed_range
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--mat", default=None, help="material feature tag (folder /tmp/aom_attr_h6/<tag>_true|hcs)")
@@ -26,11 +25,11 @@ ap.add_argument("--folds", type=int, default=4)
 ap.add_argument("--fold-seed", type=int, default=0, help="generator seed of the fold assignment")
 ap.add_argument("--max-steps", type=int, default=3000)
 ap.add_argument("--out", type=Path, required=True)
-ap.add_argument("--threads", type=int, default=1, help="torch threads (give it as --threads=N)")
+ap.add_argument("--threads", type=int, default=1, help="torch threads")
 ap.add_argument("--train-seeds", default="100-111", help="A-B (inclusive)")
 ap.add_argument("--held-out-seeds", default="9000-9001", help="A-B (inclusive), reporting only")
 args = ap.parse_args()
-W4, W6 = Path("/tmp/aom_attr_h4"), Path("/tmp/aom_attr_h6")
+torch.set_num_threads(args.threads)
 names = tuple(Config().general.attributes)
 base = load_attribute_model("/tmp/aom_attr_h4/old_shipped")
 fb = base.features.feature_size
@@ -39,19 +38,11 @@ hue = [names.index(n) for n in COLOUR_NAMES[:6] if n in names]
 
 def load(scenes, seeds, cache, src):
     X, L, K, G, C, M = [], [], [], [], [], []
-    for d in seeds:
-        for sc in scenes:
-            f = W4 / "sim" / f"{sc}_{d}"
-            p = W4 / cache / f"{sc}_{d}.safetensors"
-            if not p.is_file():
-                continue
-            t = load_file(str(p))
-            if not len(t["box"]):
-                continue
-            X.append(np.concatenate([t["box"], t["mask"]], 1)); L.append(t["labels"]); K.append(t["known"].astype(bool))
-            G.append(t["groups"]); C += sequence_classes(f)
-            if args.mat:
-                M.append(np.load(W6 / f"{args.mat}_{src}" / f"{sc}_{d}.npy"))
+    for name, t in cached_sequences(scenes, seeds, cache):
+        X.append(np.concatenate([t["box"], t["mask"]], 1)); L.append(t["labels"]); K.append(t["known"].astype(bool))
+        G.append(t["groups"]); C += sequence_classes(W4 / "sim" / name)
+        if args.mat:
+            M.append(np.load(W6 / f"{args.mat}_{src}" / f"{name}.npy"))
     X = np.concatenate(X)
     parts = [torch.from_numpy(X)]
     if args.mat:
@@ -60,12 +51,10 @@ def load(scenes, seeds, cache, src):
     return AttributeFeatureSet(torch.cat(parts, 1).float(), torch.from_numpy(np.concatenate(L)).float(),
                                torch.from_numpy(np.concatenate(K)), torch.from_numpy(np.concatenate(G)).long(), names)
 
-lo, hi = (int(x) for x in args.train_seeds.split("-"))
-seeds = list(range(lo, hi + 1))
+seeds = seed_range(args.train_seeds)
 tr_true = load(TRAIN_SCENES, seeds, "feat", "true")
 tr_hcs = load(TRAIN_SCENES, seeds, "feat_hcs_s1", "hcs")
-ho_lo, ho_hi = (int(x) for x in args.held_out_seeds.split("-"))
-ho = list(range(ho_lo, ho_hi + 1))
+ho = seed_range(args.held_out_seeds)
 te = {"true": load(HELD_OUT_SCENES, ho, "feat", "true"), "hcs": load(HELD_OUT_SCENES, ho, "feat_hcs", "hcs")}
 assert torch.equal(tr_true.groups, tr_hcs.groups) and torch.equal(tr_true.labels, tr_hcs.labels)
 fm = 1439  # the cached mask features (version-1 pooling: histograms, appearance, shape)

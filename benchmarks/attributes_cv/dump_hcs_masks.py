@@ -6,7 +6,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import numpy as np
 import torch; torch.set_num_threads(1)
-from pathlib import Path
 from aom_torch.config import Config
 from aom_torch.mapping.pipeline import make_segmenter
 from aom_torch.core.types import CameraIntrinsics, Frame, make_detection

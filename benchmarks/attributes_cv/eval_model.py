@@ -15,7 +15,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import numpy as np, torch; torch.set_num_threads(1)
-from safetensors.torch import load_file
 from aom_torch.attributes.colour import COLOUR_NAMES, fractions_to_probabilities
 from aom_torch.attributes.model import load_attribute_model
 from aom_torch.attributes.pooling import MaskAttributeHead
@@ -23,29 +22,23 @@ from aom_torch.config import Config
 from training.mask_attributes import sequence_classes
 from training.metrics import roc_auc
 from training.sim_attributes import HELD_OUT_SCENES
+from benchmarks.attributes_cv.common import W4, W6, cached_sequences, seed_range
 
 ap = argparse.ArgumentParser()
 ap.add_argument("folders", nargs="+", type=Path)
 ap.add_argument("--held-out-seeds", default="9000-9001", help="A-B (inclusive)")
 args = ap.parse_args()
-lo, hi = (int(x) for x in args.held_out_seeds.split("-"))
-W4, W6 = Path("/tmp/aom_attr_h4"), Path("/tmp/aom_attr_h6")
+seeds = seed_range(args.held_out_seeds)
 names = tuple(Config().general.attributes)
 
 data = {}
 for cache, src in (("feat", "true"), ("feat_hcs", "hcs")):
     xb, xm, lab, kn, cls, grp = [], [], [], [], [], []
-    for d in range(lo, hi + 1):
-        for sc in HELD_OUT_SCENES:
-            p = W4 / cache / f"{sc}_{d}.safetensors"
-            if not p.is_file():
-                continue
-            t = load_file(str(p))
-            if not len(t["box"]):
-                continue
-            xb.append(t["box"]); lab.append(t["labels"]); kn.append(t["known"].bool()); grp.append(t["groups"])
-            xm.append(torch.cat([t["mask"], torch.from_numpy(np.load(W6 / f"mat_{src}" / f"{sc}_{d}.npy"))], 1))
-            cls += sequence_classes(W4 / "sim" / f"{sc}_{d}")
+    for name, t in cached_sequences(HELD_OUT_SCENES, seeds, cache):
+        t = {k: torch.from_numpy(v) for k, v in t.items()}
+        xb.append(t["box"]); lab.append(t["labels"]); kn.append(t["known"].bool()); grp.append(t["groups"])
+        xm.append(torch.cat([t["mask"], torch.from_numpy(np.load(W6 / f"mat_{src}" / f"{name}.npy"))], 1))
+        cls += sequence_classes(W4 / "sim" / name)
     data[src] = (torch.cat(xb), torch.cat(xm), torch.cat(lab), torch.cat(kn), cls, torch.cat(grp))
 
 
@@ -96,7 +89,7 @@ for folder in args.folders:
                     *pair_accuracy(oad, y, k, ocls, seq))
     ok = torch.tensor(m.trained) & ~torch.isnan(res["true"][0]) & ~torch.isnan(res["hcs"][0])
     nb, no = len(data["hcs"][0]), len(np.unique(data["hcs"][5].numpy()))
-    print(f"\n{folder}: {nb} held-out boxes, {no} objects (seeds {lo}-{hi}); head use: {len(head.use) if head else 0}")
+    print(f"\n{folder}: {nb} held-out boxes, {no} objects (seeds {args.held_out_seeds}); head use: {len(head.use) if head else 0}")
     print(f"{'attribute':20s} {'box true':>8s} {'box hcs':>8s} {'obj hcs':>8s} {'pairs hcs':>9s} {'n':>4s}")
     for j, n in enumerate(names):
         if ok[j]:

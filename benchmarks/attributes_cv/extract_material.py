@@ -5,7 +5,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import numpy as np, cv2
-from pathlib import Path
 from safetensors.numpy import load_file
 from aom_torch.io.images import read_rgb
 from aom_torch.attributes.onnx_scorer import clamp_boxes

@@ -24,6 +24,7 @@ from aom_torch.core.errors import InputError
 from aom_torch.mapping.pipeline import make_segmenter
 from training.mask_attributes import sequence_features
 from training.sim_attributes import HELD_OUT_SCENES, RenderSettings, TRAIN_SCENES, render_sequence
+from benchmarks.attributes_cv.common import W4, W6, seed_range
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="112-123", help="A-B (inclusive)")
@@ -31,9 +32,7 @@ ap.add_argument("--worker", default="0/1", help="i/n: this process takes jobs i,
 ap.add_argument("--frames", type=int, default=None, help="frames per sequence (20; 30 with --held-out)")
 ap.add_argument("--held-out", action="store_true", help="held-out room types and feature folders")
 args = ap.parse_args()
-a, b = (int(x) for x in args.seeds.split("-"))
 i, n = (int(x) for x in args.worker.split("/"))
-W4, W6 = Path("/tmp/aom_attr_h4"), Path("/tmp/aom_attr_h6")
 cfg = Config()
 names = tuple(cfg.general.attributes)
 feats = load_attribute_model().features
@@ -41,7 +40,7 @@ seg = make_segmenter("hcs", cfg)
 scenes = HELD_OUT_SCENES if args.held_out else TRAIN_SCENES
 frames = args.frames or (30 if args.held_out else 20)
 hcs_cache = "feat_hcs" if args.held_out else "feat_hcs_s1"
-jobs = [(s, d) for d in range(a, b + 1) for s in scenes][i::n]
+jobs = [(s, d) for d in seed_range(args.seeds) for s in scenes][i::n]
 t0 = time.perf_counter()
 for s, d in jobs:
     name = f"{s}_{d}"
