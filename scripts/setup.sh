@@ -44,7 +44,7 @@ stamp="$VENV/.aom-installed"
 want="$(cat pyproject.toml | sha256sum | cut -c1-16)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! "$VENV/bin/python" -c 'import aom_torch' 2>/dev/null; then
   echo "[setup] installing aom_torch and its extras"
-  if ! "${PIP[@]}" install -e ".[dev,train,onnx,ros,viz]" > "$VENV/pip-install.log" 2>&1; then
+  if ! "${PIP[@]}" install -e ".[dev,train,onnx,ros,viz,fast]" > "$VENV/pip-install.log" 2>&1; then
     grep -v '^WARNING: Location' "$VENV/pip-install.log" | tail -30
     echo "[setup] pip install failed (full log: $VENV/pip-install.log)"; exit 1
   fi

@@ -34,6 +34,7 @@ from kornia.color import rgb_to_grayscale
 from torch import nn
 
 from aom_torch.core.errors import ModelFileError
+from aom_torch.features import _fast
 from aom_torch.features._checks import BoxesLike, ImageLike, as_boxes, as_image, check_shape
 from aom_torch.features.colour import lab_pixels
 from aom_torch.features.histograms import NUM_REGIONS, inside_boxes, region_histograms, region_histograms_shared
@@ -214,6 +215,10 @@ def _texton_cropped(gray: torch.Tensor, mask: torch.Tensor, keep: torch.Tensor, 
     """MR8 at the kept samples, filtering only the union's bounding rectangle plus the filters'
     reach: inside it the responses equal those on the whole image."""
     h, w = mask.shape
+    if _fast.usable(gray):
+        texton = _fast.mr8_at(gray, keep // w, keep % w, sigmas, iso)
+        if texton is not None:
+            return texton
     reach = max((gaussian_derivative_kernels(s).shape[1] - 1) // 2 for s in (*sigmas, iso))
     rows = mask.any(1).nonzero()[:, 0]
     cols = mask.any(0).nonzero()[:, 0]

@@ -42,6 +42,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from aom_torch.features import _fast
 from aom_torch.features._checks import check_shape, float_dtype
 
 HOG_ORIENTATIONS = 9
@@ -269,12 +270,18 @@ def _blur(image: torch.Tensor, sigma: float) -> torch.Tensor:
     """Separable Gaussian blur (radius ``ceil(2 sigma)``, reflect) by shifted sums: tiny kernels
     are much faster this way than through ``conv2d`` on the CPU."""
     r = _blur_radius(sigma)
-    g = [math.exp(-0.5 * (t / sigma) ** 2) for t in range(-r, r + 1)]
-    g = [v / sum(g) for v in g]
+    g = _blur_weights(sigma)
     x = F.pad(image, (r, r, r, r), mode="reflect" if min(image.shape[-2:]) > r else "replicate")
     n = 2 * r
     y = sum(g[k] * x[:, :, k:(k - n) or None, :] for k in range(n + 1))      # negative ends: sizes stay symbolic
     return sum(g[k] * y[:, :, :, k:(k - n) or None] for k in range(n + 1))
+
+
+def _blur_weights(sigma: float) -> list[float]:
+    """The ``2 ceil(2 sigma) + 1`` normalised Gaussian weights of :func:`_blur` (Python floats)."""
+    r = _blur_radius(sigma)
+    g = [math.exp(-0.5 * (t / sigma) ** 2) for t in range(-r, r + 1)]
+    return [v / sum(g) for v in g]
 
 
 def bilinear_resize(image: torch.Tensor, scale: float) -> torch.Tensor:
@@ -349,9 +356,11 @@ def _resize_window(image: torch.Tensor, scale: float, r0: int, r1: int, c0: int,
     b0, b1 = max(0, int(cols[0].min()) - rad), min(w, int(cols[1].max()) + 1 + rad)
     if min(a1 - a0, b1 - b0) <= rad:                       # too small for reflect padding: whole level
         return resize_level(image, scale)[..., r0:r1, c0:c1]
-    blurred = _blur(image[..., a0:a1, b0:b1], sigma)
     rows[0], rows[1] = rows[0] - a0, rows[1] - a0
     cols[0], cols[1] = cols[0] - b0, cols[1] - b0
+    if _fast.usable(image, rows[2], cols[2]):
+        return _fast.blur_gather(image, a0, a1, b0, b1, _blur_weights(sigma), rows, cols)
+    blurred = _blur(image[..., a0:a1, b0:b1], sigma)
     return _bilinear_gather(blurred, tuple(rows), tuple(cols))
 
 
@@ -503,14 +512,18 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
     x0, x1 = j0 * step, (j1 - 1) * step + block_pixels
     wy0, wy1, wx0, wx1 = max(0, y0 - 1), min(h, y1 + 1), max(0, x0 - 1), min(w, x1 + 1)
     window = _resize_window(image, s, wy0, wy1, wx0, wx1)
-    grads = [g[..., y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0] for g in hog_gradients(window)]
-    blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
+    if _fast.usable(window) and window.shape[1] in (1, 3):
+        desc = _fast.hog_window_blocks(window, y0 - wy0, x0 - wx0, y1 - y0, x1 - x0, cell, step, orientations)
+    else:
+        grads = [g[..., y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0] for g in hog_gradients(window)]
+        blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
+        desc = blocks[0].reshape(blocks.shape[1], -1).t()
     gy, gx = ys[i0:i1], xs[j0:j1]
     centres = torch.stack([gx[None, :].expand(gy.shape[0], -1), gy[:, None].expand(-1, gx.shape[0])], -1).reshape(-1, 2)
     iy = torch.arange(i0, i1, device=image.device)
     ix = torch.arange(j0, j1, device=image.device)
     index = (iy[:, None] * nbx + ix[None, :]).reshape(-1)
-    return HogLevel(blocks[0].reshape(blocks.shape[1], -1).t(), centres, s, index)
+    return HogLevel(desc, centres, s, index)
 
 
 def _first_last(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

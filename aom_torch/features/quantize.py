@@ -12,6 +12,7 @@ best centre and the tie check come from ReduceMax / ArgMax over groups of :data:
 
 from __future__ import annotations
 
+import threading
 from functools import lru_cache
 from typing import Optional
 
@@ -21,6 +22,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from aom_torch.core.errors import ModelFileError
+from aom_torch.features import _fast
 from aom_torch.features._checks import check_shape
 
 DEFAULT_CHUNK = 2048
@@ -59,6 +61,8 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     refine = refine_ties and x.dtype != torch.float64
     if torch.jit.is_tracing():
         return _nearest_centre_traced(x, centres, refine)
+    if chunk is not None and _fast.usable(x, centres) and centres.shape[0] > 1:
+        return _nearest_centre_fast(x, centres, chunk, refine)
     if x.device.type == "cpu" and not x.requires_grad and chunk is not None:
         return _nearest_centre_cpu(x, centres, chunk, refine)
     c = centres.to(x.dtype)
@@ -183,7 +187,7 @@ def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refi
     x_aug = torch.cat([x, x.new_ones(n, 1)], 1)
     codes = np.empty(n, dtype=np.int64)
     step = min(chunk, n)
-    buf = x.new_empty(step, k)
+    buf = _score_buffer(step, k, x.dtype)
     refine = refine and k > 1
     if refine:
         second = torch.empty(n, dtype=x.dtype)
@@ -201,19 +205,76 @@ def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refi
             torch.amax(scores, 1, out=second[i:i + m])
     out = torch.from_numpy(codes)
     if refine:
-        # |float32 error| of a score <= ~D eps (|x|^2 + |c|^2): rows whose runner-up is that close
-        tol = TIE_TOLERANCE * ((x * x).sum(1) + cnorm.max())
-        amb = (best_t - second <= tol).nonzero()[:, 0]
-        if amb.numel():
-            # only the centres whose float32 score is within tol of the best can be the nearest
-            # (each float32 score is within tol / 2 of its exact value): float64 distances of
-            # those (row, centre) pairs, not of all K centres
-            near = (x_aug[amb] @ c_aug) >= (best_t[amb] - tol[amb])[:, None]
-            r, kk = near.nonzero().unbind(1)
-            diff = x[amb][r].to(torch.float64) - centres.to(torch.float64)[kk]
-            d = torch.full((int(amb.numel()), k), float("inf"), dtype=torch.float64)
-            d[r, kk] = (diff * diff).sum(1)
-            out[amb] = d.min(1).indices
+        _redecide_ties(out, x, centres, x_aug, c_aug, cnorm, best_t, second)
+    return out
+
+
+def _redecide_ties(out: torch.Tensor, x: torch.Tensor, centres: torch.Tensor, x_aug: torch.Tensor,
+                   c_aug: torch.Tensor, cnorm: torch.Tensor, best: torch.Tensor, second: torch.Tensor) -> None:
+    """Re-decide in float64, in place in ``out``, the rows whose float32 best and runner-up scores
+    (``best``, ``second``) are too close to call; ``x_aug (N, D + 1)``, ``c_aug (D + 1, K)`` the
+    augmented operands of the scores."""
+    # |float32 error| of a score <= ~D eps (|x|^2 + |c|^2): rows whose runner-up is that close
+    tol = TIE_TOLERANCE * ((x * x).sum(1) + cnorm.max())
+    amb = (best - second <= tol).nonzero()[:, 0]
+    if not amb.numel():
+        return
+    # only the centres whose float32 score is within tol of the best can be the nearest (each
+    # float32 score is within tol / 2 of its exact value): float64 distances of those (row,
+    # centre) pairs, not of all K centres
+    near = (x_aug[amb] @ c_aug) >= (best[amb] - tol[amb])[:, None]
+    r, kk = near.nonzero().unbind(1)
+    diff = x[amb][r].to(torch.float64) - centres.to(torch.float64)[kk]
+    d = torch.full((int(amb.numel()), int(c_aug.shape[1])), float("inf"), dtype=torch.float64)
+    d[r, kk] = (diff * diff).sum(1)
+    out[amb] = d.min(1).indices
+
+
+_buffers = threading.local()
+
+
+def _score_buffer(rows: int, cols: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """A ``(rows, cols)`` CPU score buffer kept per thread between calls: a fresh 8 MB buffer per
+    call costs its page faults and cold cache lines again (about a millisecond a frame)."""
+    cache = getattr(_buffers, "scores", None)
+    if cache is None:
+        cache = _buffers.scores = {}
+    key = (rows, cols, dtype)
+    buf = cache.get(key)
+    if buf is None:
+        if len(cache) >= 6:
+            cache.clear()
+        buf = cache[key] = torch.empty(rows, cols, dtype=dtype)
+    return buf
+
+
+def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, refine: bool) -> torch.Tensor:
+    """:func:`_nearest_centre_cpu` with the scores transposed, ``[2c, -|c|^2] @ [x, 1]^T`` per chunk of
+    points (centres as rows), and the best score, its centre and the runner-up found in one
+    compiled pass over each chunk (:func:`aom_torch.features._fast.top2_columns`) instead of
+    numpy's argmax plus a masked torch max. The same float32 scores (the same matrix product,
+    transposed), the same tie check and float64 re-decision: the same codes."""
+    n = int(x.shape[0])
+    c = centres.to(x.dtype)
+    k = int(c.shape[0])
+    if n == 0:
+        return torch.zeros(0, dtype=torch.int64)
+    cnorm = (c * c).sum(1)
+    c_rows = torch.cat([2.0 * c, -cnorm[:, None]], 1).contiguous()               # (K, D + 1)
+    x_cols = torch.cat([x, x.new_ones(n, 1)], 1).t().contiguous()                # (D + 1, N)
+    best_v = np.empty(n, np.float32)
+    second_v = np.empty(n, np.float32)
+    best_i = np.empty(n, np.int32)
+    step = min(chunk, n)
+    buf = _score_buffer(k, step)
+    for i in range(0, n, step):
+        m = min(step, n - i)
+        scores = torch.mm(c_rows, x_cols[:, i:i + m], out=buf[:, :m]) if m == step else c_rows @ x_cols[:, i:i + m]
+        _fast.top2_columns(scores, best_v[i:i + m], second_v[i:i + m], best_i[i:i + m])
+    out = torch.from_numpy(best_i.astype(np.int64))
+    if refine:
+        _redecide_ties(out, x, centres, x_cols.t(), c_rows.t(), cnorm, torch.from_numpy(best_v),
+                       torch.from_numpy(second_v))
     return out
 
 

@@ -1,0 +1,423 @@
+"""Compiled CPU kernels (numba) for the costliest eager stages of a frame's attribute features:
+the HOG blocks of a window (gradients, orientation bins, cell sums, L2-Hys blocks), the pre-blur
+and bilinear resampling of a HOG pyramid window, the MR8 basis convolutions and steering at the
+sampled pixels, and the best / runner-up search of nearest-centre quantisation.
+
+They compute what the torch code computes, operation for operation in the same float32 /
+float64 arithmetic and order (no fast-math: no reassociation; fused multiply-adds only where
+the CPU convolution uses them), so they give the torch path's values: bit for bit for the
+resampling, the codes and the MR8 convolutions, within the last bit where torch's float32
+``sqrt`` and its vectorised sums round differently (HOG block norms, MR8 edge and bar maxima).
+The ONNX graph, CUDA, float64 and any machine without numba keep running the torch code. What
+they save is the per-operation overhead and the memory passes of a few hundred small tensor
+ops per HOG window, the zero-padded taps of the joint MR8 convolution and the filtering of
+pixels no box samples, and the score matrix's extra reads in quantisation.
+
+numba is optional (``pip install aom-torch[fast]``; the README's set-up installs it). Without it,
+or with ``AOM_NUMBA=0`` in the environment, :data:`AVAILABLE` is False and nothing here is used.
+Kernels compile on their first call (about 6 s for all of them; cached on disk where the package
+folder or numba's user cache is writable, then about 0.5 s to load).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import threading
+
+import numpy as np
+import torch
+
+AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get("AOM_NUMBA", "1") != "0"
+"""Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``).
+numba itself is imported on the first kernel call (it takes about 0.4 s to import)."""
+
+_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_hog_window", "_blur_gather", "_mr8_at")
+_compiled = False
+_compile_lock = threading.Lock()
+
+
+def _compile() -> None:
+    """Import numba and replace the kernels below by their jitted dispatchers (compiled on their
+    first call, cached on disk): plain Python functions until then."""
+    global _compiled, _fma32
+    with _compile_lock:
+        if _compiled:
+            return
+        import numba
+        from numba.core import types
+        from numba.extending import intrinsic
+
+        @intrinsic
+        def fma32(typingctx, a, b, c):
+            """``a * b + c`` rounded once (float32), as the CPU convolution kernels accumulate."""
+            sig = types.float32(types.float32, types.float32, types.float32)
+
+            def codegen(context, builder, signature, args):
+                return builder.fma(*args)
+
+            return sig, codegen
+
+        _fma32 = fma32
+        g = globals()
+        for name in _KERNELS:
+            g[name] = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=False)(g[name])
+        _compiled = True
+
+
+def _fma32(a, b, c):        # replaced by the numba intrinsic in _compile
+    return np.float32(a * b + c)
+
+
+def usable(*tensors: torch.Tensor) -> bool:
+    """True where the compiled path applies: numba available, eager mode (not tracing), and
+    every tensor a float32 CPU tensor without autograd."""
+    if not AVAILABLE or torch.jit.is_tracing():
+        return False
+    return all(t.device.type == "cpu" and t.dtype == torch.float32 and not t.requires_grad for t in tensors)
+
+
+def _top2_columns(s, best_v, second_v, best_i):
+    """Per column of ``s (K, m)``: the best value, its index (the first of equal values) and the
+    largest value of the others (equal to the best on an exact tie)."""
+    k, m = s.shape
+    for j in range(m):
+        best_v[j] = s[0, j]
+        second_v[j] = -np.inf
+        best_i[j] = 0
+    for r in range(1, k):
+        for j in range(m):
+            v = s[r, j]
+            b = best_v[j]
+            second_v[j] = max(second_v[j], min(b, v))
+            best_i[j] = r if v > b else best_i[j]
+            best_v[j] = max(b, v)
+
+
+def top2_columns(scores: torch.Tensor, best_v: np.ndarray, second_v: np.ndarray, best_i: np.ndarray) -> None:
+    """:func:`_top2_columns` on a ``(K, m)`` float32 CPU tensor (rows = centres, columns = points);
+    fills the ``(m,)`` arrays ``best_v, second_v`` (float32) and ``best_i`` (int32)."""
+    _compile()
+    _top2_columns(scores.numpy(), best_v, second_v, best_i)
+
+
+def _sum_squares(v):
+    """Sum of squares in the order of torch's vectorised CPU sum over a channel axis: running
+    sums of 16 terms added into a second accumulator, the rest summed apart and added last."""
+    n = v.shape[0]
+    outer = np.float32(0.0)
+    i = 0
+    while i + 16 <= n:
+        part = np.float32(0.0)
+        for q in range(i, i + 16):
+            part += v[q] * v[q]
+        outer += part
+        i += 16
+    tail = np.float32(0.0)
+    for q in range(i, n):
+        tail += v[q] * v[q]
+    return tail + outer
+
+
+def _hog_window(win, oy, ox, hh, ww, cell, step, norient, tans, eps2, clip, out):
+    """HOG blocks of the ``hh x ww`` area at ``(oy, ox)`` of ``win (C, H, W)``; gradients read
+    ``win`` one pixel around the area and are zero on ``win``'s own first/last row and column.
+
+    The operations of :func:`aom_torch.features.hog.hog_gradients`, ``orientation_bins``,
+    ``_cells`` (eager scatter-add order: tile sums in row-major pixel order) and ``hog_blocks``
+    (L2-Hys), in the same arithmetic. ``out``: ``(nby * nbx, 4 norient)`` float32, blocks row-major.
+    """
+    nch, h, w = win.shape
+    th, tw = hh // step, ww // step
+    nr, nc = th * step, tw * step
+    tiles = np.zeros((norient, th, tw), np.float32)
+    half = tans.shape[0]
+    t0 = tans[0] if half > 0 else 0.0
+    t1 = tans[1] if half > 1 else 0.0
+    t2 = tans[2] if half > 2 else 0.0
+    t3 = tans[3] if half > 3 else 0.0
+    ga = np.zeros((3, nc), np.float32)         # row / column gradients per channel
+    gb = np.zeros((3, nc), np.float32)
+    gm = np.zeros((3, nc), np.float32)         # magnitudes (float32 of the float64 hypot)
+    gr = np.empty(nc, np.float32)
+    gc = np.empty(nc, np.float32)
+    mag = np.empty(nc, np.float32)
+    obin = np.empty(nc, np.int64)
+    # columns whose column gradient is zero (first / last column of the window)
+    jlo = 1 - ox if ox < 1 else 0
+    jhi = min(nc, w - 1 - ox)
+    for i in range(nr):
+        wi = oy + i
+        ti = i // step
+        interior = 0 < wi < h - 1
+        for c in range(nch):
+            mid = win[c, wi]
+            a = ga[c]
+            b = gb[c]
+            m = gm[c]
+            if interior:
+                up = win[c, wi + 1, ox:ox + nc]     # slices indexed from 0: no wraparound checks
+                dn = win[c, wi - 1, ox:ox + nc]
+                for j in range(nc):
+                    a[j] = up[j] - dn[j]
+            else:
+                a[:] = 0.0
+            b[:] = 0.0
+            bb = b[jlo:jhi]
+            right_ = mid[ox + jlo + 1:ox + jhi + 1]
+            left_ = mid[ox + jlo - 1:ox + jhi - 1]
+            for j in range(bb.shape[0]):
+                bb[j] = right_[j] - left_[j]
+            for j in range(nc):
+                a64 = np.float64(a[j])
+                b64 = np.float64(b[j])
+                m[j] = np.float32(math.sqrt(a64 * a64 + b64 * b64))
+        if nch == 1:
+            for j in range(nc):
+                gr[j] = ga[0, j]
+                gc[j] = gb[0, j]
+                mag[j] = gm[0, j]
+        else:
+            # the first channel of largest magnitude
+            for j in range(nc):
+                m0, m1, m2 = gm[0, j], gm[1, j], gm[2, j]
+                one = m1 > m0
+                m01 = max(m0, m1)
+                two = m2 > m01
+                gr[j] = ga[2, j] if two else (ga[1, j] if one else ga[0, j])
+                gc[j] = gb[2, j] if two else (gb[1, j] if one else gb[0, j])
+                mag[j] = max(m01, m2)
+        for j in range(nc):
+            rv = gr[j]
+            cv = gc[j]
+            v64 = abs(np.float64(rv))
+            c64 = abs(np.float64(cv))
+            if half == 4:                      # 9 orientations, unrolled
+                ge = ((1 if v64 >= c64 * t0 else 0) + (1 if v64 >= c64 * t1 else 0)
+                      + (1 if v64 >= c64 * t2 else 0) + (1 if v64 >= c64 * t3 else 0))
+            else:
+                ge = 0
+                for q in range(half):
+                    ge += 1 if v64 >= c64 * tans[q] else 0
+            right = ((rv > 0) & (cv > 0)) | ((rv < 0) & (cv < 0)) | ((rv == 0) & (cv != 0))
+            obin[j] = ge if right else norient - 1 - ge
+        j = 0
+        for tj in range(tw):
+            for q in range(step):
+                tiles[obin[j], ti, tj] += mag[j]
+                j += 1
+    r = cell // step
+    nhc, nwc = th - r + 1, tw - r + 1
+    area = np.float32(cell * cell)
+    cells = np.empty((norient, nhc, nwc), np.float32)
+    for o in range(norient):
+        for y in range(nhc):
+            for x in range(nwc):
+                acc = tiles[o, y, x]
+                for dy in range(r):
+                    for dx in range(r):
+                        if dy or dx:
+                            acc = acc + tiles[o, y + dy, x + dx]
+                cells[o, y, x] = acc / area
+    nby, nbx = nhc - r, nwc - r
+    blk = np.empty(4 * norient, np.float32)
+    for by in range(nby):
+        for bx in range(nbx):
+            for o in range(norient):
+                blk[o] = cells[o, by, bx]
+                blk[norient + o] = cells[o, by, bx + r]
+                blk[2 * norient + o] = cells[o, by + r, bx]
+                blk[3 * norient + o] = cells[o, by + r, bx + r]
+            nrm = np.float32(math.sqrt(_sum_squares(blk) + eps2))
+            for q in range(4 * norient):
+                blk[q] = min(blk[q] / nrm, clip)
+            nrm = np.float32(math.sqrt(_sum_squares(blk) + eps2))
+            row = by * nbx + bx
+            for q in range(4 * norient):
+                out[row, q] = blk[q] / nrm
+
+
+def hog_window_blocks(window: torch.Tensor, oy: int, ox: int, hh: int, ww: int, cell: int, step: int,
+                      orientations: int, eps: float = 1e-5) -> torch.Tensor:
+    """L2-Hys HOG blocks ``(nby * nbx, 4 orientations)`` of the ``hh x ww`` area at ``(oy, ox)`` of
+    ``window (1, C, H, W)`` float32, as ``hog_blocks(_cells(*gradients cropped to the area))``."""
+    _compile()
+    win = window[0].contiguous().numpy()
+    r = cell // step
+    nby, nbx = hh // step - 2 * r + 1, ww // step - 2 * r + 1
+    out = np.empty((max(nby, 0) * max(nbx, 0), 4 * orientations), np.float32)
+    if nby <= 0 or nbx <= 0:
+        return torch.from_numpy(out)
+    tans = np.array([math.tan(k * math.pi / orientations) for k in range(1, orientations // 2 + 1)])
+    _hog_window(win, oy, ox, hh, ww, cell, step, orientations, tans, np.float32(eps * eps), np.float32(0.2), out)
+    return torch.from_numpy(out)
+
+
+def _reflect(p, n):
+    if p < 0:
+        return -p
+    if p >= n:
+        return 2 * (n - 1) - p
+    return p
+
+
+def _blur_gather(img, a0, a1, b0, b1, g, r0, r1, fr, c0, c1, fc, out):
+    """Separable Gaussian blur (weights ``g``, reflect padding) of ``img[:, a0:a1, b0:b1]``, then
+    bilinear sampling at the row maps ``(r0, r1, fr)`` and column maps ``(c0, c1, fc)`` (relative
+    to the window), as ``hog._blur`` followed by ``hog._bilinear_gather``: rows blurred first,
+    terms summed from the first weight on, float32 throughout."""
+    nch = img.shape[0]
+    hh, ww = a1 - a0, b1 - b0
+    taps = g.shape[0]
+    rad = (taps - 1) // 2
+    vb = np.empty((hh, ww), np.float32)
+    hb = np.empty((hh, ww), np.float32)
+    yrow = np.empty(ww, np.float32)
+    one = np.float32(1.0)
+    jlo, jhi = min(rad, ww), max(ww - rad, min(rad, ww))
+    for c in range(nch):
+        for i in range(hh):
+            v = vb[i]
+            v[:] = 0.0
+            for k in range(taps):
+                src = img[c, a0 + _reflect(i + k - rad, hh), b0:b1]
+                gk = g[k]
+                for j in range(ww):                # slices indexed from 0: no wraparound checks
+                    v[j] = v[j] + gk * src[j]
+        for i in range(hh):
+            v = vb[i]
+            out_row = hb[i]
+            out_row[:] = 0.0
+            dst = out_row[jlo:jhi]
+            for k in range(taps):                  # interior: no reflection
+                gk = g[k]
+                sv = v[jlo + k - rad:jhi + k - rad]
+                for j in range(dst.shape[0]):
+                    dst[j] = dst[j] + gk * sv[j]
+            for j in range(ww):
+                if jlo <= j < jhi:
+                    continue
+                acc = np.float32(0.0)
+                for k in range(taps):
+                    acc = acc + g[k] * v[_reflect(j + k - rad, ww)]
+                out_row[j] = acc
+        for i in range(r0.shape[0]):
+            wa = one - fr[i]
+            wb = fr[i]
+            for j in range(ww):
+                yrow[j] = hb[r0[i], j] * wa + hb[r1[i], j] * wb
+            for j in range(c0.shape[0]):
+                out[c, i, j] = yrow[c0[j]] * (one - fc[j]) + yrow[c1[j]] * fc[j]
+
+
+def blur_gather(image: torch.Tensor, a0: int, a1: int, b0: int, b1: int, weights, rows, cols) -> torch.Tensor:
+    """``_bilinear_gather(_blur(image[..., a0:a1, b0:b1]), rows, cols)`` for ``image (1, C, H, W)``
+    float32; ``weights`` the blur's (Python floats, used as float32 as torch does), ``rows`` /
+    ``cols`` the ``(i0, i1, frac)`` maps relative to the window. Needs ``min(a1 - a0, b1 - b0)``
+    above the blur radius (reflect padding)."""
+    _compile()
+    img = image[0].contiguous().numpy()
+    r0, r1, fr = (t.contiguous().numpy() for t in rows)
+    c0, c1, fc = (t.contiguous().numpy() for t in cols)
+    out = np.empty((img.shape[0], r0.shape[0], c0.shape[0]), np.float32)
+    _blur_gather(img, a0, a1, b0, b1, np.asarray(weights, np.float32), r0, r1, fr, c0, c1, fc, out)
+    return torch.from_numpy(out)[None]
+
+
+def _mr8_at(x, r0, r1, c0, c1, kernels, taps, scales, iso2, rows, cols, out):
+    """MR8 responses (``texton.mr8_responses``) of the grey image ``x (H, W)`` at the pixels
+    ``(rows, cols)``, all inside ``[r0, r1) x [c0, c1)``; ``out (N, 2 S + 2)``.
+
+    ``kernels (S + 1, 3, T)``: each scale's ``g, g', g''`` (first ``taps[s]`` entries), the last the
+    isotropic scale; ``scales (S,)`` the sigmas. Reflect padding, a vertical then a horizontal
+    1-D pass per basis response, terms accumulated by fused multiply-adds in tap order: what
+    ``F.conv2d`` computes on the CPU, bit for bit; then the steering formulas in float32.
+    """
+    h, w = x.shape
+    ns = scales.shape[0]
+    nr, nc = r1 - r0, c1 - c0
+    # basis orders (a = rows, b = columns): oriented ix, ixx, iy, ixy, iyy; isotropic g, ixx, iyy
+    basis = np.zeros((ns + 1, 5, nr, nc), np.float32)
+    reach = (taps.max() - 1) // 2
+    v0, v1 = max(0, c0 - reach), min(w, c1 + reach)      # columns the horizontal passes read
+    vert = np.empty((3, v1 - v0), np.float32)
+    for s in range(ns + 1):
+        t = taps[s]
+        r = (t - 1) // 2
+        for i in range(nr):
+            for a in range(3):
+                if s == ns and a == 1:
+                    continue
+                v = vert[a]
+                v[:] = 0.0
+                for q in range(t):
+                    kq = kernels[s, a, q]
+                    src = x[_reflect(r0 + i + q - r, h), v0:v1]
+                    for j in range(v1 - v0):
+                        v[j] = _fma32(kq, src[j], v[j])
+            if s < ns:
+                combos = ((0, 1, 0), (0, 2, 1), (1, 0, 2), (1, 1, 3), (2, 0, 4))
+            else:
+                combos = ((0, 0, 0), (0, 2, 1), (2, 0, 2), (2, 0, 2), (2, 0, 2))
+            for ci in range(5):
+                a, b, o = combos[ci]
+                if s == ns and ci > 2:
+                    break
+                dst = basis[s, o, i]
+                src = vert[a]
+                # interior columns without reflection, indexed from 0 (no wraparound checks)
+                lo = max(0, r - c0)
+                hi = max(lo, min(nc, w - r - c0))
+                for q in range(t):
+                    kq = kernels[s, b, q]
+                    d = dst[lo:hi]
+                    sv = src[c0 + lo + q - r - v0:c0 + hi + q - r - v0]
+                    for j in range(hi - lo):
+                        d[j] = _fma32(kq, sv[j], d[j])
+                for j in range(nc):
+                    if lo <= j < hi:
+                        continue
+                    acc = np.float32(0.0)
+                    for q in range(t):
+                        acc = _fma32(kernels[s, b, q], src[_reflect(c0 + j + q - r, w) - v0], acc)
+                    dst[j] = acc
+    half = np.float32(0.5)
+    for n in range(rows.shape[0]):
+        i, j = rows[n] - r0, cols[n] - c0
+        for s in range(ns):
+            sig = np.float32(scales[s])
+            sig2 = np.float32(scales[s] * scales[s])
+            ix, ixx, iy = basis[s, 0, i, j], basis[s, 1, i, j], basis[s, 2, i, j]
+            ixy, iyy = basis[s, 3, i, j], basis[s, 4, i, j]
+            e = ix * ix + iy * iy
+            out[n, s] = sig * np.float32(math.sqrt(np.float64(e)))
+            hd = half * (ixx - iyy)
+            q2 = hd * hd + ixy * ixy
+            out[n, ns + s] = sig2 * (half * (ixx + iyy) + np.float32(math.sqrt(np.float64(q2))))
+        out[n, 2 * ns] = basis[ns, 0, i, j]
+        out[n, 2 * ns + 1] = iso2 * (basis[ns, 1, i, j] + basis[ns, 2, i, j])
+
+
+def mr8_at(gray: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, sigmas, iso_sigma: float):
+    """``mr8_responses(gray)[0][:, rows, cols].t()`` for ``gray (1, 1, H, W)`` float32, filtering only
+    the rectangle of the pixels asked for (reflect padding at the image's borders); None where the
+    image is too small for the torch path's joint reflect padding (then the caller runs torch)."""
+    from aom_torch.features.texton import gaussian_derivative_kernels
+
+    _compile()
+    x = gray[0, 0].contiguous().numpy()
+    ks = [gaussian_derivative_kernels(float(s)) for s in (*sigmas, iso_sigma)]
+    taps = np.array([k.shape[1] for k in ks], np.int64)
+    if min(x.shape) <= (int(taps.max()) - 1) // 2:
+        return None
+    kernels = np.zeros((len(ks), 3, int(taps.max())), np.float32)
+    for i, k in enumerate(ks):
+        kernels[i, :, :k.shape[1]] = k.numpy()
+    rr = rows.contiguous().numpy().astype(np.int64)
+    cc = cols.contiguous().numpy().astype(np.int64)
+    out = np.empty((rr.shape[0], 2 * len(sigmas) + 2), np.float32)
+    if rr.shape[0]:
+        _mr8_at(x, int(rr.min()), int(rr.max()) + 1, int(cc.min()), int(cc.max()) + 1, kernels, taps,
+                np.asarray(sigmas, np.float64), np.float32(iso_sigma * iso_sigma), rr, cc, out)
+    return torch.from_numpy(out)

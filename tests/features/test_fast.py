@@ -1,0 +1,143 @@
+"""The compiled CPU kernels (``features/_fast.py``, numba) against the torch code they replace:
+the same HOG blocks, resampled windows, MR8 responses and nearest-centre codes; the torch
+path still runs where numba is off. The frozen-reference test (test_reference.py) checks the
+whole feature vector of real frames on top of this."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from aom_torch.attributes.testing import random_image
+from aom_torch.features import _fast
+from aom_torch.features._checks import as_boxes, as_image
+
+pytestmark = pytest.mark.skipif(not _fast.AVAILABLE, reason="numba not installed (pip install aom-torch[fast])")
+
+BOXES = [[40, 180, 190, 410], [300, 250, 630, 420], [200, 300, 420, 440], [380, 60, 540, 160], [250, 120, 275, 190]]
+
+
+def _both(monkeypatch, fn):
+    """``fn()`` with the compiled kernels, then with them switched off."""
+    fast = fn()
+    monkeypatch.setattr(_fast, "AVAILABLE", False)
+    slow = fn()
+    monkeypatch.setattr(_fast, "AVAILABLE", True)
+    return fast, slow
+
+
+def _frame(h=480, w=640, seed=3):
+    return as_image(random_image(h, w, seed))
+
+
+@pytest.mark.parametrize("gray", [False, True])
+def test_hog_pyramid_in_boxes_equals_the_torch_path(monkeypatch, gray):
+    from aom_torch.features.hog import hog_pyramid
+
+    rgb = _frame()
+    img = rgb[:, :1].contiguous() if gray else rgb
+    b = as_boxes(BOXES, 640, 480)
+    fast, slow = _both(monkeypatch, lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], 9, b))
+    assert len(fast) == len(slow) == 2
+    for f, s in zip(fast, slow):
+        assert f.descriptors.shape == s.descriptors.shape and f.descriptors.shape[0] > 1000
+        assert torch.equal(f.centres, s.centres) and torch.equal(f.index, s.index)
+        # the block norms' float32 sums and square roots may round differently in the last bit
+        assert (f.descriptors - s.descriptors).abs().max() < 1e-6
+
+
+def test_hog_window_at_the_image_border_and_tiny_windows(monkeypatch):
+    from aom_torch.features.hog import hog_pyramid
+
+    img = _frame(61, 83, 5)
+    for boxes in ([[0, 0, 83, 61]], [[0, 0, 9, 9]], [[70, 50, 83, 61]], [[0, 30, 83, 31]]):
+        b = as_boxes(boxes, 83, 61)
+        fast, slow = _both(monkeypatch, lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], 9, b))
+        assert [tuple(f.descriptors.shape) for f in fast] == [tuple(s.descriptors.shape) for s in slow]
+        for f, s in zip(fast, slow):
+            if f.descriptors.numel():
+                assert (f.descriptors - s.descriptors).abs().max() < 1e-6
+
+
+def test_resampled_window_is_bit_identical(monkeypatch):
+    from aom_torch.features.hog import _resize_window
+
+    img = _frame(120, 160, 7)
+    for bounds in ((0, 84, 0, 113), (10, 50, 30, 90), (70, 84, 100, 113)):
+        fast, slow = _both(monkeypatch, lambda: _resize_window(img, 2 ** -0.5, *bounds))
+        assert fast.shape == slow.shape and torch.equal(fast, slow)
+
+
+def test_mr8_at_pixels_equals_mr8_responses():
+    from aom_torch.features.texton import mr8_responses
+
+    gray = torch.rand(1, 1, 96, 130, generator=torch.Generator().manual_seed(0))
+    rng = np.random.default_rng(1)
+    rows = torch.from_numpy(rng.integers(0, 96, 3000))
+    cols = torch.from_numpy(rng.integers(0, 130, 3000))
+    sig, iso = (0.5, 1.0, 2.0), 5.0
+    ref = mr8_responses(gray, sig, iso)[0][:, rows, cols].t()
+    got = _fast.mr8_at(gray, rows, cols, sig, iso)
+    assert got.shape == ref.shape == (3000, 8)
+    # same convolutions (fused multiply-adds in tap order); torch's float32 sqrt may differ by an ulp
+    assert torch.allclose(got, ref, rtol=1e-6, atol=1e-7)
+    assert (got != ref).float().mean() < 0.02
+
+
+def test_mr8_at_declines_images_smaller_than_the_filters():
+    assert _fast.mr8_at(torch.rand(1, 1, 12, 40), torch.tensor([3]), torch.tensor([4]), (0.5, 1.0, 2.0), 5.0) is None
+
+
+def test_texton_samples_equal_the_torch_path(monkeypatch):
+    from aom_torch.features.extractor import FeatureSettings, frame_samples
+
+    rgb = _frame()
+    b = as_boxes(BOXES, 640, 480)
+    fast, slow = _both(monkeypatch, lambda: frame_samples(rgb, b, FeatureSettings()))
+    assert torch.equal(fast.lab, slow.lab) and torch.equal(fast.pixel_xy, slow.pixel_xy)
+    assert torch.allclose(fast.texton, slow.texton, rtol=1e-6, atol=1e-7)
+    assert torch.equal(fast.hog_xy, slow.hog_xy)
+    assert (fast.hog - slow.hog).abs().max() < 1e-6
+
+
+@pytest.mark.parametrize("n,d,k", [(5000, 3, 128), (3000, 8, 256), (2500, 36, 1000), (7, 2, 2), (4097, 5, 3)])
+def test_nearest_centre_codes_equal_float64_brute_force(monkeypatch, n, d, k):
+    from aom_torch.features.quantize import nearest_centre
+
+    g = torch.Generator().manual_seed(n + d + k)
+    c = torch.rand(k, d, generator=g)
+    x = torch.cat([torch.rand(n - min(n, k), d, generator=g), c[:min(n, k)]])     # points on centres too
+    fast, slow = _both(monkeypatch, lambda: nearest_centre(x, c))
+    brute = torch.cdist(x.double(), c.double()).argmin(1)
+    assert torch.equal(fast, brute) and torch.equal(slow, brute)
+
+
+def test_nearest_centre_exact_ties_go_to_the_lowest_index():
+    from aom_torch.features.quantize import nearest_centre
+
+    c = torch.tensor([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
+    x = torch.tensor([[0.5, 0.0], [0.9, 0.1], [0.1, 0.0], [2.0, 0.0]])
+    assert nearest_centre(x, c).tolist() == [0, 1, 0, 1]
+
+
+def test_top2_columns():
+    s = torch.tensor([[1.0, 5.0, 2.0], [3.0, 5.0, -1.0], [2.0, 0.0, 2.0]])
+    best, second, idx = np.empty(3, np.float32), np.empty(3, np.float32), np.empty(3, np.int32)
+    _fast.top2_columns(s, best, second, idx)
+    assert best.tolist() == [3.0, 5.0, 2.0] and idx.tolist() == [1, 0, 0] and second.tolist() == [2.0, 5.0, 2.0]
+
+
+def test_aom_numba_0_switches_the_kernels_off():
+    env = dict(os.environ, AOM_NUMBA="0")
+    out = subprocess.run([sys.executable, "-c", "from aom_torch.features import _fast; print(_fast.AVAILABLE)"],
+                         env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_not_used_for_float64_autograd_or_tracing():
+    assert _fast.usable(torch.zeros(2, dtype=torch.float32))
+    assert not _fast.usable(torch.zeros(2, dtype=torch.float64))
+    assert not _fast.usable(torch.zeros(2, requires_grad=True))
