@@ -72,10 +72,12 @@ def as_image(image: ImageLike, name: str = "image", device: Union[str, torch.dev
     if device is not None:
         t = t.to(device)
     if t.dtype == torch.uint8:
-        return t.to(torch.float32) / 255.0
+        # contiguous (B, C, H, W): an (H, W, 3) array arrives as a permuted view, and every later
+        # pass over a strided image is slower (the pixel grid's pooling about 4x)
+        return t.to(torch.float32, memory_format=torch.contiguous_format) / 255.0
     if not t.dtype.is_floating_point:
         raise InputError(f"{name}: expected uint8 or float pixels, got dtype {t.dtype}")
-    t = t.to(float_dtype(t.dtype))
+    t = t.to(float_dtype(t.dtype), memory_format=torch.contiguous_format)
     if t.numel():
         lo, hi = float(t.min()), float(t.max())
         if not (lo >= -1e-6 and hi <= 1.0 + 1e-6):

@@ -33,7 +33,7 @@ AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get("AO
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``).
 numba itself is imported on the first kernel call (it takes about 0.4 s to import)."""
 
-_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_hog_window", "_blur_gather", "_mr8_at")
+_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_hog_window", "_blur_gather", "_mr8_at")
 _compiled = False
 _compile_lock = threading.Lock()
 
@@ -93,6 +93,50 @@ def _top2_columns(s, best_v, second_v, best_i):
             second_v[j] = max(second_v[j], min(b, v))
             best_i[j] = r if v > b else best_i[j]
             best_v[j] = max(b, v)
+
+
+def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_i, codes):
+    """Codes of the points ``i0 .. i0 + m`` from their scores ``s (K, m)``: the best score's centre,
+    or, where the runner-up lies within the float32 error bound ``tol_rel (|x|^2 + max |c|^2)``
+    of the best, the float64 nearest of the centres whose score is that close (as
+    ``quantize._redecide_ties``, from the same scores instead of a second matrix product).
+    ``tol_rel < 0``: no re-decision."""
+    _top2_columns(s, best_v, second_v, best_i)
+    k, m = s.shape
+    d = c64.shape[1]
+    for j in range(m):
+        xn = np.float32(0.0)
+        for q in range(d):
+            xn += x_cols[q, i0 + j] * x_cols[q, i0 + j]
+        tol = tol_rel * (xn + cmax)
+        if tol_rel < 0 or best_v[j] - second_v[j] > tol:
+            codes[i0 + j] = best_i[j]
+            continue
+        thr = best_v[j] - tol
+        best_d = np.inf
+        pick = best_i[j]
+        for r in range(k):
+            if s[r, j] >= thr:
+                dist = 0.0
+                for q in range(d):
+                    diff = np.float64(x_cols[q, i0 + j]) - c64[r, q]
+                    dist += diff * diff
+                if dist < best_d:
+                    best_d = dist
+                    pick = r
+        codes[i0 + j] = pick
+
+
+def nearest_in_chunk(scores: torch.Tensor, x_cols: torch.Tensor, i0: int, centres64: np.ndarray, cmax: float,
+                     tol_rel: float, work: tuple, codes: np.ndarray) -> None:
+    """:func:`_nearest_in_chunk` on torch/numpy operands: ``scores (K, m)`` float32, ``x_cols (D + 1, N)``
+    (the points as columns), ``centres64 (K, D)`` float64, ``work`` three ``(>= m,)`` scratch arrays
+    (float32, float32, int32), ``codes (N,)`` int64 (written at ``i0 .. i0 + m``)."""
+    _compile()
+    m = int(scores.shape[1])
+    bv, sv, bi = (w[:m] for w in work)
+    _nearest_in_chunk(scores.numpy(), x_cols.numpy(), i0, centres64, np.float32(cmax), np.float32(tol_rel),
+                      bv, sv, bi, codes)
 
 
 def top2_columns(scores: torch.Tensor, best_v: np.ndarray, second_v: np.ndarray, best_i: np.ndarray) -> None:

@@ -250,10 +250,11 @@ def _score_buffer(rows: int, cols: int, dtype: torch.dtype = torch.float32) -> t
 
 def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, refine: bool) -> torch.Tensor:
     """:func:`_nearest_centre_cpu` with the scores transposed, ``[2c, -|c|^2] @ [x, 1]^T`` per chunk of
-    points (centres as rows), and the best score, its centre and the runner-up found in one
-    compiled pass over each chunk (:func:`aom_torch.features._fast.top2_columns`) instead of
-    numpy's argmax plus a masked torch max. The same float32 scores (the same matrix product,
-    transposed), the same tie check and float64 re-decision: the same codes."""
+    points (centres as rows), and the best score, its centre, the runner-up and the float64
+    re-decision of near ties done by one compiled pass over each chunk's scores
+    (:func:`aom_torch.features._fast.nearest_in_chunk`) instead of numpy's argmax, a masked torch
+    max and a second matrix product for the ties. The same float32 scores (the same matrix
+    product, transposed), the same tie bound and float64 decision: the same codes."""
     n = int(x.shape[0])
     c = centres.to(x.dtype)
     k = int(c.shape[0])
@@ -262,20 +263,18 @@ def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, ref
     cnorm = (c * c).sum(1)
     c_rows = torch.cat([2.0 * c, -cnorm[:, None]], 1).contiguous()               # (K, D + 1)
     x_cols = torch.cat([x, x.new_ones(n, 1)], 1).t().contiguous()                # (D + 1, N)
-    best_v = np.empty(n, np.float32)
-    second_v = np.empty(n, np.float32)
-    best_i = np.empty(n, np.int32)
     step = min(chunk, n)
+    work = (np.empty(step, np.float32), np.empty(step, np.float32), np.empty(step, np.int32))
+    codes = np.empty(n, np.int64)
+    c64 = centres.to(torch.float64).contiguous().numpy()
+    cmax = float(cnorm.max())
+    tol = TIE_TOLERANCE if refine else -1.0
     buf = _score_buffer(k, step)
     for i in range(0, n, step):
         m = min(step, n - i)
         scores = torch.mm(c_rows, x_cols[:, i:i + m], out=buf[:, :m]) if m == step else c_rows @ x_cols[:, i:i + m]
-        _fast.top2_columns(scores, best_v[i:i + m], second_v[i:i + m], best_i[i:i + m])
-    out = torch.from_numpy(best_i.astype(np.int64))
-    if refine:
-        _redecide_ties(out, x, centres, x_cols.t(), c_rows.t(), cnorm, torch.from_numpy(best_v),
-                       torch.from_numpy(second_v))
-    return out
+        _fast.nearest_in_chunk(scores, x_cols, i, c64, cmax, tol, work, codes)
+    return torch.from_numpy(codes)
 
 
 class Codebook(nn.Module):
