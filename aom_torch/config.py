@@ -178,7 +178,7 @@ class AttributesConfig:
     onnx: Optional[str] = None
     """Box-stage ONNX graph of the model for backend onnxruntime (written by `aom export attributes`); None = attributes_box_stage.onnx in the model folder."""
     trace_box_stage: bool = True
-    """Backend torch on the CPU: run the box stage (features, codes, box histograms) as a TorchScript trace of the graph `aom export attributes` exports, traced once per image size (same codes, features to float32 rounding); it holds Python's GIL for none of its ops, so the frame loop's other threads run beside it (false = eager PyTorch)."""
+    """Backend torch on the CPU without numba: run the box stage (features, codes, box histograms) as a TorchScript trace of the graph `aom export attributes` exports, traced once per image size (same codes, features to float32 rounding); it holds Python's GIL for none of its ops, so the frame loop's other threads run beside it (false = eager PyTorch). With numba installed (extra 'fast') the eager stage runs compiled kernels, is faster than the trace, and this is not used."""
 
     def validate(self, prefix: str) -> None:
         if self.hue_attributes not in ("hsv", "learned"):

@@ -6,8 +6,10 @@ chapter-2 segmenter, made once before the timing), else synthetic frames with el
 The box-stage graph is exported from the model (the shipped one by default) at 480x640 into a
 temporary folder. Each repeat scores every frame with both scorers, alternating which goes first;
 the latency is ``prepare`` + ``finish`` (what one frame of ``aom map`` costs), also shown split.
-Printed: medians over all (frame, repeat) pairs, the ratio of the medians and the median of the
-per-pair ratios onnxruntime / torch (the same-load figure), and the load average.
+Where numba is installed, torch runs twice: with the compiled kernels (``features/_fast.py``, the
+default) and with PyTorch ops only. Printed: medians over all (frame, repeat) runs, the ratio of
+the medians and the median of the per-frame ratios onnxruntime / torch (the same-load figure),
+and the load average.
 
 Usage: ``python benchmarks/bench_scorer_backends.py [--threads 1] [--repeats 7] [--model DIR]``
 """
@@ -80,9 +82,11 @@ def main(argv=None) -> int:
     from aom_torch.attributes.scorer import AttributeScorer
     from aom_torch.config import Config
     from aom_torch.core.types import Detection
+    from aom_torch.features import _fast
     from export.attributes_onnx import export_box_stage_onnx
 
     folder = Path(args.model) if args.model else default_model_dir()
+    fast = _fast.AVAILABLE
     cfg = Config()
     frames = real_frames()
     dets = [Detection(c, b) for c, b in zip(CLASSES, BOXES)]
@@ -106,11 +110,16 @@ def main(argv=None) -> int:
         n_masks = sum(x is not None for m in masks for x in m)
         print(f"{len(frames)} {what} ({n_masks} masks for {5 * len(frames)} boxes), 640x480, 5 boxes: "
               f"max |onnxruntime - torch| {worst:.1e}")
-        t = {k: [] for k in ("torch", "ort", "torch_prepare", "ort_prepare", "torch_finish", "ort_finish")}
+        # torch = eager PyTorch with the compiled kernels where numba is installed; torch_pure =
+        # eager PyTorch ops only (AOM_NUMBA=0 behaviour); ort = the onnxruntime + numpy scorer
+        names = ["torch", "ort"] + (["torch_pure"] if _fast.AVAILABLE else [])
+        t = {k + part: [] for k in names for part in ("", "_prepare", "_finish")}
+        scorer = {"torch": torch_s, "torch_pure": torch_s, "ort": ort_s}
         for r in range(args.repeats):
             for (_, f), m in zip(frames, masks):
-                order = (("torch", torch_s), ("ort", ort_s)) if r % 2 == 0 else (("ort", ort_s), ("torch", torch_s))
-                for name, s in order:
+                for name in names[r % len(names):] + names[:r % len(names)]:   # rotate who goes first
+                    _fast.AVAILABLE = name != "torch_pure" and fast
+                    s = scorer[name]
                     a = time.perf_counter()
                     p = s.prepare(f, dets)
                     b = time.perf_counter()
@@ -119,15 +128,18 @@ def main(argv=None) -> int:
                     t[name].append(c - a)
                     t[name + "_prepare"].append(b - a)
                     t[name + "_finish"].append(c - b)
+        _fast.AVAILABLE = fast
     med = {k: 1000 * statistics.median(v) for k, v in t.items()}
-    pair = statistics.median(a / b for a, b in zip(t["ort"], t["torch"]))
+    label = {"torch": "torch" + (" (compiled kernels)" if fast else ""), "torch_pure": "torch (PyTorch ops only)",
+             "ort": "onnxruntime"}
     print(f"latency per frame (prepare + finish; {args.threads} thread(s), medians of {len(t['ort'])} interleaved "
-          f"pairs): torch {med['torch']:.1f} ms (prepare {med['torch_prepare']:.1f} + finish "
-          f"{med['torch_finish']:.1f}), onnxruntime {med['ort']:.1f} ms (prepare {med['ort_prepare']:.1f} + finish "
-          f"{med['ort_finish']:.1f})")
-    print(f"ratio onnxruntime / torch: of the medians {med['ort'] / med['torch']:.2f}, median of per-pair ratios "
-          f"{pair:.2f}; prepare {med['ort_prepare'] / med['torch_prepare']:.2f}, finish "
-          f"{med['ort_finish'] / med['torch_finish']:.2f}")
+          "runs): " + ", ".join(f"{label[k]} {med[k]:.1f} ms (prepare {med[k + '_prepare']:.1f} + finish "
+                               f"{med[k + '_finish']:.1f})" for k in names))
+    for ref in [k for k in names if k != "ort"]:
+        pair = statistics.median(a / b for a, b in zip(t["ort"], t[ref]))
+        print(f"ratio onnxruntime / {label[ref]}: of the medians {med['ort'] / med[ref]:.2f}, median of per-frame "
+              f"ratios {pair:.2f}; prepare {med['ort_prepare'] / med[ref + '_prepare']:.2f}, finish "
+              f"{med['ort_finish'] / med[ref + '_finish']:.2f}")
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (after)")
     return 0
 

@@ -44,7 +44,9 @@ class AttributeScorer:
         mask_head: ``"auto"`` (the head in the model folder, if any), ``"off"`` or None (box model
             only) or a :class:`~aom_torch.attributes.pooling.MaskAttributeHead`.
         trace_box_stage: on the CPU, :meth:`prepare` runs the box stage as a TorchScript trace
-            (:mod:`aom_torch.attributes.traced`; ``attributes.trace_box_stage``, on in ``aom map``).
+            (:mod:`aom_torch.attributes.traced`; ``attributes.trace_box_stage``, on in ``aom map``),
+            unless the compiled kernels (:mod:`aom_torch.features._fast`, numba) are available:
+            the eager stage with them is faster (``aom map`` on the demo: 162 against 196 ms a frame).
     """
 
     def __init__(self, model: AttributeModel | PathLike | None = None, names: Optional[Sequence[str]] = None,
@@ -79,7 +81,10 @@ class AttributeScorer:
                                  f"got {type(mask_head).__name__}")
         self.head = mask_head
         self._traced = None
-        if trace_box_stage:
+        from aom_torch.features import _fast
+
+        # the compiled kernels make the eager stage faster than the trace (which cannot call them)
+        if trace_box_stage and not _fast.AVAILABLE:
             from aom_torch.attributes.traced import traced_box_stage
 
             self._traced = traced_box_stage(self.model)

@@ -39,8 +39,11 @@ def test_traced_box_stage_leaves_what_it_cannot_take_to_the_eager_one():
     assert traced_box_stage(m) is not None
 
 
-def test_the_scorer_gives_the_same_probabilities_with_the_traced_stage():
+def test_the_scorer_gives_the_same_probabilities_with_the_traced_stage(monkeypatch):
     from aom_torch.attributes.scorer import AttributeScorer
+    from aom_torch.features import _fast
+
+    monkeypatch.setattr(_fast, "AVAILABLE", False)          # the trace is used without numba only
     from aom_torch.core.types import CameraIntrinsics, Detection, Frame
 
     img = random_image(120, 160, seed=5)
@@ -57,3 +60,11 @@ def test_the_scorer_gives_the_same_probabilities_with_the_traced_stage():
     st = traced.prepare(frame, dets)
     assert st.samples.lab is None                     # the traced stage's samples (centres only)
     np.testing.assert_allclose(traced.finish(st, frame, dets, masks), eager(frame, dets, masks), atol=1e-6, rtol=0)
+
+
+def test_the_compiled_kernels_replace_the_trace(monkeypatch):
+    from aom_torch.attributes.scorer import AttributeScorer
+    from aom_torch.features import _fast
+
+    monkeypatch.setattr(_fast, "AVAILABLE", True)
+    assert AttributeScorer(trace_box_stage=True)._traced is None
