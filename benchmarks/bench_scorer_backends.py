@@ -11,7 +11,7 @@ default) and with PyTorch ops only. Printed: medians over all (frame, repeat) ru
 the medians and the median of the per-frame ratios onnxruntime / torch (the same-load figure),
 and the load average.
 
-Usage: ``python benchmarks/bench_scorer_backends.py [--threads 1] [--repeats 7] [--model DIR]``
+Usage: ``python benchmarks/bench_scorer_backends.py [--threads 1] [--repeats 7] [--model DIR] [--ort-spin]``
 """
 
 from __future__ import annotations
@@ -72,6 +72,9 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads and onnxruntime intra-op threads")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--model", default=None, help="model folder (default: the shipped one)")
+    ap.add_argument("--ort-spin", action="store_true",
+                    help="onnxruntime's idle threads spin between ops (its default, as PyTorch's OpenMP threads "
+                         "do; aom map turns it off)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} (before), {os.cpu_count()} CPUs")
@@ -102,7 +105,7 @@ def main(argv=None) -> int:
         what = "synthetic frames, elliptic masks"
     with tempfile.TemporaryDirectory() as tmp:
         onnx = export_box_stage_onnx(AttributeModel.load(folder), Path(tmp) / "box_stage.onnx", (480, 640))
-        ort_s = OnnxAttributeScorer(folder, onnx, cfg.general.attributes, threads=args.threads)
+        ort_s = OnnxAttributeScorer(folder, onnx, cfg.general.attributes, threads=args.threads, spin=args.ort_spin)
         torch_s = AttributeScorer(folder, cfg.general.attributes)
         worst = 0.0
         for (_, f), m in zip(frames, masks):
@@ -132,7 +135,7 @@ def main(argv=None) -> int:
     med = {k: 1000 * statistics.median(v) for k, v in t.items()}
     label = {"torch": "torch" + (" (compiled kernels)" if fast else ""), "torch_pure": "torch (PyTorch ops only)",
              "ort": "onnxruntime"}
-    print(f"latency per frame (prepare + finish; {args.threads} thread(s), medians of {len(t['ort'])} interleaved "
+    print(f"latency per frame (prepare + finish; {args.threads} thread(s){', onnxruntime spinning' if args.ort_spin else ''}, medians of {len(t['ort'])} interleaved "
           "runs): " + ", ".join(f"{label[k]} {med[k]:.1f} ms (prepare {med[k + '_prepare']:.1f} + finish "
                                f"{med[k + '_finish']:.1f})" for k in names))
     for ref in [k for k in names if k != "ort"]:

@@ -147,6 +147,9 @@ class OnnxAttributeScorer:
         mask_head: ``"auto"`` (the folder's head, if any) or ``"off"`` / None (box model only).
         threads: onnxruntime intra-op threads (None: its default).
         providers: onnxruntime execution providers (default CPU).
+        spin: let idle intra-op threads spin between ops (onnxruntime's own default, like
+            PyTorch's OpenMP threads): faster for a scorer that runs alone with 2+ threads; off by
+            default, as ``aom map`` needs the cores for its other threads.
 
     Raises:
         ModelFileError: a missing graph (the message says how to make one), a graph that is not a
@@ -155,7 +158,8 @@ class OnnxAttributeScorer:
 
     def __init__(self, model: Optional[PathLike] = None, onnx: Optional[PathLike] = None,
                  names: Optional[Sequence[str]] = None, hue_attributes: str = "hsv", mask_head="auto",
-                 threads: Optional[int] = None, providers: Optional[Sequence[str]] = None) -> None:
+                 threads: Optional[int] = None, providers: Optional[Sequence[str]] = None,
+                 spin: bool = False) -> None:
         if hue_attributes not in ("hsv", "learned"):
             raise ConfigError(f"hue_attributes: must be 'hsv' or 'learned', got {hue_attributes!r}")
         if mask_head is not None and mask_head not in ("auto", "off"):
@@ -163,7 +167,7 @@ class OnnxAttributeScorer:
         folder = Path(default_model_dir() if model is None else model)
         info = read_box_model(folder)
         path = Path(onnx) if onnx is not None else folder / ONNX_FILE
-        self.session = _session(path, threads, providers)
+        self.session = _session(path, threads, providers, spin)
         self.path = path
         meta = self.session.get_modelmeta().custom_metadata_map
         _check_graph(meta, info, path, folder)
@@ -288,7 +292,7 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
     return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
-def _session(path: Path, threads: Optional[int], providers: Optional[Sequence[str]]):
+def _session(path: Path, threads: Optional[int], providers: Optional[Sequence[str]], spin: bool = False):
     if not path.is_file():
         raise ModelFileError(f"ONNX graph of the attribute box stage is missing: {EXPORT_HINT}, or set "
                              "attributes.backend: torch", path)
@@ -301,8 +305,8 @@ def _session(path: Path, threads: Optional[int], providers: Optional[Sequence[st
     if threads is not None:
         opts.intra_op_num_threads = int(threads)
         opts.inter_op_num_threads = 1
-    # idle pool threads sleep instead of spinning: the frame loop's other threads need the cores
-    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    # by default idle pool threads sleep instead of spinning: the frame loop's other threads need the cores
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
     try:
         return ort.InferenceSession(str(path), opts, providers=list(providers or ["CPUExecutionProvider"]))
     except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own exception types
