@@ -219,8 +219,8 @@ class ReconstructionConfig:
     """Also remove points denser than mean/mode minus outlier_std deviations (Fig. 2.4's ±s)."""
     outlier_bins: int = 0
     """Histogram bins of the mode method; 0 = Freedman-Diaconis rule."""
-    knn_backend: Literal["auto", "torch", "open3d", "scipy"] = "auto"
-    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), auto = open3d on CPU (scipy for refits in a worker thread, mapping.refit_in_background, and when Open3D is not installed), torch on CUDA; open3d and scipy need no torch (docs/robot.md)."""
+    knn_backend: Literal["auto", "torch", "open3d", "scipy", "grid"] = "auto"
+    """k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), grid (a compiled uniform-grid search, CPU, needs numba: the same distances as scipy's, faster; releases the GIL), auto = grid on CPU when numba is installed, else open3d (scipy for refits in a worker thread, mapping.refit_in_background, and when Open3D is not installed), torch on CUDA; open3d, scipy and grid need no torch (docs/robot.md)."""
 
     def validate(self, prefix: str) -> None:
         _positive(f"{prefix}.voxel_size", self.voxel_size)

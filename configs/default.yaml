@@ -114,7 +114,7 @@ reconstruction:
   outlier_two_sided: false
   # Histogram bins of the mode method; 0 = Freedman-Diaconis rule.
   outlier_bins: 0
-  # k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), auto = open3d on CPU (scipy for refits in a worker thread, mapping.refit_in_background, and when Open3D is not installed), torch on CUDA; open3d and scipy need no torch (docs/robot.md).
+  # k-NN of the reconstruction's outlier removal: torch (the tensor grid index, CPU/CUDA), open3d (Open3D's nns, CPU), scipy (SciPy's cKDTree, CPU; releases the GIL), grid (a compiled uniform-grid search, CPU, needs numba: the same distances as scipy's, faster; releases the GIL), auto = grid on CPU when numba is installed, else open3d (scipy for refits in a worker thread, mapping.refit_in_background, and when Open3D is not installed), torch on CUDA; open3d, scipy and grid need no torch (docs/robot.md).
   knn_backend: auto
 
 mapping:

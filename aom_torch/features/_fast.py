@@ -21,52 +21,27 @@ folder or numba's user cache is writable, then about 0.5 s to load).
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
-import threading
 
 import numpy as np
 import torch
 
-AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get("AOM_NUMBA", "1") != "0"
+from aom_torch.core import jit
+
+AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``).
 numba itself is imported on the first kernel call (it takes about 0.4 s to import)."""
 
-_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_hog_window", "_blur_gather", "_mr8_at")
-_compiled = False
-_compile_lock = threading.Lock()
+_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_hog_window", "_blur_gather",
+            "_mr8_at")
 
 
 def _compile() -> None:
-    """Import numba and replace the kernels below by their jitted dispatchers (compiled on their
-    first call, cached on disk): plain Python functions until then."""
-    global _compiled, _fma32
-    with _compile_lock:
-        if _compiled:
-            return
-        import numba
-        from numba.core import types
-        from numba.extending import intrinsic
-
-        @intrinsic
-        def fma32(typingctx, a, b, c):
-            """``a * b + c`` rounded once (float32), as the CPU convolution kernels accumulate."""
-            sig = types.float32(types.float32, types.float32, types.float32)
-
-            def codegen(context, builder, signature, args):
-                return builder.fma(*args)
-
-            return sig, codegen
-
-        _fma32 = fma32
-        g = globals()
-        for name in _KERNELS:
-            g[name] = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=False)(g[name])
-        _compiled = True
+    """Replace the kernels below by their jitted dispatchers (:func:`aom_torch.core.jit.compile_kernels`)."""
+    jit.compile_kernels(globals(), _KERNELS, fma_name="_fma32")
 
 
-def _fma32(a, b, c):        # replaced by the numba intrinsic in _compile
+def _fma32(a, b, c):        # bound to a float32 fused multiply-add intrinsic by _compile
     return np.float32(a * b + c)
 
 

@@ -319,7 +319,10 @@ class Mapper:
                 self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="aom-refit")
             backend = self.cfg.reconstruction.knn_backend
             if backend == "auto" and fitter.device == "cpu":
-                backend = "scipy"   # Open3D's k-NN holds the GIL; SciPy's lets the next frame run
+                from aom_torch.reconstruction.outliers_numpy import cpu_knn_backend
+
+                # Open3D's k-NN holds the GIL; the grid search's and SciPy's let the next frame run
+                backend = "grid" if cpu_knn_backend("auto") == "grid" else "scipy"
             snap = fitter.snapshot(obj, self.cfg)
             boxes = [o.box for o in obj.observations if o.box is not None]
             obj.observations = []

@@ -71,8 +71,8 @@ def remove_outliers_weighted(points: np.ndarray, weights: np.ndarray, cfg: Recon
                              device: Union[str, "torch.device"] = "cpu") -> np.ndarray:
     """Indices kept by the outlier removal of ``cfg`` (Alg. 5.3 lines 7-9) on weighted points.
 
-    ``reconstruction.knn_backend``: ``auto`` is Open3D's k-NN on the CPU (SciPy's when Open3D is
-    not installed) and the tensor k-NN on CUDA. With a CPU k-NN (``open3d``, ``scipy``) the
+    ``reconstruction.knn_backend``: ``auto`` is the compiled grid search on the CPU (numba; else
+    Open3D's k-NN, else SciPy's) and the tensor k-NN on CUDA. With a CPU k-NN (``grid``, ``open3d``, ``scipy``) the
     statistics run in numpy (:mod:`.outliers_numpy`, no torch), with ``torch`` in tensor ops
     (:mod:`.outliers`).
     """
@@ -82,7 +82,7 @@ def remove_outliers_weighted(points: np.ndarray, weights: np.ndarray, cfg: Recon
     backend = cfg.knn_backend
     if backend == "auto":
         backend = cpu_knn_backend("auto") if on_cpu else "torch"
-    if on_cpu and backend in ("open3d", "scipy"):
+    if on_cpu and backend in ("open3d", "scipy", "grid"):
         return remove_statistical_outliers(
             points, cfg.outlier_k, cfg.outlier_std, np.ascontiguousarray(weights, dtype=np.float64),
             method=cfg.outlier_method, two_sided=cfg.outlier_two_sided,

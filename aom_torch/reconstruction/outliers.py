@@ -227,8 +227,9 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         backend: ``"torch"`` (the tensor k-NN of :mod:`.knn`, CPU or CUDA), ``"open3d"``
             (Open3D's ``core.nns`` k-NN search for the distances, CPU) or ``"scipy"`` (SciPy's
             ``cKDTree``, CPU; unlike Open3D's search it releases the GIL, so it overlaps with
-            other Python threads); the statistics and the selection stay the same. All give
-            the same mean distances up to rounding.
+            other Python threads) or ``"grid"`` (:mod:`.knn_grid`, numba: SciPy's distances,
+            faster); the statistics and the selection stay the same. All give the same mean
+            distances up to rounding.
     """
     _check(std_ratio, method, convention)
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
@@ -242,10 +243,10 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         _weights(points[:, 0], weights)
     if backend == "open3d" and points.device.type == "cpu":
         m = _mean_open3d(points, k, convention == "open3d")
-    elif backend == "scipy" and points.device.type == "cpu":
-        m = _mean_scipy(points, k, convention == "open3d")
-    elif backend not in ("torch", "open3d", "scipy"):
-        raise InputError(f"k-NN backend must be 'torch', 'open3d' or 'scipy', got {backend!r}")
+    elif backend in ("scipy", "grid") and points.device.type == "cpu":
+        m = _mean_cpu(points, k, convention == "open3d", backend)
+    elif backend not in ("torch", "open3d", "scipy", "grid"):
+        raise InputError(f"k-NN backend must be 'torch', 'open3d', 'scipy' or 'grid', got {backend!r}")
     else:
         flat, _, _ = _flatten(points, None)
         cell = None if cell_size is None else torch.tensor(float(cell_size), dtype=torch.float64)
@@ -262,11 +263,12 @@ def _mean_open3d(points: Tensor, k: int, include_self: bool) -> Tensor:
     return torch.from_numpy(m).to(points.device)
 
 
-def _mean_scipy(points: Tensor, k: int, include_self: bool) -> Tensor:
-    """Mean k-NN distance by SciPy's ``cKDTree`` (CPU, float64; the query runs on every core and releases the GIL)."""
+def _mean_cpu(points: Tensor, k: int, include_self: bool, backend: str) -> Tensor:
+    """Mean k-NN distance by SciPy's ``cKDTree`` or the compiled grid search (``backend`` ``scipy`` /
+    ``grid``; CPU, float64, the same distances; both release the GIL)."""
     from aom_torch.reconstruction.outliers_numpy import mean_knn_distance_cpu
 
-    m = mean_knn_distance_cpu(points.detach().cpu().numpy(), k, include_self, "scipy")
+    m = mean_knn_distance_cpu(points.detach().cpu().numpy(), k, include_self, backend)
     return torch.from_numpy(m).to(points.device)
 
 

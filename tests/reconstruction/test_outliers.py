@@ -189,5 +189,10 @@ def test_scipy_backend_keeps_open3ds_and_pcls_inliers(convention):
         ref = open3d_inliers(pts, k, s) if convention == "open3d" else pcl_inliers(pts, k, s)
         ours = statistical_outlier_removal(torch.from_numpy(pts), k, s, convention=convention, backend="scipy")
         np.testing.assert_array_equal(ours.numpy(), ref, err_msg=f"n={n} k={k} s={s}")
-    with pytest.raises(InputError, match="'torch', 'open3d' or 'scipy'"):
+        from aom_torch.reconstruction import knn_grid
+
+        if knn_grid.AVAILABLE:      # the compiled grid search: the same inliers
+            grid = statistical_outlier_removal(torch.from_numpy(pts), k, s, convention=convention, backend="grid")
+            np.testing.assert_array_equal(grid.numpy(), ref, err_msg=f"grid n={n} k={k} s={s}")
+    with pytest.raises(InputError, match="'torch', 'open3d', 'scipy' or 'grid'"):
         statistical_outlier_removal(torch.from_numpy(pts), 5, 1.0, backend="flann")

@@ -1,0 +1,209 @@
+"""Exact k nearest neighbour distances of a 3-D point cloud on a uniform grid (numba, CPU).
+
+The outlier removal of every refit (§2.2.4, Alg. 5.3) needs each point's mean distance to its k
+nearest neighbours; SciPy's ``cKDTree`` and Open3D's search took about a quarter of ``aom map``'s
+CPU time. Here the points are binned into cubic cells about as wide as a typical k-th neighbour
+distance (estimated from a few exact queries on a coarser grid), and each query visits the rings
+of cells around its own until the k-th best distance is no larger than the distance to the
+unvisited cells. The result is exact: the same sorted distances as ``cKDTree.query`` (squared
+distances summed x, y, z in float64, then ``sqrt``; a test compares them bit for bit), so the
+mean distances, and the inliers kept, are the same. Large clouds are queried by two threads
+(the kernels release the GIL). No torch: part of the robot runtime.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from typing import Optional
+
+import numpy as np
+
+from aom_torch.core import jit
+from aom_torch.core.errors import InputError
+
+AVAILABLE = jit.AVAILABLE
+"""Whether :func:`knn_distances` can run (numba installed, ``AOM_NUMBA`` not 0)."""
+
+PARALLEL_MIN_POINTS = 20000
+"""Clouds at least this large are queried by two threads."""
+_SAMPLE_QUERIES = 64
+_MAX_CELLS_PER_POINT = 8
+
+_KERNELS = ("_cell_of", "_build", "_query_one", "_query_range", "_sample_kth")
+
+
+def _compile() -> None:
+    jit.compile_kernels(globals(), _KERNELS)
+
+
+def _cell_of(v, lo, h, n):
+    c = int((v - lo) / h)
+    return min(max(c, 0), n - 1)
+
+
+def _build(p, lo, h, dims, cells, order, start, sp):
+    """Bin ``p (N, 3)`` into the grid: per point its cell ``(N, 3)``; points sorted by cell into
+    ``sp``; ``start (ncell + 1,)`` the first sorted point of every cell."""
+    n = p.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        a = _cell_of(p[i, 0], lo[0], h, nx)
+        b = _cell_of(p[i, 1], lo[1], h, ny)
+        c = _cell_of(p[i, 2], lo[2], h, nz)
+        cells[i, 0] = a
+        cells[i, 1] = b
+        cells[i, 2] = c
+        key[i] = (a * ny + b) * nz + c
+    start[:] = 0
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for c in range(start.shape[0] - 1):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    for i in range(n):
+        j = fill[key[i]]
+        fill[key[i]] += 1
+        order[j] = i
+        sp[j, 0] = p[i, 0]
+        sp[j, 1] = p[i, 1]
+        sp[j, 2] = p[i, 2]
+
+
+def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best):
+    """The ``k`` smallest squared distances from ``(px, py, pz)`` (in cell ``(a0, b0, c0)``) to the
+    points ``sp``, ascending, into ``best``; returns how many were found (``< k`` only when the
+    cloud has fewer points)."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    cnt = 0
+    r = 0
+    while True:
+        for a in range(max(a0 - r, 0), min(a0 + r, nx - 1) + 1):
+            for b in range(max(b0 - r, 0), min(b0 + r, ny - 1) + 1):
+                on_shell_ab = abs(a - a0) == r or abs(b - b0) == r
+                c_hi = min(c0 + r, nz - 1)
+                c = max(c0 - r, 0)
+                while c <= c_hi:
+                    if not on_shell_ab and abs(c - c0) != r:
+                        c = c0 + r if c < c0 + r else c_hi + 1     # only the two caps of this column
+                        continue
+                    cc = (a * ny + b) * nz + c
+                    for j in range(start[cc], start[cc + 1]):
+                        dx = sp[j, 0] - px
+                        dy = sp[j, 1] - py
+                        dz = sp[j, 2] - pz
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if cnt < k:
+                            q = cnt
+                            cnt += 1
+                        elif d2 < best[k - 1]:
+                            q = k - 1
+                        else:
+                            continue
+                        while q > 0 and best[q - 1] > d2:       # insertion: best stays sorted
+                            best[q] = best[q - 1]
+                            q -= 1
+                        best[q] = d2
+                    c += 1
+        # every point outside the visited (2r + 1)^3 cells is at least this far away
+        bound = min(px - (lo[0] + (a0 - r) * h), lo[0] + (a0 + r + 1) * h - px,
+                    py - (lo[1] + (b0 - r) * h), lo[1] + (b0 + r + 1) * h - py,
+                    pz - (lo[2] + (c0 - r) * h), lo[2] + (c0 + r + 1) * h - pz)
+        bound = max(bound * (1.0 - 1e-12), 0.0)
+        covered = a0 - r <= 0 and b0 - r <= 0 and c0 - r <= 0 and a0 + r >= nx - 1 and b0 + r >= ny - 1 \
+            and c0 + r >= nz - 1
+        if covered or (cnt >= k and best[k - 1] <= bound * bound):
+            return cnt
+        r += 1
+
+
+def _query_range(p, cells, sp, start, dims, lo, h, k, i0, i1, out):
+    best = np.empty(k, np.float64)
+    for i in range(i0, i1):
+        _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
+                   best)
+        for q in range(k):
+            out[i, q] = math.sqrt(best[q])
+
+
+def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
+    best = np.empty(k, np.float64)
+    for s in range(out.shape[0]):
+        i = s * stride
+        _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
+                   best)
+        out[s] = math.sqrt(best[k - 1])
+
+
+class _Grid:
+    def __init__(self, p: np.ndarray, h: float) -> None:
+        lo = p.min(0)
+        ext = p.max(0) - lo
+        n = len(p)
+        # at most _MAX_CELLS_PER_POINT cells a point (memory), at least one cell per axis
+        asked = h
+        while True:
+            dims = np.maximum(1, np.floor(ext / h).astype(np.int64) + 1)
+            if int(np.prod(dims)) <= max(_MAX_CELLS_PER_POINT * n, 64):
+                break
+            h *= 1.5
+        self.inflation = h / asked
+        """How much coarser than asked the memory cap made the cells (clustered clouds)."""
+        self.h, self.lo, self.dims = float(h), lo.astype(np.float64), dims
+        self.cells = np.empty((n, 3), np.int64)
+        self.order = np.empty(n, np.int64)
+        self.start = np.empty(int(np.prod(dims)) + 1, np.int64)
+        self.sp = np.empty((n, 3), np.float64)
+        _build(p, self.lo, self.h, self.dims, self.cells, self.order, self.start, self.sp)
+
+
+def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> np.ndarray:
+    """``(N, min(N, k))`` float64 distances from each point of ``points`` ``(N, 3)`` to its nearest
+    points, ascending, the point itself included (distance 0): ``cKDTree(points).query(points, k)[0]``.
+
+    ``threads``: query threads (default 2 for clouds of :data:`PARALLEL_MIN_POINTS` or more, else 1).
+    Clouds of a few tight clusters far apart (the cells would have to be coarser than their
+    neighbourhoods) go to SciPy's ``cKDTree`` instead, with the same result.
+    """
+    _compile()
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    n = len(p)
+    kk = min(n, int(k))
+    out = np.empty((n, kk), np.float64)
+    if n == 0 or kk == 0:
+        return out
+    ext = p.max(0) - p.min(0)
+    if not np.isfinite(ext).all():
+        raise InputError("points: the k-NN needs finite coordinates (NaN or inf found)")
+    span = float(ext.max())
+    if span == 0.0:
+        out[:] = 0.0
+        return out
+    # cell size: about the k-th neighbour distance, estimated by exact queries of a few points on
+    # a grid sized for a cloud filling its box (too coarse for surfaces, which are sparser there)
+    vol = float(np.prod(np.maximum(ext, span * 1e-3)))
+    grid = _Grid(p, max((vol * kk / n) ** (1.0 / 3.0), span * 1e-6))
+    if n > 4 * _SAMPLE_QUERIES:
+        stride = n // _SAMPLE_QUERIES
+        kth = np.empty(_SAMPLE_QUERIES, np.float64)
+        _sample_kth(p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk, stride, kth)
+        h = float(np.median(kth))
+        if h > 0 and not 0.7 < h / grid.h < 1.4:
+            grid = _Grid(p, h)
+    if grid.inflation > 2.0:
+        # a few tight clusters far apart: cells as fine as their k-th neighbour distance would not
+        # fit in memory, and coarse cells hold whole clusters; a k-d tree suits them better
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
+        return d.reshape(n, kk)
+    nthreads = threads if threads is not None else (2 if n >= PARALLEL_MIN_POINTS else 1)
+    args = (p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk)
+    if nthreads <= 1:
+        _query_range(*args, 0, n, out)
+        return out
+    bounds = np.linspace(0, n, nthreads + 1).astype(np.int64)
+    with ThreadPoolExecutor(nthreads) as pool:
+        list(pool.map(lambda t: _query_range(*args, int(bounds[t]), int(bounds[t + 1]), out), range(nthreads)))
+    return out
