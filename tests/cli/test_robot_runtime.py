@@ -176,8 +176,9 @@ def test_a_torch_only_command_without_torch_is_a_one_line_error(without_torch, t
     assert rc == 2 and len(err.splitlines()) == 1 and "torch" in err and "pip install" in err, err
 
 
-def test_auto_knn_backend_falls_back_to_scipy_without_open3d(monkeypatch):
+def test_auto_knn_backend_falls_back_to_scipy_without_open3d_and_numba(monkeypatch):
     from aom_torch.config import ReconstructionConfig
+    from aom_torch.reconstruction import knn_grid
     from aom_torch.reconstruction.multiview import remove_outliers_weighted
     from aom_torch.reconstruction.outliers_numpy import cpu_knn_backend
 
@@ -185,10 +186,13 @@ def test_auto_knn_backend_falls_back_to_scipy_without_open3d(monkeypatch):
     pts = np.concatenate([rng.normal(size=(400, 3)) * 0.05, rng.uniform(-2, 2, size=(20, 3))])
     w = rng.integers(1, 5, size=len(pts)).astype(float)
     cfg = ReconstructionConfig()
-    with_o3d = remove_outliers_weighted(pts, w, cfg)
+    default = remove_outliers_weighted(pts, w, cfg)            # the grid search where numba is installed
+    monkeypatch.setattr(knn_grid, "AVAILABLE", False)
+    assert cpu_knn_backend("auto") == "open3d"
+    np.testing.assert_array_equal(remove_outliers_weighted(pts, w, cfg), default)
     monkeypatch.setitem(sys.modules, "open3d", None)
     assert cpu_knn_backend("auto") == "scipy"
-    np.testing.assert_array_equal(remove_outliers_weighted(pts, w, cfg), with_o3d)
+    np.testing.assert_array_equal(remove_outliers_weighted(pts, w, cfg), default)
 
 
 def test_the_onnxruntime_backend_does_not_import_torch_where_torch_is_installed(small_seq, tmp_path):
