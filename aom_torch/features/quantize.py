@@ -167,6 +167,12 @@ def _nearest_centre_traced(x: torch.Tensor, centres: torch.Tensor, refine: bool)
     return out.index_put((amb,), d.min(1).indices)
 
 
+def _centres_and_norms(centres: torch.Tensor, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """The centres in ``dtype`` and their squared norms ``(K,)``."""
+    c = centres.to(dtype)
+    return c, (c * c).sum(1)
+
+
 def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refine: bool) -> torch.Tensor:
     """:func:`nearest_centre` on the CPU, eagerly, with the fewest passes over the scores.
 
@@ -177,12 +183,10 @@ def _nearest_centre_cpu(x: torch.Tensor, centres: torch.Tensor, chunk: int, refi
     over all rows. Same codes as the general path (both are the float64 nearest centre wherever
     float32 cannot tell; elsewhere the float32 winner, which is the same one).
     """
-    n = int(x.shape[0])
-    c = centres.to(x.dtype)
-    k = int(c.shape[0])
+    n, k = int(x.shape[0]), int(centres.shape[0])
     if n == 0:
         return torch.zeros(0, dtype=torch.int64)
-    cnorm = (c * c).sum(1)
+    c, cnorm = _centres_and_norms(centres, x.dtype)
     c_aug = torch.cat([(2.0 * c).t(), -cnorm[None]], 0).contiguous()          # (D + 1, K)
     x_aug = torch.cat([x, x.new_ones(n, 1)], 1)
     codes = np.empty(n, dtype=np.int64)
@@ -255,12 +259,10 @@ def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, ref
     (:func:`aom_torch.features._fast.nearest_in_chunk`) instead of numpy's argmax, a masked torch
     max and a second matrix product for the ties. The same float32 scores (the same matrix
     product, transposed), the same tie bound and float64 decision: the same codes."""
-    n = int(x.shape[0])
-    c = centres.to(x.dtype)
-    k = int(c.shape[0])
+    n, k = int(x.shape[0]), int(centres.shape[0])
     if n == 0:
         return torch.zeros(0, dtype=torch.int64)
-    cnorm = (c * c).sum(1)
+    c, cnorm = _centres_and_norms(centres, x.dtype)
     c_rows = torch.cat([2.0 * c, -cnorm[:, None]], 1).contiguous()               # (K, D + 1)
     x_cols = torch.cat([x, x.new_ones(n, 1)], 1).t().contiguous()                # (D + 1, N)
     step = min(chunk, n)
