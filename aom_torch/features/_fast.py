@@ -55,19 +55,50 @@ def usable(*tensors: torch.Tensor) -> bool:
 
 def _top2_columns(s, best_v, second_v, best_i):
     """Per column of ``s (K, m)``: the best value, its index (the first of equal values) and the
-    largest value of the others (equal to the best on an exact tie)."""
+    largest value of the others (equal to the best on an exact tie). Rows are taken four at a
+    time, so each column's running best, runner-up and index are read and written once per four
+    rows (the same comparisons in the same order as one row at a time)."""
     k, m = s.shape
     for j in range(m):
         best_v[j] = s[0, j]
         second_v[j] = -np.inf
         best_i[j] = 0
-    for r in range(1, k):
+    r = 1
+    while r + 4 <= k:
+        s0, s1, s2, s3 = s[r], s[r + 1], s[r + 2], s[r + 3]
         for j in range(m):
-            v = s[r, j]
+            b = best_v[j]
+            c = second_v[j]
+            i = best_i[j]
+            v = s0[j]
+            c = max(c, min(b, v))
+            i = r if v > b else i
+            b = max(b, v)
+            v = s1[j]
+            c = max(c, min(b, v))
+            i = r + 1 if v > b else i
+            b = max(b, v)
+            v = s2[j]
+            c = max(c, min(b, v))
+            i = r + 2 if v > b else i
+            b = max(b, v)
+            v = s3[j]
+            c = max(c, min(b, v))
+            i = r + 3 if v > b else i
+            b = max(b, v)
+            best_v[j] = b
+            second_v[j] = c
+            best_i[j] = i
+        r += 4
+    while r < k:
+        row = s[r]
+        for j in range(m):
+            v = row[j]
             b = best_v[j]
             second_v[j] = max(second_v[j], min(b, v))
             best_i[j] = r if v > b else best_i[j]
             best_v[j] = max(b, v)
+        r += 1
 
 
 def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_i, codes):
@@ -79,11 +110,13 @@ def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_
     _top2_columns(s, best_v, second_v, best_i)
     k, m = s.shape
     d = c64.shape[1]
+    xn = np.zeros(m, np.float32)
+    for q in range(d):                 # |x|^2 of each point, terms in coordinate order
+        row = x_cols[q, i0:i0 + m]
+        for j in range(m):
+            xn[j] += row[j] * row[j]
     for j in range(m):
-        xn = np.float32(0.0)
-        for q in range(d):
-            xn += x_cols[q, i0 + j] * x_cols[q, i0 + j]
-        tol = tol_rel * (xn + cmax)
+        tol = tol_rel * (xn[j] + cmax)
         if tol_rel < 0 or best_v[j] - second_v[j] > tol:
             codes[i0 + j] = best_i[j]
             continue
