@@ -370,8 +370,8 @@ def blur_gather(image: torch.Tensor, a0: int, a1: int, b0: int, b1: int, weights
     above the blur radius (reflect padding)."""
     _compile()
     img = image[0].contiguous().numpy()
-    r0, r1, fr = (t.contiguous().numpy() for t in rows)
-    c0, c1, fc = (t.contiguous().numpy() for t in cols)
+    r0, r1, fr = (np.ascontiguousarray(t) for t in rows)        # numpy arrays or CPU tensors
+    c0, c1, fc = (np.ascontiguousarray(t) for t in cols)
     out = np.empty((img.shape[0], r0.shape[0], c0.shape[0]), np.float32)
     _blur_gather(img, a0, a1, b0, b1, np.asarray(weights, np.float32), r0, r1, fr, c0, c1, fc, out)
     return torch.from_numpy(out)[None]

@@ -309,6 +309,18 @@ def _bilinear_axis(n_in: torch.Tensor, scale: float,
     return i0, i1, frac
 
 
+def _bilinear_axis_numpy(n_in: int, scale: float, start: int, end: int) -> list[np.ndarray]:
+    """Entries ``[start, end)`` of :func:`_bilinear_axis`'s maps ``[i0, i1, frac]``, computed with the
+    same float32 operations in numpy."""
+    n_out = int(np.floor(np.float32(n_in) * np.float32(scale)))
+    k = np.arange(start, min(end, n_out), dtype=np.float32)
+    src = np.maximum((k + np.float32(0.5)) / np.float32(scale) - np.float32(0.5), np.float32(0.0))
+    i0 = np.floor(src)
+    frac = src - i0
+    i0 = i0.astype(np.int64)
+    return [i0, np.minimum(i0 + 1, n_in - 1), frac]
+
+
 def _bilinear_gather(image: torch.Tensor, rows: tuple, cols: tuple) -> torch.Tensor:
     """Interpolate ``image`` at the ``(i0, i1, frac)`` row and column maps of :func:`_bilinear_axis`."""
     r0, r1, fr = rows
@@ -349,8 +361,12 @@ def _resize_window(image: torch.Tensor, scale: float, r0: int, r1: int, c0: int,
     h, w = image.shape[-2:]
     sigma = _pre_blur(scale)
     rad = _blur_radius(sigma)
-    rows = [t[r0:r1] for t in _bilinear_axis(torch.tensor(float(h), device=image.device), scale, image)]
-    cols = [t[c0:c1] for t in _bilinear_axis(torch.tensor(float(w), device=image.device), scale, image)]
+    fast = _fast.usable(image)
+    if fast:        # the maps' float32 operations in numpy, only for the rows / columns asked for
+        rows, cols = _bilinear_axis_numpy(h, scale, r0, r1), _bilinear_axis_numpy(w, scale, c0, c1)
+    else:
+        rows = [t[r0:r1] for t in _bilinear_axis(torch.tensor(float(h), device=image.device), scale, image)]
+        cols = [t[c0:c1] for t in _bilinear_axis(torch.tensor(float(w), device=image.device), scale, image)]
     # blurred pixels needed, then the input pixels the blur reads (its padding stays outside them)
     a0, a1 = max(0, int(rows[0].min()) - rad), min(h, int(rows[1].max()) + 1 + rad)
     b0, b1 = max(0, int(cols[0].min()) - rad), min(w, int(cols[1].max()) + 1 + rad)
@@ -358,7 +374,7 @@ def _resize_window(image: torch.Tensor, scale: float, r0: int, r1: int, c0: int,
         return resize_level(image, scale)[..., r0:r1, c0:c1]
     rows[0], rows[1] = rows[0] - a0, rows[1] - a0
     cols[0], cols[1] = cols[0] - b0, cols[1] - b0
-    if _fast.usable(image, rows[2], cols[2]):
+    if fast:
         return _fast.blur_gather(image, a0, a1, b0, b1, _blur_weights(sigma), rows, cols)
     blurred = _blur(image[..., a0:a1, b0:b1], sigma)
     return _bilinear_gather(blurred, tuple(rows), tuple(cols))
@@ -495,14 +511,17 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
                             image.new_zeros(0, 2, dtype=torch.float32), s,
                             torch.zeros(0, dtype=torch.int64, device=image.device))
     nby, nbx = (h - cell) // step + 1 - r, (w - cell) // step + 1 - r        # blocks per column / row
-    # centres as block_centres computes them (float32, input pixels)
-    ys = ((torch.ones(nby, device=image.device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
-    xs = ((torch.ones(nbx, device=image.device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
+    # centres as block_centres computes them (float32, input pixels); on the CPU the same float32
+    # operations in numpy (a few microseconds each instead of a torch op's overhead)
+    xp = np if image.device.type == "cpu" else torch
+    ys, xs = (_block_coords(n, step, block_pixels, s, xp, image.device) for n in (nby, nbx))
     b = boxes.to(torch.float32)
-    in_y = ((ys[None] >= b[:, 1:2]) & (ys[None] < b[:, 3:4])).any(0).nonzero()[:, 0]
-    in_x = ((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0).nonzero()[:, 0]
+    b = b.numpy() if xp is np else b
+    in_y = ((ys[None] >= b[:, 1:2]) & (ys[None] < b[:, 3:4])).any(0)
+    in_x = ((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0)
+    in_y, in_x = (np.flatnonzero(m) if xp is np else m.nonzero()[:, 0] for m in (in_y, in_x))
     dim = HOG_BLOCK_CELLS * HOG_BLOCK_CELLS * orientations
-    if in_y.numel() == 0 or in_x.numel() == 0:
+    if len(in_y) == 0 or len(in_x) == 0:
         return HogLevel(image.new_zeros(0, dim), image.new_zeros(0, 2, dtype=torch.float32), s,
                         torch.zeros(0, dtype=torch.int64, device=image.device))
     i0, i1 = int(in_y[0]), int(in_y[-1]) + 1
@@ -519,11 +538,24 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
         blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
         desc = blocks[0].reshape(blocks.shape[1], -1).t()
     gy, gx = ys[i0:i1], xs[j0:j1]
+    if xp is np:
+        gxx, gyy = np.meshgrid(gx, gy)
+        centres = torch.from_numpy(np.stack([gxx, gyy], -1).reshape(-1, 2))
+        index = torch.from_numpy((np.arange(i0, i1)[:, None] * nbx + np.arange(j0, j1)[None, :]).reshape(-1))
+        return HogLevel(desc, centres, s, index)
     centres = torch.stack([gx[None, :].expand(gy.shape[0], -1), gy[:, None].expand(-1, gx.shape[0])], -1).reshape(-1, 2)
     iy = torch.arange(i0, i1, device=image.device)
     ix = torch.arange(j0, j1, device=image.device)
     index = (iy[:, None] * nbx + ix[None, :]).reshape(-1)
     return HogLevel(desc, centres, s, index)
+
+
+def _block_coords(n: int, step: int, block_pixels: int, s: float, xp, device):
+    """``(n,)`` float32 block-centre coordinates ``(i step + block_pixels / 2) / s`` in input pixels
+    (as :func:`block_centres`), in numpy (``xp = np``) or torch."""
+    if xp is np:
+        return (np.arange(n, dtype=np.float32) * np.float32(step) + np.float32(block_pixels / 2)) / np.float32(s)
+    return ((torch.ones(n, device=device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
 
 
 def _first_last(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
