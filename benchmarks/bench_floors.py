@@ -92,6 +92,17 @@ def stage_work(model, img, boxes) -> dict:
     }
 
 
+REASONS_KERNELS = {
+    "texton": "MR8 in a compiled kernel at the sampled pixels, but its basis passes cover the boxes' rectangle "
+              "and the reach of sigma 5 (31 taps); float32 FMAs, not vectorised across the 5 responses",
+    "hog": "compiled window kernel: three channels' float64 magnitudes and float64 orientation tests per "
+           "pixel (exact ties with skimage), scalar tile sums and divisions per block; plus the windows' "
+           "bookkeeping in Python",
+    "quantise": "compiled best/runner-up pass over each (K, 2048) score block after the matrix product; "
+                "the scores are written once and read once (the floor counts the product alone)",
+}
+"""Reasons where the compiled CPU kernels (numba, features/_fast.py) run the stage."""
+
 REASONS = {
     "grid": "one avg-pool over the whole image (only the boxes' union is needed)",
     "lab": "a handful of element-wise passes over the samples (pow, matrix, cube root)",
@@ -126,6 +137,10 @@ def main(argv=None) -> int:
             prof: dict = {}
             model.predict(img, BOXES, prof)
             profiles.append(prof)
+    from aom_torch.features import _fast
+
+    reasons = {**REASONS, **(REASONS_KERNELS if _fast.AVAILABLE else {})}
+    print(f"compiled CPU kernels: {'on' if _fast.AVAILABLE else 'off (AOM_NUMBA=0 or no numba)'}")
     rows = []
     print(f"{'stage':11s} {'measured':>9s} {'MFLOP':>8s} {'MB':>7s} {'floor':>8s} {'ratio':>6s}  why")
     for k, (fl, by) in work.items():
@@ -133,11 +148,12 @@ def main(argv=None) -> int:
         floor = max(fl / flops, by / bw)
         ratio = t / floor
         rows.append({"stage": k, "ms": 1e3 * t, "mflop": fl / 1e6, "mbytes": by / 1e6, "floor_ms": 1e3 * floor,
-                     "ratio": ratio, "within_3x": ratio <= 3.0, "why": "" if ratio <= 3 else REASONS[k]})
+                     "ratio": ratio, "within_3x": ratio <= 3.0, "why": "" if ratio <= 3 else reasons[k]})
         print(f"{k:11s} {1e3 * t:8.2f}ms {fl / 1e6:8.1f} {by / 1e6:7.1f} {1e3 * floor:7.3f}ms {ratio:6.0f}  "
               f"{rows[-1]['why']}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"threads": args.threads, "sgemm_gflops": flops / 1e9,
+        Path(args.json).write_text(json.dumps({"threads": args.threads, "compiled_kernels": _fast.AVAILABLE,
+                                               "sgemm_gflops": flops / 1e9,
                                                "copy_gbs": bw / 1e9, "stages": rows}, indent=1) + "\n")
     return 0
 
