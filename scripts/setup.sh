@@ -56,4 +56,6 @@ if [ -n "$CHROMIUM_PID" ]; then
     tail -20 "$CHROMIUM_LOG"; echo "[setup] apt-get install chromium failed (log: $CHROMIUM_LOG)"; exit 1
   fi
 fi
+# compile the numba kernels once (cached on disk; about 10 s the first time, 2 s after)
+"$VENV/bin/python" -m aom_torch.core.jit
 echo "[setup] ready: $VENV (torch $("$VENV/bin/python" -c 'import torch; print(torch.__version__)'))"

@@ -55,3 +55,38 @@ def _fma32_intrinsic():
         return sig, codegen
 
     return fma32
+
+
+def warm_up() -> float:
+    """Compile (or load from the disk cache) every kernel of the package on a tiny workload, so that
+    the first frame does not pay for it; returns the seconds it took (``python -m aom_torch.core.jit``,
+    which the set-up script runs). No-op where :data:`AVAILABLE` is False."""
+    import time
+
+    t = time.perf_counter()
+    if not AVAILABLE:
+        return 0.0
+    import numpy as np
+
+    from aom_torch.reconstruction.knn_grid import knn_distances
+
+    rng = np.random.default_rng(0)
+    knn_distances(rng.random((600, 3)), 8, threads=1)
+    try:
+        import torch
+    except ImportError:         # the robot runtime: only the k-NN
+        return time.perf_counter() - t
+    from aom_torch.attributes.testing import random_image, random_model
+
+    model = random_model((16, 16, 32), names=["a", "b"], density=0.1)
+    img = random_image(64, 80, 0)
+    with torch.no_grad():
+        model.predict(img, [[2, 3, 60, 50], [30, 10, 78, 62]])
+    return time.perf_counter() - t
+
+
+if __name__ == "__main__":
+    if AVAILABLE:
+        print(f"[setup] compiled CPU kernels ready ({warm_up():.1f} s)")
+    else:
+        print("[setup] numba not installed or AOM_NUMBA=0: the torch / SciPy code runs instead of compiled kernels")

@@ -141,3 +141,12 @@ def test_not_used_for_float64_autograd_or_tracing():
     assert _fast.usable(torch.zeros(2, dtype=torch.float32))
     assert not _fast.usable(torch.zeros(2, dtype=torch.float64))
     assert not _fast.usable(torch.zeros(2, requires_grad=True))
+
+
+def test_warm_up_compiles_the_kernels_of_both_modules():
+    from aom_torch.core import jit
+    from aom_torch.reconstruction import knn_grid
+
+    assert jit.warm_up() > 0
+    assert vars(_fast).get("_jit_compiled") and vars(knn_grid).get("_jit_compiled")
+    assert hasattr(_fast._hog_window, "signatures") and _fast._hog_window.signatures     # compiled, not Python
