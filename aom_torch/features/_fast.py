@@ -15,8 +15,9 @@ pixels no box samples, and the score matrix's extra reads in quantisation.
 
 numba is optional (``pip install aom-torch[fast]``; the README's set-up installs it). Without it,
 or with ``AOM_NUMBA=0`` in the environment, :data:`AVAILABLE` is False and nothing here is used.
-Kernels compile on their first call (about 6 s for all of them; cached on disk where the package
-folder or numba's user cache is writable, then about 0.5 s to load).
+Kernels compile on their first call (about 6 s for these; cached on disk where the package folder
+or numba's user cache is writable, then about 0.5 s to load); the set-up script compiles them
+ahead (``python -m aom_torch.core.jit``).
 """
 
 from __future__ import annotations
