@@ -47,9 +47,9 @@ def _fma32(a, b, c):        # bound to a float32 fused multiply-add intrinsic by
 
 
 def usable(*tensors: torch.Tensor) -> bool:
-    """True where the compiled path applies: numba available, eager mode (not tracing), and
-    every tensor a float32 CPU tensor without autograd."""
-    if not AVAILABLE or torch.jit.is_tracing():
+    """True where the compiled path applies: numba available, eager mode (not a TorchScript trace,
+    not torch.compile / torch.export), and every tensor a float32 CPU tensor without autograd."""
+    if not AVAILABLE or torch.jit.is_tracing() or torch.compiler.is_compiling():
         return False
     return all(t.device.type == "cpu" and t.dtype == torch.float32 and not t.requires_grad for t in tensors)
 
