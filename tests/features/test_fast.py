@@ -150,3 +150,22 @@ def test_warm_up_compiles_the_kernels_of_both_modules():
     assert jit.warm_up() > 0
     assert vars(_fast).get("_jit_compiled") and vars(knn_grid).get("_jit_compiled")
     assert hasattr(_fast._hog_window, "signatures") and _fast._hog_window.signatures     # compiled, not Python
+
+
+def test_features_equal_the_torch_path_on_random_sizes_and_boxes(monkeypatch):
+    """Whole feature vectors (codes and histograms) on images of 16-140 x 16-180 pixels with 1-4 boxes,
+    partly outside the image: the kernels give what the torch code gives."""
+    from aom_torch.attributes.testing import random_model
+
+    rng = np.random.default_rng(7)
+    f = random_model((32, 64, 100), names=["a", "b", "c"], density=0.05).features
+    for _ in range(30):
+        h, w = int(rng.integers(16, 140)), int(rng.integers(16, 180))
+        img = random_image(h, w, int(rng.integers(0, 1000)))
+        boxes = []
+        for _ in range(int(rng.integers(1, 5))):
+            x0, y0 = rng.uniform(-10, w - 2), rng.uniform(-10, h - 2)
+            boxes.append([x0, y0, x0 + rng.uniform(12, w), y0 + rng.uniform(12, h)])
+        fast, slow = _both(monkeypatch, lambda: f.extract(img, boxes))
+        assert fast.shape == slow.shape
+        assert (fast - slow).abs().max() <= 1e-6
