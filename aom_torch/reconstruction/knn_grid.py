@@ -89,6 +89,14 @@ def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best):
                         c = c0 + r if c < c0 + r else c_hi + 1     # only the two caps of this column
                         continue
                     cc = (a * ny + b) * nz + c
+                    if cnt >= k:
+                        # skip a cell whose nearest point to the query is farther than the k-th best
+                        ex = max(lo[0] + a * h - px, px - (lo[0] + (a + 1) * h), 0.0)
+                        ey = max(lo[1] + b * h - py, py - (lo[1] + (b + 1) * h), 0.0)
+                        ez = max(lo[2] + c * h - pz, pz - (lo[2] + (c + 1) * h), 0.0)
+                        if (ex * ex + ey * ey + ez * ez) * (1.0 - 1e-9) > best[k - 1]:
+                            c += 1
+                            continue
                     for j in range(start[cc], start[cc + 1]):
                         dx = sp[j, 0] - px
                         dy = sp[j, 1] - py
