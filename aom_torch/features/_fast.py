@@ -196,7 +196,7 @@ def _hog_window(win, oy, ox, hh, ww, cell, step, norient, tans, eps2, clip, out)
     gr = np.empty(nc, np.float32)
     gc = np.empty(nc, np.float32)
     mag = np.empty(nc, np.float32)
-    obin = np.empty(nc, np.int64)
+    obin = np.empty(nc, np.int32)
     # columns whose column gradient is zero (first / last column of the window)
     jlo = 1 - ox if ox < 1 else 0
     jhi = min(nc, w - 1 - ox)
@@ -209,23 +209,26 @@ def _hog_window(win, oy, ox, hh, ww, cell, step, norient, tans, eps2, clip, out)
             a = ga[c]
             b = gb[c]
             m = gm[c]
-            if interior:
-                up = win[c, wi + 1, ox:ox + nc]     # slices indexed from 0: no wraparound checks
-                dn = win[c, wi - 1, ox:ox + nc]
-                for j in range(nc):
-                    a[j] = up[j] - dn[j]
-            else:
-                a[:] = 0.0
             b[:] = 0.0
             bb = b[jlo:jhi]
             right_ = mid[ox + jlo + 1:ox + jhi + 1]
             left_ = mid[ox + jlo - 1:ox + jhi - 1]
             for j in range(bb.shape[0]):
                 bb[j] = right_[j] - left_[j]
-            for j in range(nc):
-                a64 = np.float64(a[j])
-                b64 = np.float64(b[j])
-                m[j] = np.float32(math.sqrt(a64 * a64 + b64 * b64))
+            if interior:
+                up = win[c, wi + 1, ox:ox + nc]     # slices indexed from 0: no wraparound checks
+                dn = win[c, wi - 1, ox:ox + nc]
+                for j in range(nc):                 # row gradient and magnitude in one pass
+                    av = up[j] - dn[j]
+                    a[j] = av
+                    a64 = np.float64(av)
+                    b64 = np.float64(b[j])
+                    m[j] = np.float32(math.sqrt(a64 * a64 + b64 * b64))
+            else:
+                a[:] = 0.0
+                for j in range(nc):
+                    b64 = np.float64(b[j])
+                    m[j] = np.float32(math.sqrt(b64 * b64))
         if nch == 1:
             for j in range(nc):
                 gr[j] = ga[0, j]
@@ -241,20 +244,27 @@ def _hog_window(win, oy, ox, hh, ww, cell, step, norient, tans, eps2, clip, out)
                 gr[j] = ga[2, j] if two else (ga[1, j] if one else ga[0, j])
                 gc[j] = gb[2, j] if two else (gb[1, j] if one else gb[0, j])
                 mag[j] = max(m01, m2)
-        for j in range(nc):
-            rv = gr[j]
-            cv = gc[j]
-            v64 = abs(np.float64(rv))
-            c64 = abs(np.float64(cv))
-            if half == 4:                      # 9 orientations, unrolled
-                ge = ((1 if v64 >= c64 * t0 else 0) + (1 if v64 >= c64 * t1 else 0)
-                      + (1 if v64 >= c64 * t2 else 0) + (1 if v64 >= c64 * t3 else 0))
-            else:
-                ge = 0
+        if half == 4:                          # 9 orientations: the four edge tests unrolled
+            for j in range(nc):
+                rv = gr[j]
+                cv = gc[j]
+                v64 = abs(np.float64(rv))
+                c64 = abs(np.float64(cv))
+                ge = (np.int32(v64 >= c64 * t0) + np.int32(v64 >= c64 * t1)
+                      + np.int32(v64 >= c64 * t2) + np.int32(v64 >= c64 * t3))
+                right = ((rv > 0) & (cv > 0)) | ((rv < 0) & (cv < 0)) | ((rv == 0) & (cv != 0))
+                obin[j] = ge if right else np.int32(norient - 1) - ge
+        else:
+            for j in range(nc):
+                rv = gr[j]
+                cv = gc[j]
+                v64 = abs(np.float64(rv))
+                c64 = abs(np.float64(cv))
+                ge = np.int32(0)
                 for q in range(half):
-                    ge += 1 if v64 >= c64 * tans[q] else 0
-            right = ((rv > 0) & (cv > 0)) | ((rv < 0) & (cv < 0)) | ((rv == 0) & (cv != 0))
-            obin[j] = ge if right else norient - 1 - ge
+                    ge += np.int32(v64 >= c64 * tans[q])
+                right = ((rv > 0) & (cv > 0)) | ((rv < 0) & (cv < 0)) | ((rv == 0) & (cv != 0))
+                obin[j] = ge if right else np.int32(norient - 1) - ge
         j = 0
         for tj in range(tw):
             for q in range(step):

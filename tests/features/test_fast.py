@@ -49,6 +49,18 @@ def test_hog_pyramid_in_boxes_equals_the_torch_path(monkeypatch, gray):
         assert (f.descriptors - s.descriptors).abs().max() < 1e-6
 
 
+@pytest.mark.parametrize("orientations", [5, 7, 11])
+def test_hog_pyramid_with_other_orientation_counts(monkeypatch, orientations):
+    from aom_torch.features.hog import hog_pyramid
+
+    img = _frame(120, 160, 3)
+    b = as_boxes([[5, 5, 100, 90], [60, 30, 159, 119]], 160, 120)
+    fast, slow = _both(monkeypatch, lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], orientations, b))
+    for f, s in zip(fast, slow):
+        assert f.descriptors.shape == s.descriptors.shape and f.descriptors.shape[1] == 4 * orientations
+        assert (f.descriptors - s.descriptors).abs().max() < 1e-6
+
+
 def test_hog_window_at_the_image_border_and_tiny_windows(monkeypatch):
     from aom_torch.features.hog import hog_pyramid
 
