@@ -236,13 +236,17 @@ def _hog_window(win, oy, ox, hh, ww, cell, step, norient, tans, eps2, clip, out)
                 mag[j] = gm[0, j]
         else:
             # the first channel of largest magnitude
+            ga0, ga1, ga2, gb0, gb1, gb2 = ga[0], ga[1], ga[2], gb[0], gb[1], gb[2]
+            gm0, gm1, gm2 = gm[0], gm[1], gm[2]
             for j in range(nc):
-                m0, m1, m2 = gm[0, j], gm[1, j], gm[2, j]
+                m0, m1, m2 = gm0[j], gm1[j], gm2[j]
                 one = m1 > m0
                 m01 = max(m0, m1)
                 two = m2 > m01
-                gr[j] = ga[2, j] if two else (ga[1, j] if one else ga[0, j])
-                gc[j] = gb[2, j] if two else (gb[1, j] if one else gb[0, j])
+                a0, a1, a2 = ga0[j], ga1[j], ga2[j]          # unconditional loads: the selects vectorise
+                b0, b1, b2 = gb0[j], gb1[j], gb2[j]
+                gr[j] = a2 if two else (a1 if one else a0)
+                gc[j] = b2 if two else (b1 if one else b0)
                 mag[j] = max(m01, m2)
         if half == 4:                          # 9 orientations: the four edge tests unrolled
             for j in range(nc):
