@@ -102,7 +102,7 @@ def _top2_columns(s, best_v, second_v, best_i):
         r += 1
 
 
-def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_i, codes):
+def _nearest_in_chunk(s, x_rows, i0, c64, cmax, tol_rel, best_v, second_v, best_i, codes):
     """Codes of the points ``i0 .. i0 + m`` from their scores ``s (K, m)``: the best score's centre,
     or, where the runner-up lies within the float32 error bound ``tol_rel (|x|^2 + max |c|^2)``
     of the best, the float64 nearest of the centres whose score is that close (as
@@ -112,10 +112,11 @@ def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_
     k, m = s.shape
     d = c64.shape[1]
     xn = np.zeros(m, np.float32)
-    for q in range(d):                 # |x|^2 of each point, terms in coordinate order
-        row = x_cols[q, i0:i0 + m]
-        for j in range(m):
-            xn[j] += row[j] * row[j]
+    for j in range(m):                 # |x|^2 of each point, terms in coordinate order
+        acc = np.float32(0.0)
+        for q in range(d):
+            acc += x_rows[i0 + j, q] * x_rows[i0 + j, q]
+        xn[j] = acc
     for j in range(m):
         tol = tol_rel * (xn[j] + cmax)
         if tol_rel < 0 or best_v[j] - second_v[j] > tol:
@@ -128,7 +129,7 @@ def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_
             if s[r, j] >= thr:
                 dist = 0.0
                 for q in range(d):
-                    diff = np.float64(x_cols[q, i0 + j]) - c64[r, q]
+                    diff = np.float64(x_rows[i0 + j, q]) - c64[r, q]
                     dist += diff * diff
                 if dist < best_d:
                     best_d = dist
@@ -136,15 +137,15 @@ def _nearest_in_chunk(s, x_cols, i0, c64, cmax, tol_rel, best_v, second_v, best_
         codes[i0 + j] = pick
 
 
-def nearest_in_chunk(scores: torch.Tensor, x_cols: torch.Tensor, i0: int, centres64: np.ndarray, cmax: float,
+def nearest_in_chunk(scores: torch.Tensor, x_rows: torch.Tensor, i0: int, centres64: np.ndarray, cmax: float,
                      tol_rel: float, work: tuple, codes: np.ndarray) -> None:
-    """:func:`_nearest_in_chunk` on torch/numpy operands: ``scores (K, m)`` float32, ``x_cols (D + 1, N)``
-    (the points as columns), ``centres64 (K, D)`` float64, ``work`` three ``(>= m,)`` scratch arrays
+    """:func:`_nearest_in_chunk` on torch/numpy operands: ``scores (K, m)`` float32, ``x_rows (N, D + 1)``
+    (the points with a 1 appended), ``centres64 (K, D)`` float64, ``work`` three ``(>= m,)`` scratch arrays
     (float32, float32, int32), ``codes (N,)`` int64 (written at ``i0 .. i0 + m``)."""
     _compile()
     m = int(scores.shape[1])
     bv, sv, bi = (w[:m] for w in work)
-    _nearest_in_chunk(scores.numpy(), x_cols.numpy(), i0, centres64, np.float32(cmax), np.float32(tol_rel),
+    _nearest_in_chunk(scores.numpy(), x_rows.numpy(), i0, centres64, np.float32(cmax), np.float32(tol_rel),
                       bv, sv, bi, codes)
 
 

@@ -264,7 +264,7 @@ def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, ref
         return torch.zeros(0, dtype=torch.int64)
     c, cnorm = _centres_and_norms(centres, x.dtype)
     c_rows = torch.cat([2.0 * c, -cnorm[:, None]], 1).contiguous()               # (K, D + 1)
-    x_cols = torch.cat([x, x.new_ones(n, 1)], 1).t().contiguous()                # (D + 1, N)
+    x_aug = torch.cat([x, x.new_ones(n, 1)], 1)                                  # (N, D + 1)
     step = min(chunk, n)
     work = (np.empty(step, np.float32), np.empty(step, np.float32), np.empty(step, np.int32))
     codes = np.empty(n, np.int64)
@@ -274,8 +274,9 @@ def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, ref
     buf = _score_buffer(k, step)
     for i in range(0, n, step):
         m = min(step, n - i)
-        scores = torch.mm(c_rows, x_cols[:, i:i + m], out=buf[:, :m]) if m == step else c_rows @ x_cols[:, i:i + m]
-        _fast.nearest_in_chunk(scores, x_cols, i, c64, cmax, tol, work, codes)
+        xt = x_aug[i:i + m].t()                 # a transposed view: the product reads it as it is
+        scores = torch.mm(c_rows, xt, out=buf[:, :m]) if m == step else c_rows @ xt
+        _fast.nearest_in_chunk(scores, x_aug, i, c64, cmax, tol, work, codes)
     return torch.from_numpy(codes)
 
 
