@@ -1,7 +1,8 @@
 """Compiled CPU kernels (numba) for the costliest eager stages of a frame's attribute features:
 the HOG blocks of a window (gradients, orientation bins, cell sums, L2-Hys blocks), the pre-blur
 and bilinear resampling of a HOG pyramid window, the MR8 basis convolutions and steering at the
-sampled pixels, and the best / runner-up search of nearest-centre quantisation.
+sampled pixels, the best / runner-up search of nearest-centre quantisation and the region
+histograms (exact counts, so bit for bit).
 
 They compute what the torch code computes, operation for operation in the same float32 /
 float64 arithmetic and order (no fast-math: no reassociation; fused multiply-adds only where
@@ -34,7 +35,7 @@ AVAILABLE = jit.AVAILABLE
 numba itself is imported on the first kernel call (it takes about 0.4 s to import)."""
 
 _KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_hog_window", "_blur_gather",
-            "_mr8_at")
+            "_mr8_at", "_sample_cells", "_region_counts")
 
 
 def _compile() -> None:
@@ -489,3 +490,66 @@ def mr8_at(gray: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, sigmas, i
         _mr8_at(x, int(rr.min()), int(rr.max()) + 1, int(cc.min()), int(cc.max()) + 1, kernels, taps,
                 np.asarray(sigmas, np.float64), np.float32(iso_sigma * iso_sigma), rr, cc, out)
     return torch.from_numpy(out)
+
+
+def _sample_cells(xs, ys, boxes, cols, rows, out):
+    """``out[d, n]``: the cell ``row * cols + col`` of box ``d``'s sub-grid holding sample ``n``, or -1
+    outside the box; float32 arithmetic of ``histograms._sample_cells``."""
+    nb, n = out.shape
+    fc = np.float32(cols)
+    fr = np.float32(rows)
+    for d in range(nb):
+        x0, y0, x1, y1 = boxes[d, 0], boxes[d, 1], boxes[d, 2], boxes[d, 3]
+        w = x1 - x0
+        h = y1 - y0
+        for i in range(n):
+            x = xs[i]
+            y = ys[i]
+            if x >= x0 and x < x1 and y >= y0 and y < y1:
+                col = min(max(math.floor((x - x0) * fc / w), 0), cols - 1)
+                row = min(max(math.floor((y - y0) * fr / h), 0), rows - 1)
+                out[d, i] = row * cols + col
+            else:
+                out[d, i] = -1
+
+
+def _region_counts(codes, cells, ncells, out):
+    """Normalised histograms ``out (D, 1 + ncells, K)`` of ``codes`` over each box (region 0) and its
+    cells: counts, then each region divided by its total (at least 1), in float32."""
+    nb, n = cells.shape
+    k = out.shape[2]
+    out[:] = 0.0
+    for d in range(nb):
+        for i in range(n):
+            c = cells[d, i]
+            if c >= 0:
+                out[d, 1 + c, codes[i]] += 1.0
+        for q in range(k):
+            acc = np.float32(0.0)
+            for c in range(ncells):
+                acc += out[d, 1 + c, q]
+            out[d, 0, q] = acc
+        for r in range(1 + ncells):
+            tot = np.float32(0.0)
+            for q in range(k):
+                tot += out[d, r, q]
+            tot = max(tot, np.float32(1.0))
+            for q in range(k):
+                out[d, r, q] = out[d, r, q] / tot
+
+
+def region_histograms(codes, points: torch.Tensor, boxes: torch.Tensor, num_codes, cols: int, rows: int):
+    """``histograms.region_histograms`` (or ``_shared`` for a tuple of code arrays of the same samples):
+    the samples' cells found once, then one counting pass per code array; the same float32 values
+    (the counts are exact integers). Returns one ``(D, 1 + rows cols, K)`` tensor per code array."""
+    _compile()
+    pts = points.contiguous().numpy()
+    b = boxes.to(torch.float32).contiguous().numpy()
+    cells = np.empty((b.shape[0], pts.shape[0]), np.int8)
+    _sample_cells(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), b, cols, rows, cells)
+    out = []
+    for c, k in zip(codes, num_codes):
+        h = np.empty((b.shape[0], 1 + rows * cols, k), np.float32)
+        _region_counts(c.contiguous().numpy(), cells, rows * cols, h)
+        out.append(torch.from_numpy(h))
+    return out

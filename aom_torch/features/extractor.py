@@ -37,7 +37,8 @@ from aom_torch.core.errors import ModelFileError
 from aom_torch.features import _fast
 from aom_torch.features._checks import BoxesLike, ImageLike, as_boxes, as_image, check_shape
 from aom_torch.features.colour import lab_pixels
-from aom_torch.features.histograms import NUM_REGIONS, inside_boxes, region_histograms, region_histograms_shared
+from aom_torch.features.histograms import (GRID_COLS, GRID_ROWS, NUM_REGIONS, inside_boxes, region_histograms,
+                                              region_histograms_shared)
 from aom_torch.features.hog import HOG_ORIENTATIONS, hog_pyramid, pyramid_scales
 from aom_torch.features.quantize import nearest_centre
 from aom_torch.features.texton import MR8_ISO_SIGMA, MR8_SIGMAS, gaussian_derivative_kernels, mr8_responses
@@ -319,8 +320,12 @@ class AttributeFeatures(nn.Module):
         kc, kt, kh = self.sizes
         with _Stopwatch(profile, boxes.device)("histograms"):
             b = boxes.float()
-            parts = region_histograms_shared(codes[:2], s.pixel_xy, b, (kc, kt))
-            parts.append(region_histograms(codes[2], s.hog_xy, b, kh))
+            if _fast.usable(s.pixel_xy, s.hog_xy, b):
+                parts = _fast.region_histograms(codes[:2], s.pixel_xy, b, (kc, kt), GRID_COLS, GRID_ROWS)
+                parts += _fast.region_histograms(codes[2:], s.hog_xy, b, (kh,), GRID_COLS, GRID_ROWS)
+            else:
+                parts = region_histograms_shared(codes[:2], s.pixel_xy, b, (kc, kt))
+                parts.append(region_histograms(codes[2], s.hog_xy, b, kh))
             return torch.cat([p.reshape(p.shape[0], -1) for p in parts], 1)
 
     def from_samples(self, s: FrameSamples, boxes: torch.Tensor, profile: Optional[dict] = None) -> torch.Tensor:

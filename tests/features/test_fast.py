@@ -181,3 +181,19 @@ def test_features_equal_the_torch_path_on_random_sizes_and_boxes(monkeypatch):
         fast, slow = _both(monkeypatch, lambda: f.extract(img, boxes))
         assert fast.shape == slow.shape
         assert (fast - slow).abs().max() <= 1e-6
+
+
+def test_region_histograms_equal_the_torch_ones_bit_for_bit():
+    from aom_torch.features.histograms import GRID_COLS, GRID_ROWS, region_histograms, region_histograms_shared
+
+    g = torch.Generator().manual_seed(3)
+    pts = torch.rand(5000, 2, generator=g) * torch.tensor([160.0, 120.0])
+    pts[:40] = torch.tensor([[10.0, 20.0], [90.0, 20.0], [10.0, 80.0], [50.0, 50.0]]).repeat(10, 1)   # on edges
+    boxes = torch.tensor([[10.0, 20.0, 90.0, 80.0], [0.0, 0.0, 160.0, 120.0], [33.3, 7.7, 34.9, 9.1],
+                          [150.0, 100.0, 160.0, 120.0]])
+    a, b = torch.randint(0, 50, (5000,), generator=g), torch.randint(0, 7, (5000,), generator=g)
+    fast = _fast.region_histograms((a, b), pts, boxes, (50, 7), GRID_COLS, GRID_ROWS)
+    ref = region_histograms_shared((a, b), pts, boxes, (50, 7))
+    assert all(torch.equal(f, r) for f, r in zip(fast, ref))
+    assert torch.equal(_fast.region_histograms((a,), pts, boxes, (50,), GRID_COLS, GRID_ROWS)[0],
+                       region_histograms(a, pts, boxes, 50))
