@@ -4,13 +4,13 @@
 import matplotlib; matplotlib.use('Agg')
 import matplotlib.pyplot as plt, numpy as np
 stages=['grid','LAB','texton (MR8)','HOG','quantise','histograms','scores']
-kern=[2.4,1.7,4.6,13.8,17.9,3.8,0.3]
-torch_=[2.4,1.7,13.7,26.4,28.9,3.7,0.3]
+kern=[2.5,1.8,4.4,11.6,18.4,0.9,0.3]
+torch_=[2.4,1.7,15.2,27.6,28.9,3.7,0.3]
 third=[2.9,1.7,13.9,24.5,25.3,4.4,0.3]
 fig,ax=plt.subplots(figsize=(8.5,3.9))
 labels=['third pass\n(PyTorch ops, 2026-12-17)','PyTorch ops only\n(AOM_NUMBA=0, same run)','compiled kernels\n(default, same run)']
 data=[third,torch_,kern]
-walls=[75.1,78.9,46.5]
+walls=[75.1,83.6,42.4]
 colors=plt.cm.tab10(np.arange(len(stages)))
 for i,row in enumerate(data):
     left=0
