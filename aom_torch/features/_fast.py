@@ -150,13 +150,6 @@ def nearest_in_chunk(scores: torch.Tensor, x_rows: torch.Tensor, i0: int, centre
                       bv, sv, bi, codes)
 
 
-def top2_columns(scores: torch.Tensor, best_v: np.ndarray, second_v: np.ndarray, best_i: np.ndarray) -> None:
-    """:func:`_top2_columns` on a ``(K, m)`` float32 CPU tensor (rows = centres, columns = points);
-    fills the ``(m,)`` arrays ``best_v, second_v`` (float32) and ``best_i`` (int32)."""
-    _compile()
-    _top2_columns(scores.numpy(), best_v, second_v, best_i)
-
-
 def _sum_squares(v):
     """Sum of squares in the order of torch's vectorised CPU sum over a channel axis: running
     sums of 16 terms added into a second accumulator, the rest summed apart and added last."""

@@ -257,8 +257,9 @@ def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, ref
     points (centres as rows), and the best score, its centre, the runner-up and the float64
     re-decision of near ties done by one compiled pass over each chunk's scores
     (:func:`aom_torch.features._fast.nearest_in_chunk`) instead of numpy's argmax, a masked torch
-    max and a second matrix product for the ties. The same float32 scores (the same matrix
-    product, transposed), the same tie bound and float64 decision: the same codes."""
+    max and a second matrix product for the ties. Float32 scores of the same product (their last
+    bits may differ with the operands' layout, well inside the tie bound), the same bound and
+    float64 decision: the same codes."""
     n, k = int(x.shape[0]), int(centres.shape[0])
     if n == 0:
         return torch.zeros(0, dtype=torch.int64)

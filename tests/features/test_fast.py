@@ -136,10 +136,16 @@ def test_nearest_centre_exact_ties_go_to_the_lowest_index():
 
 
 def test_top2_columns():
-    s = torch.tensor([[1.0, 5.0, 2.0], [3.0, 5.0, -1.0], [2.0, 0.0, 2.0]])
+    # 9 rows: the four-rows-a-pass loop and the remainder rows
+    s = torch.tensor([[1.0, 5.0, 2.0], [3.0, 5.0, -1.0], [2.0, 0.0, 2.0]] * 3)
     best, second, idx = np.empty(3, np.float32), np.empty(3, np.float32), np.empty(3, np.int32)
-    _fast.top2_columns(s, best, second, idx)
-    assert best.tolist() == [3.0, 5.0, 2.0] and idx.tolist() == [1, 0, 0] and second.tolist() == [2.0, 5.0, 2.0]
+    _fast._compile()
+    _fast._top2_columns(s.numpy(), best, second, idx)
+    # the rows repeat, so every best has an equal runner-up (a tie: second == best, the first index)
+    assert best.tolist() == [3.0, 5.0, 2.0] and idx.tolist() == [1, 0, 0] and second.tolist() == [3.0, 5.0, 2.0]
+    s[4, 0], s[7, 0] = 2.5, 2.75                    # the other two 3.0 of column 0 lowered
+    _fast._top2_columns(s.numpy(), best, second, idx)
+    assert best[0] == 3.0 and idx[0] == 1 and second[0] == 2.75
 
 
 def test_aom_numba_0_switches_the_kernels_off():
