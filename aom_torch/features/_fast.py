@@ -24,6 +24,7 @@ ahead (``python -m aom_torch.core.jit``).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 import torch
@@ -112,15 +113,15 @@ def _nearest_in_chunk(s, x_rows, i0, c64, cmax, tol_rel, best_v, second_v, best_
     _top2_columns(s, best_v, second_v, best_i)
     k, m = s.shape
     d = c64.shape[1]
-    xn = np.zeros(m, np.float32)
-    for j in range(m):                 # |x|^2 of each point, terms in coordinate order
-        acc = np.float32(0.0)
-        for q in range(d):
-            acc += x_rows[i0 + j, q] * x_rows[i0 + j, q]
-        xn[j] = acc
     for j in range(m):
-        tol = tol_rel * (xn[j] + cmax)
-        if tol_rel < 0 or best_v[j] - second_v[j] > tol:
+        if tol_rel < 0:
+            codes[i0 + j] = best_i[j]
+            continue
+        xn = np.float32(0.0)           # |x|^2, terms in coordinate order
+        for q in range(d):
+            xn += x_rows[i0 + j, q] * x_rows[i0 + j, q]
+        tol = tol_rel * (xn + cmax)
+        if best_v[j] - second_v[j] > tol:
             codes[i0 + j] = best_i[j]
             continue
         thr = best_v[j] - tol
@@ -418,14 +419,14 @@ def _mr8_at(x, r0, r1, c0, c1, kernels, taps, scales, iso2, rows, cols, out):
                     src = x[_reflect(r0 + i + q - r, h), v0:v1]
                     for j in range(v1 - v0):
                         v[j] = _fma32(kq, src[j], v[j])
+            # (row order, column order, output) of the basis responses; the isotropic scale uses
+            # the first three entries of its tuple (the tuples have one type for numba)
             if s < ns:
                 combos = ((0, 1, 0), (0, 2, 1), (1, 0, 2), (1, 1, 3), (2, 0, 4))
             else:
                 combos = ((0, 0, 0), (0, 2, 1), (2, 0, 2), (2, 0, 2), (2, 0, 2))
-            for ci in range(5):
+            for ci in range(5 if s < ns else 3):
                 a, b, o = combos[ci]
-                if s == ns and ci > 2:
-                    break
                 dst = basis[s, o, i]
                 src = vert[a]
                 # interior columns without reflection, indexed from 0 (no wraparound checks)
@@ -461,21 +462,31 @@ def _mr8_at(x, r0, r1, c0, c1, kernels, taps, scales, iso2, rows, cols, out):
         out[n, 2 * ns + 1] = iso2 * (basis[ns, 1, i, j] + basis[ns, 2, i, j])
 
 
+@lru_cache(maxsize=8)
+def _mr8_kernels(sigmas: tuple, iso_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(S + 1, 3, T)`` float32 ``g, g', g''`` of each scale (zero-padded to the longest) and their
+    tap counts, once per set of scales (read-only)."""
+    from aom_torch.features.texton import gaussian_derivative_kernels
+
+    ks = [gaussian_derivative_kernels(s) for s in (*sigmas, iso_sigma)]
+    taps = np.array([k.shape[1] for k in ks], np.int64)
+    kernels = np.zeros((len(ks), 3, int(taps.max())), np.float32)
+    for i, k in enumerate(ks):
+        kernels[i, :, :k.shape[1]] = k.numpy()
+    kernels.flags.writeable = False
+    taps.flags.writeable = False
+    return kernels, taps
+
+
 def mr8_at(gray: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, sigmas, iso_sigma: float):
     """``mr8_responses(gray)[0][:, rows, cols].t()`` for ``gray (1, 1, H, W)`` float32, filtering only
     the rectangle of the pixels asked for (reflect padding at the image's borders); None where the
     image is too small for the torch path's joint reflect padding (then the caller runs torch)."""
-    from aom_torch.features.texton import gaussian_derivative_kernels
-
     _compile()
     x = gray[0, 0].contiguous().numpy()
-    ks = [gaussian_derivative_kernels(float(s)) for s in (*sigmas, iso_sigma)]
-    taps = np.array([k.shape[1] for k in ks], np.int64)
+    kernels, taps = _mr8_kernels(tuple(float(s) for s in sigmas), float(iso_sigma))
     if min(x.shape) <= (int(taps.max()) - 1) // 2:
         return None
-    kernels = np.zeros((len(ks), 3, int(taps.max())), np.float32)
-    for i, k in enumerate(ks):
-        kernels[i, :, :k.shape[1]] = k.numpy()
     rr = rows.contiguous().numpy().astype(np.int64)
     cc = cols.contiguous().numpy().astype(np.int64)
     out = np.empty((rr.shape[0], 2 * len(sigmas) + 2), np.float32)

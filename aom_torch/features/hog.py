@@ -511,15 +511,12 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
                             image.new_zeros(0, 2, dtype=torch.float32), s,
                             torch.zeros(0, dtype=torch.int64, device=image.device))
     nby, nbx = (h - cell) // step + 1 - r, (w - cell) // step + 1 - r        # blocks per column / row
-    # centres as block_centres computes them (float32, input pixels); on the CPU the same float32
-    # operations in numpy (a few microseconds each instead of a torch op's overhead)
-    xp = np if image.device.type == "cpu" else torch
-    ys, xs = (_block_coords(n, step, block_pixels, s, xp, image.device) for n in (nby, nbx))
-    b = boxes.to(torch.float32)
-    b = b.numpy() if xp is np else b
-    in_y = ((ys[None] >= b[:, 1:2]) & (ys[None] < b[:, 3:4])).any(0)
-    in_x = ((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0)
-    in_y, in_x = (np.flatnonzero(m) if xp is np else m.nonzero()[:, 0] for m in (in_y, in_x))
+    # centres as block_centres computes them (float32, input pixels), by the same float32
+    # operations in numpy: a few small arrays, microseconds each instead of a tensor op's overhead
+    ys, xs = (_block_coords(n, step, block_pixels, s) for n in (nby, nbx))
+    b = boxes.detach().to(torch.float32).cpu().numpy()
+    in_y = np.flatnonzero(((ys[None] >= b[:, 1:2]) & (ys[None] < b[:, 3:4])).any(0))
+    in_x = np.flatnonzero(((xs[None] >= b[:, 0:1]) & (xs[None] < b[:, 2:3])).any(0))
     dim = HOG_BLOCK_CELLS * HOG_BLOCK_CELLS * orientations
     if len(in_y) == 0 or len(in_x) == 0:
         return HogLevel(image.new_zeros(0, dim), image.new_zeros(0, 2, dtype=torch.float32), s,
@@ -537,25 +534,16 @@ def _level_in_boxes(image: torch.Tensor, s: float, cell: int, step: int, orienta
         grads = [g[..., y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0] for g in hog_gradients(window)]
         blocks = hog_blocks(_cells(*grads, cell, step, orientations), r)
         desc = blocks[0].reshape(blocks.shape[1], -1).t()
-    gy, gx = ys[i0:i1], xs[j0:j1]
-    if xp is np:
-        gxx, gyy = np.meshgrid(gx, gy)
-        centres = torch.from_numpy(np.stack([gxx, gyy], -1).reshape(-1, 2))
-        index = torch.from_numpy((np.arange(i0, i1)[:, None] * nbx + np.arange(j0, j1)[None, :]).reshape(-1))
-        return HogLevel(desc, centres, s, index)
-    centres = torch.stack([gx[None, :].expand(gy.shape[0], -1), gy[:, None].expand(-1, gx.shape[0])], -1).reshape(-1, 2)
-    iy = torch.arange(i0, i1, device=image.device)
-    ix = torch.arange(j0, j1, device=image.device)
-    index = (iy[:, None] * nbx + ix[None, :]).reshape(-1)
-    return HogLevel(desc, centres, s, index)
+    gxx, gyy = np.meshgrid(xs[j0:j1], ys[i0:i1])
+    centres = torch.from_numpy(np.stack([gxx, gyy], -1).reshape(-1, 2)).to(image.device)
+    index = torch.from_numpy((np.arange(i0, i1)[:, None] * nbx + np.arange(j0, j1)[None, :]).reshape(-1))
+    return HogLevel(desc, centres, s, index.to(image.device))
 
 
-def _block_coords(n: int, step: int, block_pixels: int, s: float, xp, device):
-    """``(n,)`` float32 block-centre coordinates ``(i step + block_pixels / 2) / s`` in input pixels
-    (as :func:`block_centres`), in numpy (``xp = np``) or torch."""
-    if xp is np:
-        return (np.arange(n, dtype=np.float32) * np.float32(step) + np.float32(block_pixels / 2)) / np.float32(s)
-    return ((torch.ones(n, device=device).cumsum(0) - 1.0) * step + block_pixels / 2) / s
+def _block_coords(n: int, step: int, block_pixels: int, s: float) -> np.ndarray:
+    """``(n,)`` float32 block-centre coordinates ``(i step + block_pixels / 2) / s`` in input pixels,
+    the float32 operations of :func:`block_centres` in numpy."""
+    return (np.arange(n, dtype=np.float32) * np.float32(step) + np.float32(block_pixels / 2)) / np.float32(s)
 
 
 def _first_last(mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

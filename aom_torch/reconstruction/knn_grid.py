@@ -42,7 +42,7 @@ def _cell_of(v, lo, h, n):
     return min(max(c, 0), n - 1)
 
 
-def _build(p, lo, h, dims, cells, order, start, sp):
+def _build(p, lo, h, dims, cells, start, sp):
     """Bin ``p (N, 3)`` into the grid: per point its cell ``(N, 3)``; points sorted by cell into
     ``sp``; ``start (ncell + 1,)`` the first sorted point of every cell."""
     n = p.shape[0]
@@ -65,7 +65,6 @@ def _build(p, lo, h, dims, cells, order, start, sp):
     for i in range(n):
         j = fill[key[i]]
         fill[key[i]] += 1
-        order[j] = i
         sp[j, 0] = p[i, 0]
         sp[j, 1] = p[i, 1]
         sp[j, 2] = p[i, 2]
@@ -145,9 +144,7 @@ def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
 
 
 class _Grid:
-    def __init__(self, p: np.ndarray, h: float) -> None:
-        lo = p.min(0)
-        ext = p.max(0) - lo
+    def __init__(self, p: np.ndarray, lo: np.ndarray, ext: np.ndarray, h: float) -> None:
         n = len(p)
         # at most _MAX_CELLS_PER_POINT cells a point (memory), at least one cell per axis
         asked = h
@@ -156,14 +153,12 @@ class _Grid:
             if int(np.prod(dims)) <= max(_MAX_CELLS_PER_POINT * n, 64):
                 break
             h *= 1.5
-        self.inflation = h / asked
-        """How much coarser than asked the memory cap made the cells (clustered clouds)."""
+        self.inflation = h / asked          # how much coarser the memory cap made the cells
         self.h, self.lo, self.dims = float(h), lo.astype(np.float64), dims
         self.cells = np.empty((n, 3), np.int64)
-        self.order = np.empty(n, np.int64)
         self.start = np.empty(int(np.prod(dims)) + 1, np.int64)
         self.sp = np.empty((n, 3), np.float64)
-        _build(p, self.lo, self.h, self.dims, self.cells, self.order, self.start, self.sp)
+        _build(p, self.lo, self.h, self.dims, self.cells, self.start, self.sp)
 
 
 def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> np.ndarray:
@@ -181,7 +176,8 @@ def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> 
     out = np.empty((n, kk), np.float64)
     if n == 0 or kk == 0:
         return out
-    ext = p.max(0) - p.min(0)
+    lo = p.min(0)
+    ext = p.max(0) - lo
     if not np.isfinite(ext).all():
         raise InputError("points: the k-NN needs finite coordinates (NaN or inf found)")
     span = float(ext.max())
@@ -191,14 +187,14 @@ def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> 
     # cell size: about the k-th neighbour distance, estimated by exact queries of a few points on
     # a grid sized for a cloud filling its box (too coarse for surfaces, which are sparser there)
     vol = float(np.prod(np.maximum(ext, span * 1e-3)))
-    grid = _Grid(p, max((vol * kk / n) ** (1.0 / 3.0), span * 1e-6))
+    grid = _Grid(p, lo, ext, max((vol * kk / n) ** (1.0 / 3.0), span * 1e-6))
     if n > 4 * _SAMPLE_QUERIES:
         stride = n // _SAMPLE_QUERIES
         kth = np.empty(_SAMPLE_QUERIES, np.float64)
         _sample_kth(p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk, stride, kth)
         h = float(np.median(kth))
         if h > 0 and not 0.7 < h / grid.h < 1.4:
-            grid = _Grid(p, h)
+            grid = _Grid(p, lo, ext, h)
     if grid.inflation > 2.0:
         # a few tight clusters far apart: cells as fine as their k-th neighbour distance would not
         # fit in memory, and coarse cells hold whole clusters; a k-d tree suits them better

@@ -155,7 +155,7 @@ def test_aom_numba_0_switches_the_kernels_off():
     assert out.stdout.strip() == "False"
 
 
-def test_not_used_for_float64_autograd_or_tracing():
+def test_not_used_for_float64_or_autograd():
     assert _fast.usable(torch.zeros(2, dtype=torch.float32))
     assert not _fast.usable(torch.zeros(2, dtype=torch.float64))
     assert not _fast.usable(torch.zeros(2, requires_grad=True))

@@ -213,3 +213,13 @@ def test_windows_of_several_box_groups_return_each_block_once_in_grid_order():
     for lv in hog_pyramid(x, 8, 4, [1.0, 2 ** -0.5], boxes=b):
         assert lv.index is not None and lv.index.shape[0] == lv.descriptors.shape[0]
         assert torch.equal(lv.index, torch.unique(lv.index))          # sorted, no duplicates
+
+
+def test_windowed_block_coordinates_equal_block_centres():
+    """The windowed levels' block centres (numpy float32, any device) are block_centres' values."""
+    from aom_torch.features.hog import _block_coords, block_centres
+
+    for s in (1.0, 2 ** -0.5, 0.5):
+        c = block_centres(torch.zeros(1, 36, 30, 40), 4, 16, s)
+        assert np.array_equal(c[:, 0].reshape(30, 40)[0].numpy(), _block_coords(40, 4, 16, s))
+        assert np.array_equal(c[:, 1].reshape(30, 40)[:, 0].numpy(), _block_coords(30, 4, 16, s))
