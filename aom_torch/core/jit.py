@@ -21,11 +21,14 @@ AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get("AO
 _lock = threading.Lock()
 
 
-def compile_kernels(namespace: dict, names: Iterable[str], fma_name: str | None = None) -> None:
+def compile_kernels(namespace: dict, names: Iterable[str], fma_name: str | None = None,
+                    error_model: str = "python") -> None:
     """Jit the functions ``names`` of ``namespace`` (a module's ``globals()``) once.
 
     ``fma_name``: a name in ``namespace`` to bind to a float32 fused multiply-add intrinsic
     (``a * b + c`` rounded once, as CPU convolution kernels accumulate) before compiling.
+    ``error_model``: numba's; ``"numpy"`` lets a division by zero give inf/nan instead of raising,
+    so that loops with divisions have no branch and vectorise (the kernel must not rely on the error).
     """
     if namespace.get("_jit_compiled"):
         return
@@ -37,7 +40,8 @@ def compile_kernels(namespace: dict, names: Iterable[str], fma_name: str | None 
         if fma_name is not None:
             namespace[fma_name] = _fma32_intrinsic()
         for name in names:
-            namespace[name] = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=False)(namespace[name])
+            namespace[name] = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=False,
+                                         error_model=error_model)(namespace[name])
         namespace["_jit_compiled"] = True
 
 
@@ -68,13 +72,16 @@ def warm_up() -> float:
         return 0.0
     import numpy as np
 
-    from aom_torch.reconstruction.knn_grid import knn_distances
+    from aom_torch.mapping._fast import box_votes
+    from aom_torch.reconstruction.knn_grid import knn_distances, knn_mean_distances
 
     rng = np.random.default_rng(0)
     knn_distances(rng.random((600, 3)), 8, threads=1)
+    knn_mean_distances(rng.random((600, 3)), 8, threads=1)
+    box_votes(rng.random((50, 3)), rng.random((2, 22)), 0.1)
     try:
         import torch
-    except ImportError:         # the robot runtime: only the k-NN
+    except ImportError:         # the robot runtime: only the k-NN and the box vote
         return time.perf_counter() - t
     from aom_torch.attributes.testing import random_image, random_model
 

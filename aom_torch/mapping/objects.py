@@ -213,6 +213,13 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
         cams.append((np.ascontiguousarray(v.T_cam_world[:3, :3].T), v.T_cam_world[:3, 3], v.K[0, 0], v.K[0, 2],
                      v.K[1, 1], v.K[1, 2], float(v.width), float(v.height),
                      max(x0 - mx, 0.0), min(x1 + mx, float(v.width)), max(y0 - my, 0.0), min(y1 + my, float(v.height))))
+    from aom_torch.mapping import _fast
+
+    if _fast.AVAILABLE:
+        # one compiled pass per block of points and view (the projection may round differently in
+        # the last bit from numpy's matmul below)
+        cam = np.array([np.concatenate([Rt.T.reshape(-1), t, rest]) for Rt, t, *rest in cams]).reshape(len(cams), 22)
+        return _fast.box_votes(pts, cam, min_depth)
     # blocks of points small enough for the temporaries to stay in cache, reused for every view
     for s in range(0, len(pts), _BLOCK):
         p = pts[s:s + _BLOCK]

@@ -30,7 +30,7 @@ PARALLEL_MIN_POINTS = 20000
 _SAMPLE_QUERIES = 64
 _MAX_CELLS_PER_POINT = 8
 
-_KERNELS = ("_cell_of", "_build", "_query_one", "_query_range", "_sample_kth")
+_KERNELS = ("_cell_of", "_build", "_query_one", "_query_range", "_pairwise_sum", "_query_range_mean", "_sample_kth")
 
 
 def _compile() -> None:
@@ -134,6 +134,46 @@ def _query_range(p, cells, sp, start, dims, lo, h, k, i0, i1, out):
             out[i, q] = math.sqrt(best[q])
 
 
+def _pairwise_sum(a, s, n):
+    """``a[s:s + n].sum()`` for ``n <= 128`` as numpy adds a contiguous row: eight running sums
+    when ``n >= 8``, combined pairwise, then the remainder in order (the same float64 result)."""
+    if n < 8:
+        res = 0.0
+        for i in range(s, s + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[s], a[s + 1], a[s + 2], a[s + 3]
+    r4, r5, r6, r7 = a[s + 4], a[s + 5], a[s + 6], a[s + 7]
+    m = n - n % 8
+    i = 8
+    while i < m:
+        j = s + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[s + i]
+        i += 1
+    return res
+
+
+def _query_range_mean(p, cells, sp, start, dims, lo, h, k, skip, i0, i1, out):
+    best = np.empty(k, np.float64)
+    for i in range(i0, i1):
+        _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
+                   best)
+        for q in range(k):
+            best[q] = math.sqrt(best[q])
+        out[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
+
+
 def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
     best = np.empty(k, np.float64)
     for s in range(out.shape[0]):
@@ -161,29 +201,14 @@ class _Grid:
         _build(p, self.lo, self.h, self.dims, self.cells, self.start, self.sp)
 
 
-def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> np.ndarray:
-    """``(N, min(N, k))`` float64 distances from each point of ``points`` ``(N, 3)`` to its nearest
-    points, ascending, the point itself included (distance 0): ``cKDTree(points).query(points, k)[0]``.
-
-    ``threads``: query threads (default 2 for clouds of :data:`PARALLEL_MIN_POINTS` or more, else 1).
-    Clouds of a few tight clusters far apart (the cells would have to be coarser than their
-    neighbourhoods) go to SciPy's ``cKDTree`` instead, with the same result.
-    """
-    _compile()
-    p = np.ascontiguousarray(points, dtype=np.float64)
+def _plan(p: np.ndarray, kk: int) -> Optional[_Grid]:
+    """The grid for ``kk``-NN queries of ``p`` (finite, at least two distinct points), or None for a
+    cloud of a few tight clusters far apart (cells as fine as their k-th neighbour distance would
+    not fit in memory and coarse cells hold whole clusters: a k-d tree suits them better)."""
     n = len(p)
-    kk = min(n, int(k))
-    out = np.empty((n, kk), np.float64)
-    if n == 0 or kk == 0:
-        return out
     lo = p.min(0)
     ext = p.max(0) - lo
-    if not np.isfinite(ext).all():
-        raise InputError("points: the k-NN needs finite coordinates (NaN or inf found)")
     span = float(ext.max())
-    if span == 0.0:
-        out[:] = 0.0
-        return out
     # cell size: about the k-th neighbour distance, estimated by exact queries of a few points on
     # a grid sized for a cloud filling its box (too coarse for surfaces, which are sparser there)
     vol = float(np.prod(np.maximum(ext, span * 1e-3)))
@@ -195,19 +220,81 @@ def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> 
         h = float(np.median(kth))
         if h > 0 and not 0.7 < h / grid.h < 1.4:
             grid = _Grid(p, lo, ext, h)
-    if grid.inflation > 2.0:
-        # a few tight clusters far apart: cells as fine as their k-th neighbour distance would not
-        # fit in memory, and coarse cells hold whole clusters; a k-d tree suits them better
+    return None if grid.inflation > 2.0 else grid
+
+
+def _points(points: np.ndarray) -> tuple[np.ndarray, float]:
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if not len(p):
+        return p, 0.0
+    ext = p.max(0) - p.min(0)
+    if not np.isfinite(ext).all():
+        raise InputError("points: the k-NN needs finite coordinates (NaN or inf found)")
+    return p, float(ext.max())
+
+
+def _run(kernel, n: int, threads: Optional[int], args: tuple, out: np.ndarray) -> None:
+    """``kernel(*args, i0, i1, out)`` over the queries ``0..n``, split between the threads."""
+    nthreads = threads if threads is not None else (2 if n >= PARALLEL_MIN_POINTS else 1)
+    if nthreads <= 1:
+        kernel(*args, 0, n, out)
+        return
+    bounds = np.linspace(0, n, nthreads + 1).astype(np.int64)
+    with ThreadPoolExecutor(nthreads) as pool:
+        list(pool.map(lambda t: kernel(*args, int(bounds[t]), int(bounds[t + 1]), out), range(nthreads)))
+
+
+def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> np.ndarray:
+    """``(N, min(N, k))`` float64 distances from each point of ``points`` ``(N, 3)`` to its nearest
+    points, ascending, the point itself included (distance 0): ``cKDTree(points).query(points, k)[0]``.
+
+    ``threads``: query threads (default 2 for clouds of :data:`PARALLEL_MIN_POINTS` or more, else 1).
+    Clouds of a few tight clusters far apart (the cells would have to be coarser than their
+    neighbourhoods) go to SciPy's ``cKDTree`` instead, with the same result.
+    """
+    _compile()
+    p, span = _points(points)
+    n = len(p)
+    kk = min(n, int(k))
+    out = np.empty((n, kk), np.float64)
+    if n == 0 or kk == 0:
+        return out
+    if span == 0.0:
+        out[:] = 0.0
+        return out
+    grid = _plan(p, kk)
+    if grid is None:
         from scipy.spatial import cKDTree
 
         d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
         return d.reshape(n, kk)
-    nthreads = threads if threads is not None else (2 if n >= PARALLEL_MIN_POINTS else 1)
-    args = (p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk)
-    if nthreads <= 1:
-        _query_range(*args, 0, n, out)
+    _run(_query_range, n, threads, (p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk), out)
+    return out
+
+
+def knn_mean_distances(points: np.ndarray, k: int, skip: int = 0, threads: Optional[int] = None) -> np.ndarray:
+    """``(N,)`` mean of :func:`knn_distances` ``(points, k)`` over its columns ``skip:`` (``skip`` 1
+    leaves out the point itself): ``knn_distances(points, k)[:, skip:].mean(1)``, bit for bit (the
+    sum is numpy's pairwise one), without the ``(N, k)`` matrix; zeros where no column is left.
+    """
+    _compile()
+    p, span = _points(points)
+    n = len(p)
+    kk = min(n, int(k))
+    skip = int(skip)
+    if not 0 <= skip <= 1:
+        raise InputError(f"skip must be 0 or 1, got {skip}")
+    out = np.zeros(n, np.float64)
+    if n == 0 or kk - skip <= 0 or span == 0.0:
         return out
-    bounds = np.linspace(0, n, nthreads + 1).astype(np.int64)
-    with ThreadPoolExecutor(nthreads) as pool:
-        list(pool.map(lambda t: _query_range(*args, int(bounds[t]), int(bounds[t + 1]), out), range(nthreads)))
+    if kk - skip > 128:                    # numpy sums longer rows in blocks: keep its exact order
+        return knn_distances(p, kk, threads)[:, skip:].mean(1)
+    grid = _plan(p, kk)
+    if grid is None:
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
+        return d.reshape(n, kk)[:, skip:].mean(1)
+    _run(_query_range_mean, n, threads,
+         (p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk, skip), out)
     return out

@@ -82,7 +82,8 @@ def mean_knn_distance_cpu(points: np.ndarray, k: int, include_self: bool, backen
         if not knn_grid.AVAILABLE:
             raise InputError("reconstruction.knn_backend: grid needs numba (pip install aom-torch[fast]); "
                              "use scipy instead")
-        d = knn_grid.knn_distances(p, kk)
+        # the means straight from the kernel: the same values as the (N, kk) matrix's mean below
+        return knn_grid.knn_mean_distances(p, kk, skip=0 if include_self else 1)
     elif backend == "scipy":
         from scipy.spatial import cKDTree
 

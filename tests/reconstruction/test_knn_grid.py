@@ -54,6 +54,28 @@ def test_sorted_distances_equal_ckdtree_bit_for_bit(name, points, k):
     assert np.array_equal(got, ref)
 
 
+@pytest.mark.parametrize("name,points", list(_clouds()), ids=[n for n, _ in _clouds()])
+@pytest.mark.parametrize("k", [1, 2, 8, 30, 31, 140])
+def test_mean_distances_equal_the_matrix_mean_bit_for_bit(name, points, k):
+    """The kernel's pairwise sum is numpy's (8 running sums, then the remainder): the same means,
+    with and without the point itself, for row lengths below 8, multiples of 8, between and above 128."""
+    d = knn_grid.knn_distances(points, k)
+    for skip in (0, 1):
+        got = knn_grid.knn_mean_distances(points, k, skip=skip)
+        ref = d[:, skip:].mean(1) if d.shape[1] > skip else np.zeros(len(points))
+        assert got.shape == (len(points),)
+        assert np.array_equal(got, ref)
+
+
+def test_mean_distances_with_two_threads_and_bad_skip():
+    from aom_torch.core.errors import InputError
+
+    p = _surface(25000, 6)
+    assert np.array_equal(knn_grid.knn_mean_distances(p, 30, 1, threads=1), knn_grid.knn_mean_distances(p, 30, 1, threads=2))
+    with pytest.raises(InputError, match="skip"):
+        knn_grid.knn_mean_distances(p, 30, skip=2)
+
+
 def test_one_and_two_threads_agree():
     p = _surface(25000, 3)
     assert np.array_equal(knn_grid.knn_distances(p, 31, threads=1), knn_grid.knn_distances(p, 31, threads=2))

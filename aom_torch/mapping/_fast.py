@@ -1,0 +1,78 @@
+"""Compiled CPU kernels of the mapper (numba, through :mod:`aom_torch.core.jit`).
+
+:func:`box_votes` is the per-point loop of :func:`aom_torch.mapping.objects.box_consistency`: the
+multi-view box vote of every refit projects each model point into up to 60 views, which numpy does
+in about fifteen passes over the points per view. The kernel does each point and view in one
+step, in blocks of points that stay in cache while every view is visited. The projection
+``R p + t`` is summed x, y, z in that order (numpy's ``matmul`` may round it differently in the
+last bit); the divisions, offsets and comparisons are numpy's, in the same order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aom_torch.core import jit
+
+AVAILABLE = jit.AVAILABLE
+"""Whether :func:`box_votes` can run (numba installed, ``AOM_NUMBA`` not 0)."""
+
+_KERNELS = ("_box_votes",)
+_BLOCK = 2048
+
+
+def _box_votes(pts, cams, min_depth, block, seen, inside):
+    n = pts.shape[0]
+    bx = np.empty(block, np.float64)
+    by = np.empty(block, np.float64)
+    bz = np.empty(block, np.float64)
+    bs = np.zeros(block, np.int32)
+    bi = np.zeros(block, np.int32)
+    for s in range(0, n, block):
+        m = min(block, n - s)
+        for i in range(m):                # the block's coordinates as three contiguous rows
+            bx[i] = pts[s + i, 0]
+            by[i] = pts[s + i, 1]
+            bz[i] = pts[s + i, 2]
+            bs[i] = 0
+            bi[i] = 0
+        for v in range(cams.shape[0]):
+            c = cams[v]
+            r00, r01, r02 = c[0], c[1], c[2]
+            r10, r11, r12 = c[3], c[4], c[5]
+            r20, r21, r22 = c[6], c[7], c[8]
+            t0, t1, t2 = c[9], c[10], c[11]
+            fx, cx, fy, cy = c[12], c[13], c[14], c[15]
+            width, height = c[16], c[17]
+            x0, x1, y0, y1 = c[18], c[19], c[20], c[21]
+            for i in range(m):
+                px, py, pz = bx[i], by[i], bz[i]
+                x = px * r00 + py * r01 + pz * r02 + t0
+                y = px * r10 + py * r11 + pz * r12 + t1
+                z = px * r20 + py * r21 + pz * r22 + t2
+                front = z > min_depth
+                zs = z if front else 1.0          # behind the camera: any divisor, the point is out
+                u = x * fx / zs + cx
+                w = y * fy / zs + cy
+                # & not `and`: no branches, so the loop over the block's points vectorises
+                img = front & (u >= 0.0) & (u < width) & (w >= 0.0) & (w < height)
+                box = img & (u >= x0) & (u < x1) & (w >= y0) & (w < y1)
+                bs[i] += np.int32(img)
+                bi[i] += np.int32(box)
+        for i in range(m):
+            seen[s + i] = bs[i]
+            inside[s + i] = bi[i]
+
+
+def box_votes(pts: np.ndarray, cams: np.ndarray, min_depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(seen, inside)`` ``(N,)`` int32 of ``pts`` ``(N, 3)`` float64 for the cameras ``cams``
+    ``(V, 22)``: the rows of ``R`` (world to camera), ``t``, ``fx, cx, fy, cy``, image width and
+    height, and the grown box ``x0, x1, y0, y1`` clipped to the image."""
+    # numpy's error model: the divisions raise nothing, the loop has no branch and vectorises
+    jit.compile_kernels(globals(), _KERNELS, error_model="numpy")
+    seen = np.zeros(len(pts), dtype=np.int32)
+    inside = np.zeros(len(pts), dtype=np.int32)
+    if len(pts) and len(cams):
+        _box_votes(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cams, dtype=np.float64),
+                   float(min_depth), _BLOCK, seen, inside)
+    return seen, inside

@@ -1,0 +1,55 @@
+"""The compiled box vote of the refits (``mapping/_fast.py``, numba) against the numpy code it
+replaces in :func:`aom_torch.mapping.objects.box_consistency`: the same counts of views that see
+each point and of views whose grown box holds it."""
+
+import numpy as np
+import pytest
+
+from aom_torch.core.geometry import invert_rigid, look_at
+from aom_torch.mapping import _fast
+from aom_torch.mapping.objects import ViewGeometry, box_consistency
+
+pytestmark = pytest.mark.skipif(not _fast.AVAILABLE, reason="numba not installed (pip install aom-torch[fast])")
+
+
+def _views(rng, n, centre):
+    K = np.array([[525.0, 0, 319.5], [0, 525.0, 239.5], [0, 0, 1]])
+    views = []
+    for _ in range(n):
+        a = rng.uniform(0, 2 * np.pi)
+        eye = centre + [rng.uniform(0.3, 3.0) * np.cos(a), rng.uniform(0.3, 3.0) * np.sin(a), rng.uniform(-0.5, 1.5)]
+        Tcw = invert_rigid(look_at(eye, centre + rng.normal(0, 0.3, 3)))
+        x0, y0 = rng.integers(-50, 600), rng.integers(-50, 440)        # boxes partly outside the image too
+        box = (int(x0), int(y0), int(x0 + rng.integers(0, 400)), int(y0 + rng.integers(0, 300)))
+        views.append(ViewGeometry(Tcw, K, 640, 480, box))
+    return views
+
+
+def _both(monkeypatch, pts, views, margin):
+    fast = box_consistency(pts, views, margin)
+    monkeypatch.setattr(_fast, "AVAILABLE", False)
+    slow = box_consistency(pts, views, margin)
+    monkeypatch.setattr(_fast, "AVAILABLE", True)
+    return fast, slow
+
+
+@pytest.mark.parametrize("n,nviews,margin", [(5000, 60, 0.05), (3001, 7, 0.0), (1, 3, 0.2), (0, 4, 0.05), (100, 0, 0.05)])
+def test_box_votes_equal_the_numpy_code(monkeypatch, n, nviews, margin):
+    rng = np.random.default_rng(n + nviews)
+    centre = np.array([1.0, -2.0, 0.5])
+    pts = centre + rng.normal(0, 0.6, (n, 3))
+    views = _views(rng, nviews, centre)
+    (seen, inside), (seen0, inside0) = _both(monkeypatch, pts, views, margin)
+    assert seen.dtype == seen0.dtype == np.int32 and seen.shape == (n,)
+    assert np.array_equal(seen, seen0) and np.array_equal(inside, inside0)
+    if n > 1000 and nviews > 5:
+        # the views see some points but not all, and the boxes hold fewer than the views see
+        assert 0 < seen.mean() < nviews and inside.sum() < seen.sum()
+
+
+def test_points_behind_and_at_the_camera_are_not_seen(monkeypatch):
+    v = ViewGeometry(np.eye(4), np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
+    pts = np.array([[0.0, 0, 1], [0.3, 0, 1], [0, 0, -1], [0, 0, 0.0], [0, 0, 0.1], [0.001, 0, 0.10001]])
+    (seen, inside), ref = _both(monkeypatch, pts, [v, v], 0.05)
+    assert seen.tolist() == [2, 2, 0, 0, 0, 2] and inside.tolist() == [2, 0, 0, 0, 0, 2]
+    assert np.array_equal(seen, ref[0]) and np.array_equal(inside, ref[1])
