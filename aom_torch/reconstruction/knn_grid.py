@@ -2,10 +2,13 @@
 
 The outlier removal of every refit (§2.2.4, Alg. 5.3) needs each point's mean distance to its k
 nearest neighbours; SciPy's ``cKDTree`` and Open3D's search took about a quarter of ``aom map``'s
-CPU time. Here the points are binned into cubic cells about as wide as a typical k-th neighbour
-distance (estimated from a few exact queries on a coarser grid), and each query visits the rings
-of cells around its own until the k-th best distance is no larger than the distance to the
-unvisited cells. The result is exact: the same sorted distances as ``cKDTree.query`` (squared
+CPU time. Here the points are binned into cubic cells 1.3 times as wide as a typical k-th
+neighbour distance (estimated from a few exact queries on a coarser grid) and queried cell by
+cell: the points of a cell's 3 x 3 x 3 block are gathered once, and each query of the cell keeps
+the k smallest of its distances to them, found by a threshold from the previous query and a short
+insertion sort. Where the k-th is farther than the block's faces (or the block holds fewer than k
+points) the query instead visits the rings of cells around its own until the k-th best distance
+is no larger than the distance to the unvisited cells. The result is exact: the same sorted distances as ``cKDTree.query`` (squared
 distances summed x, y, z in float64, then ``sqrt``; a test compares them bit for bit), so the
 mean distances, and the inliers kept, are the same. Large clouds are queried by two threads
 (the kernels release the GIL). No torch: part of the robot runtime.
@@ -28,9 +31,10 @@ AVAILABLE = jit.AVAILABLE
 PARALLEL_MIN_POINTS = 20000
 """Clouds at least this large are queried by two threads."""
 _SAMPLE_QUERIES = 64
+_CELL_OVER_KTH = 1.3
 _MAX_CELLS_PER_POINT = 8
 
-_KERNELS = ("_cell_of", "_build", "_query_one", "_query_range", "_pairwise_sum", "_query_range_mean", "_sample_kth")
+_KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_query_cells", "_sample_kth")
 
 
 def _compile() -> None:
@@ -42,9 +46,9 @@ def _cell_of(v, lo, h, n):
     return min(max(c, 0), n - 1)
 
 
-def _build(p, lo, h, dims, cells, start, sp):
+def _build(p, lo, h, dims, cells, start, sp, order):
     """Bin ``p (N, 3)`` into the grid: per point its cell ``(N, 3)``; points sorted by cell into
-    ``sp``; ``start (ncell + 1,)`` the first sorted point of every cell."""
+    ``sp`` (``order``: their indices in ``p``); ``start (ncell + 1,)`` the first sorted point of every cell."""
     n = p.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
     key = np.empty(n, np.int64)
@@ -68,6 +72,7 @@ def _build(p, lo, h, dims, cells, start, sp):
         sp[j, 0] = p[i, 0]
         sp[j, 1] = p[i, 1]
         sp[j, 2] = p[i, 2]
+        order[j] = i
 
 
 def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best):
@@ -125,15 +130,6 @@ def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best):
         r += 1
 
 
-def _query_range(p, cells, sp, start, dims, lo, h, k, i0, i1, out):
-    best = np.empty(k, np.float64)
-    for i in range(i0, i1):
-        _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
-                   best)
-        for q in range(k):
-            out[i, q] = math.sqrt(best[q])
-
-
 def _pairwise_sum(a, s, n):
     """``a[s:s + n].sum()`` for ``n <= 128`` as numpy adds a contiguous row: eight running sums
     when ``n >= 8``, combined pairwise, then the remainder in order (the same float64 result)."""
@@ -164,14 +160,108 @@ def _pairwise_sum(a, s, n):
     return res
 
 
-def _query_range_mean(p, cells, sp, start, dims, lo, h, k, skip, i0, i1, out):
+def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_mean, out):
+    """The queries of the cells ``cc0..cc1``, cell by cell: the points of the cell's 3 x 3 x 3 block
+    are gathered once into contiguous rows, and each query of the cell takes its ``k`` smallest
+    squared distances to them (those below 1.25 x the previous query's k-th, sorted; more if too
+    few). They are its true nearest neighbours when the k-th is no farther than the block's faces
+    (the same test as :func:`_query_one`'s); otherwise, or with fewer than ``k`` points in the
+    block, the query runs :func:`_query_one`. ``means`` False: the ``k`` distances into ``out (N, k)``;
+    True: their mean over the columns ``skip:`` into ``out_mean (N,)`` (:func:`_pairwise_sum`)."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    cap = 64
+    bx = np.empty(cap, np.float64)
+    by = np.empty(cap, np.float64)
+    bz = np.empty(cap, np.float64)
+    d2 = np.empty(cap, np.float64)
+    sel = np.empty(cap, np.float64)
     best = np.empty(k, np.float64)
-    for i in range(i0, i1):
-        _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
-                   best)
-        for q in range(k):
-            best[q] = math.sqrt(best[q])
-        out[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
+    tau = -1.0
+    for cc in range(cc0, cc1):
+        q0, q1 = start[cc], start[cc + 1]
+        if q0 == q1:
+            continue
+        c = cc % nz
+        b = (cc // nz) % ny
+        a = cc // (nz * ny)
+        a_lo, a_hi = max(a - 1, 0), min(a + 1, nx - 1)
+        b_lo, b_hi = max(b - 1, 0), min(b + 1, ny - 1)
+        c_lo, c_hi = max(c - 1, 0), min(c + 1, nz - 1)
+        m = 0
+        for aa in range(a_lo, a_hi + 1):
+            for bb in range(b_lo, b_hi + 1):
+                base = (aa * ny + bb) * nz
+                m += start[base + c_hi + 1] - start[base + c_lo]
+        if m > cap:
+            cap = 2 * m
+            bx = np.empty(cap, np.float64)
+            by = np.empty(cap, np.float64)
+            bz = np.empty(cap, np.float64)
+            d2 = np.empty(cap, np.float64)
+            sel = np.empty(cap, np.float64)
+        m = 0
+        for aa in range(a_lo, a_hi + 1):
+            for bb in range(b_lo, b_hi + 1):
+                base = (aa * ny + bb) * nz
+                for j in range(start[base + c_lo], start[base + c_hi + 1]):   # a column: contiguous
+                    bx[m] = sp[j, 0]
+                    by[m] = sp[j, 1]
+                    bz[m] = sp[j, 2]
+                    m += 1
+        # the block's faces beyond which the cloud has points (none past the grid's border)
+        fx0 = lo[0] + a_lo * h if a_lo > 0 else -np.inf
+        fx1 = lo[0] + (a_hi + 1) * h if a_hi < nx - 1 else np.inf
+        fy0 = lo[1] + b_lo * h if b_lo > 0 else -np.inf
+        fy1 = lo[1] + (b_hi + 1) * h if b_hi < ny - 1 else np.inf
+        fz0 = lo[2] + c_lo * h if c_lo > 0 else -np.inf
+        fz1 = lo[2] + (c_hi + 1) * h if c_hi < nz - 1 else np.inf
+        for q in range(q0, q1):
+            px, py, pz = sp[q, 0], sp[q, 1], sp[q, 2]
+            exact = m >= k
+            if exact:
+                for i in range(m):
+                    dx = bx[i] - px
+                    dy = by[i] - py
+                    dz = bz[i] - pz
+                    d2[i] = dx * dx + dy * dy + dz * dz
+                t = tau if tau > 0 else np.inf
+                while True:
+                    cnt = 0
+                    for i in range(m):          # keep those <= t, without a branch
+                        v = d2[i]
+                        sel[cnt] = v
+                        cnt += v <= t
+                    if cnt >= k:
+                        break
+                    t = t * 4.0 if cnt > 0 else np.inf
+                for i in range(1, cnt):         # the k smallest of them, ascending, into sel[:k]
+                    v = sel[i]
+                    j = i if i < k else k
+                    if j == k and v >= sel[k - 1]:
+                        continue
+                    while j > 0 and sel[j - 1] > v:
+                        if j < k:
+                            sel[j] = sel[j - 1]
+                        j -= 1
+                    sel[j] = v
+                kth = sel[k - 1]
+                tau = kth * 1.25
+                bound = min(px - fx0, fx1 - px, py - fy0, fy1 - py, pz - fz0, fz1 - pz)
+                bound = max(bound * (1.0 - 1e-12), 0.0)
+                exact = kth <= bound * bound
+            if exact:
+                for s in range(k):
+                    best[s] = sel[s]
+            else:
+                _query_one(px, py, pz, a, b, c, sp, start, dims, lo, h, k, best)
+            i = order[q]
+            if means:
+                for s in range(k):
+                    best[s] = math.sqrt(best[s])
+                out_mean[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
+            else:
+                for s in range(k):
+                    out[i, s] = math.sqrt(best[s])
 
 
 def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
@@ -198,7 +288,8 @@ class _Grid:
         self.cells = np.empty((n, 3), np.int64)
         self.start = np.empty(int(np.prod(dims)) + 1, np.int64)
         self.sp = np.empty((n, 3), np.float64)
-        _build(p, self.lo, self.h, self.dims, self.cells, self.start, self.sp)
+        self.order = np.empty(n, np.int64)
+        _build(p, self.lo, self.h, self.dims, self.cells, self.start, self.sp, self.order)
 
 
 def _plan(p: np.ndarray, kk: int) -> Optional[_Grid]:
@@ -209,16 +300,17 @@ def _plan(p: np.ndarray, kk: int) -> Optional[_Grid]:
     lo = p.min(0)
     ext = p.max(0) - lo
     span = float(ext.max())
-    # cell size: about the k-th neighbour distance, estimated by exact queries of a few points on
-    # a grid sized for a cloud filling its box (too coarse for surfaces, which are sparser there)
+    # cell size: 1.3 x the k-th neighbour distance (most queries then find their neighbours in the
+    # 3 x 3 x 3 block around their cell, _query_cells), estimated by exact queries of a few points
+    # on a grid sized for a cloud filling its box (too coarse for surfaces, which are sparser there)
     vol = float(np.prod(np.maximum(ext, span * 1e-3)))
     grid = _Grid(p, lo, ext, max((vol * kk / n) ** (1.0 / 3.0), span * 1e-6))
     if n > 4 * _SAMPLE_QUERIES:
         stride = n // _SAMPLE_QUERIES
         kth = np.empty(_SAMPLE_QUERIES, np.float64)
         _sample_kth(p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk, stride, kth)
-        h = float(np.median(kth))
-        if h > 0 and not 0.7 < h / grid.h < 1.4:
+        h = _CELL_OVER_KTH * float(np.median(kth))
+        if h > 0 and not 0.85 < h / grid.h < 1.15:
             grid = _Grid(p, lo, ext, h)
     return None if grid.inflation > 2.0 else grid
 
@@ -233,15 +325,19 @@ def _points(points: np.ndarray) -> tuple[np.ndarray, float]:
     return p, float(ext.max())
 
 
-def _run(kernel, n: int, threads: Optional[int], args: tuple, out: np.ndarray) -> None:
-    """``kernel(*args, i0, i1, out)`` over the queries ``0..n``, split between the threads."""
+def _run_cells(grid: _Grid, kk: int, skip: int, means: bool, threads: Optional[int], out_mean: np.ndarray,
+               out: np.ndarray) -> None:
+    """:func:`_query_cells` over every cell, the cells split between the threads by their points."""
+    n = len(grid.sp)
+    ncell = len(grid.start) - 1
     nthreads = threads if threads is not None else (2 if n >= PARALLEL_MIN_POINTS else 1)
+    args = (grid.sp, grid.order, grid.start, grid.dims, grid.lo, grid.h, kk, skip, means)
     if nthreads <= 1:
-        kernel(*args, 0, n, out)
+        _query_cells(*args, 0, ncell, out_mean, out)
         return
-    bounds = np.linspace(0, n, nthreads + 1).astype(np.int64)
+    cuts = [0] + [int(np.searchsorted(grid.start, n * t // nthreads)) for t in range(1, nthreads)] + [ncell]
     with ThreadPoolExecutor(nthreads) as pool:
-        list(pool.map(lambda t: kernel(*args, int(bounds[t]), int(bounds[t + 1]), out), range(nthreads)))
+        list(pool.map(lambda t: _query_cells(*args, cuts[t], cuts[t + 1], out_mean, out), range(nthreads)))
 
 
 def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> np.ndarray:
@@ -268,7 +364,7 @@ def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> 
 
         d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
         return d.reshape(n, kk)
-    _run(_query_range, n, threads, (p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk), out)
+    _run_cells(grid, kk, 0, False, threads, np.empty(0), out)
     return out
 
 
@@ -295,6 +391,5 @@ def knn_mean_distances(points: np.ndarray, k: int, skip: int = 0, threads: Optio
 
         d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
         return d.reshape(n, kk)[:, skip:].mean(1)
-    _run(_query_range_mean, n, threads,
-         (p, grid.cells, grid.sp, grid.start, grid.dims, grid.lo, grid.h, kk, skip), out)
+    _run_cells(grid, kk, skip, True, threads, out, np.empty((0, kk)))
     return out
