@@ -453,23 +453,19 @@ def _prefetches(cfg: Config, scorer, stairs: bool = False) -> bool:
     return cfg.mapping.prefetch_attributes and (scores or stairs)
 
 
-def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, hook, executor,
-                     stairs_executor=None) -> Iterator[tuple]:
+def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, hook, executor) -> Iterator[tuple]:
     """``(frame, detections, prepared, stairs)`` with one frame of look-ahead: when frame t is handed
-    out, frame t+1 has been read, its attribute :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare`
-    submitted to ``executor`` and its stairway detection (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`)
-    to ``stairs_executor`` (``executor`` when None), so worker threads run them while frame t is
-    segmented and mapped (two workers: both cores work while the frame loop waits for either).
-    Without executors both futures are None and the frame loop computes them itself."""
-    if stairs_executor is None:
-        stairs_executor = executor
+    out, frame t+1 has been read and its attribute :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare`
+    and stairway detection (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) submitted to
+    ``executor``, so the worker thread runs them while frame t is segmented and mapped. Without an
+    executor both futures are None and the frame loop computes them itself."""
     waiting: Optional[tuple] = None
     for frame in frames:
         posed = frame.T_world_cam is not None
         dets = [] if not posed else [
             d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and scorer is not None and dets else None
-        stairs = stairs_executor.submit(hook.detect, frame) if stairs_executor is not None and hook is not None and posed else None
+        stairs = executor.submit(hook.detect, frame) if executor is not None and hook is not None and posed else None
         if waiting is not None:
             yield waiting
         waiting = (frame, dets, fut, stairs)
@@ -483,22 +479,18 @@ def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, 
     """The per-frame part of :func:`build_map`."""
     from concurrent.futures import ThreadPoolExecutor
 
-    prefetch = _prefetches(cfg, scorer, hook is not None)
-    executor = ThreadPoolExecutor(1, thread_name_prefix="aom-prefetch") if prefetch else None
-    # the stairway detection in a worker of its own, beside the attributes' (each runs its frames in order)
-    stairs_executor = ThreadPoolExecutor(1, thread_name_prefix="aom-stairs") if prefetch and hook is not None else None
+    executor = ThreadPoolExecutor(1, thread_name_prefix="aom-prefetch") if _prefetches(cfg, scorer, hook is not None) else None
     try:
         _frames(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
-                flog, gate, hook, classes, store, pending, commit, executor, stairs_executor)
+                flog, gate, hook, classes, store, pending, commit, executor)
     finally:
-        for ex in (executor, stairs_executor):
-            if ex is not None:
-                ex.shutdown(wait=True, cancel_futures=True)
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
 
 
 def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
             stats: RunStats, timer: StageTimer, strict: bool, flog, gate: PoseGate, hook, classes, store,
-            pending: list, commit: Callable[[], None], executor, stairs_executor=None) -> None:
+            pending: list, commit: Callable[[], None], executor) -> None:
     from tqdm import tqdm
 
     m = cfg.mapping
@@ -509,7 +501,7 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
     else:
         scorer_prefetch = scorer
     source = _with_detections(iter_readable(frames, stats, strict), detections_for, classes, scorer_prefetch, hook,
-                              executor, stairs_executor)
+                              executor)
     for frame, dets, prepared, stair_det in tqdm(source, total=total, desc="mapping", unit="frame",
                                                  disable=not progress, leave=False):
         if flog is not None:
