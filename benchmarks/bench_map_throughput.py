@@ -3,7 +3,8 @@
 Each round runs ``aom map SEQ --out DIR --fresh --quiet`` once per variant, the variants
 alternating, so that all see the same load; it prints the frame loop's stage sum (ms a frame),
 frames per second over the process's wall time (start-up, the last refits and ``map.json``
-included) and the process's CPU time (user + sys), per run and as medians. ``--baseline REV``
+included), the frame loop's rate (1000 / the stage sum: frames a second once running, the rate a
+camera stream is kept up with) and the process's CPU time (user + sys), per run and as medians. ``--baseline REV``
 adds the code of a git revision (checked out with ``git worktree`` into a temporary folder and
 run with the same virtual environment). The onnxruntime variant needs ``aom export attributes``
 first; it is skipped with a note when the graph is missing. ``--torch-free`` adds ``aom map --backend
@@ -94,9 +95,9 @@ def main(argv=None) -> int:
                 for i, (name, code, extra, python) in enumerate(variants):
                     res = run_map(code, seq, tmp / f"out{i}", extra, python)
                     results[name].append(res)
-                    print(f"round {r + 1}  {name:<28} {res['ms']:6.1f} ms a frame  {res['frames'] / res['wall']:5.2f} fps "
-                          f"(wall {res['wall']:.1f} s)  CPU {res['cpu']:.1f} s  {res['objects']} objects  [{res['stages']}]",
-                          flush=True)
+                    print(f"round {r + 1}  {name:<28} {res['ms']:6.1f} ms a frame ({1000 / res['ms']:5.2f} fps in the loop)  "
+                          f"{res['frames'] / res['wall']:5.2f} fps (wall {res['wall']:.1f} s)  CPU {res['cpu']:.1f} s  "
+                          f"{res['objects']} objects  [{res['stages']}]", flush=True)
         finally:
             if args.baseline:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tmp / "baseline")],
@@ -108,7 +109,8 @@ def main(argv=None) -> int:
         fps = statistics.median(x["frames"] / x["wall"] for x in rs)
         cpu = statistics.median(x["cpu"] for x in rs)
         first = first or ms
-        print(f"  {name:<28} {ms:6.1f} ms a frame  {fps:5.2f} fps  CPU {cpu:6.1f} s  ratio to the first {ms / first:.2f}")
+        print(f"  {name:<28} {ms:6.1f} ms a frame ({1000 / ms:5.2f} fps in the loop)  {fps:5.2f} fps over the wall time  "
+              f"CPU {cpu:6.1f} s  ratio to the first {ms / first:.2f}")
     return 0
 
 
