@@ -21,11 +21,14 @@ AVAILABLE = importlib.util.find_spec("numba") is not None and os.environ.get("AO
 _lock = threading.Lock()
 
 
-def compile_kernels(namespace: dict, names: Iterable[str], fma_name: str | None = None) -> None:
+def compile_kernels(namespace: dict, names: Iterable[str], fma_name: str | None = None,
+                    error_model: str = "python") -> None:
     """Jit the functions ``names`` of ``namespace`` (a module's ``globals()``) once.
 
     ``fma_name``: a name in ``namespace`` to bind to a float32 fused multiply-add intrinsic
     (``a * b + c`` rounded once, as CPU convolution kernels accumulate) before compiling.
+    ``error_model``: numba's; ``"numpy"`` makes a float division by zero give inf / NaN instead
+    of raising, which drops the zero test from every division and lets such loops vectorise.
     """
     if namespace.get("_jit_compiled"):
         return
@@ -37,7 +40,8 @@ def compile_kernels(namespace: dict, names: Iterable[str], fma_name: str | None 
         if fma_name is not None:
             namespace[fma_name] = _fma32_intrinsic()
         for name in names:
-            namespace[name] = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=False)(namespace[name])
+            namespace[name] = numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=False,
+                                         error_model=error_model)(namespace[name])
         namespace["_jit_compiled"] = True
 
 
@@ -72,6 +76,21 @@ def warm_up() -> float:
 
     rng = np.random.default_rng(0)
     knn_distances(rng.random((600, 3)), 8, threads=1)
+    try:
+        from aom_torch.stairs import _fast as stairs_fast
+    except ImportError:         # no OpenCV
+        stairs_fast = None
+    if stairs_fast is not None:  # the stair detector's image passes and the modeller's outlier test
+        depth = np.full((24, 32), 2.0, np.float32)
+        depth[5:9, 6:12] = 0.0
+        valid, ok, inv = stairs_fast.prepare_depth(depth, np.float32(0.3), 5.0, 3)
+        g = np.ones(depth.shape, np.float32)
+        stairs_fast.excess_gradient(g, g, g, g, 1.5)
+        stairs_fast.clear_margin(np.zeros(depth.shape, np.uint8), ok, 2)
+        stairs_fast.line_jumps(inv, np.array([[2.0, 12, 30, 12]]), np.linspace(0.05, 0.95, 8),
+                               np.array([2.0, 3, -2, -3]))
+        stairs_fast.near_depths(depth, valid, np.array([3, 20]), np.array([4, 15]), 3, 0.02)
+        stairs_fast.open3d_inliers(knn_distances(rng.random((60, 3)), 8, threads=1), 1.0)
     try:
         import torch
     except ImportError:         # the robot runtime: only the k-NN

@@ -6,8 +6,9 @@ Each filter returns the indices it kept (as Open3D's ``remove_statistical_outlie
 * :func:`voxel_grid` — weighted centroid per occupied voxel (PCL ``VoxelGrid``; Open3D
   ``voxel_down_sample`` with unit weights and its grid origin);
 * :func:`statistical_outliers` — Rusu et al.'s filter: mean distance to the ``k`` nearest
-  neighbours against the global mean plus ``std_ratio`` standard deviations (runs Open3D's
-  ``remove_statistical_outlier``, with a scipy version that keeps the same points);
+  neighbours against the global mean plus ``std_ratio`` standard deviations (Open3D's
+  ``remove_statistical_outlier``, or its statistics on the compiled grid k-NN where numba is
+  available; with a scipy version);
 * :func:`ransac_plane` — RANSAC plane with all hypotheses scored in one batch, then a
   least-squares refit on the inliers (Open3D ``segment_plane`` plus the refit);
 * :func:`euclidean_clusters` — connected components of the ``tolerance``-neighbour graph
@@ -22,6 +23,7 @@ import numpy as np
 
 from aom_torch.core.errors import InputError
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
+from aom_torch.stairs import _fast
 
 __all__ = ["voxel_grid", "statistical_outliers", "ransac_plane", "PlaneFit", "euclidean_clusters"]
 
@@ -64,14 +66,18 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
                          backend: str = "open3d") -> np.ndarray:
     """Indices of the points kept by statistical outlier removal (Rusu et al. 2008).
 
-    A point's score is its mean distance to its ``k`` nearest other points; points scoring
+    A point's score is its mean distance to its ``k`` nearest neighbours; points scoring
     above ``mean + std_ratio * std`` of all scores are outliers. With fewer than ``k + 1``
     points nothing is removed.
 
     Args:
         points: ``(N, 3)`` (``(N, D)`` with the scipy backend).
-        backend: ``"open3d"`` (``remove_statistical_outlier``, about twice as fast; the cKDTree
-            when Open3D is not installed) or ``"scipy"`` (a cKDTree; the two keep the same points).
+        backend: ``"open3d"`` (Open3D's ``remove_statistical_outlier``: the neighbours include
+            the point itself, scores of 0 are outliers; where numba is available its statistics
+            run on the compiled grid k-NN of :mod:`aom_torch.reconstruction.knn_grid` instead,
+            which keeps the same points without importing Open3D; the cKDTree below when neither
+            is available) or ``"scipy"`` (a cKDTree on the ``k`` nearest other points; on the
+            clouds of the tests the two keep the same points).
     Returns:
         ``(M,)`` sorted indices of the inliers.
     """
@@ -79,6 +85,10 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
     n = len(pts)
     if n <= k or k <= 0:
         return np.arange(n)
+    if backend == "open3d" and pts.shape[1] == 3 and _fast.AVAILABLE and np.isfinite(pts).all():
+        from aom_torch.reconstruction.knn_grid import knn_distances
+
+        return _fast.open3d_inliers(knn_distances(pts, int(k), threads=1), std_ratio)
     o3d = None
     if backend == "open3d" and pts.shape[1] == 3:
         try:

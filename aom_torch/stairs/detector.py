@@ -82,6 +82,7 @@ from aom_torch.core.errors import InputError
 from aom_torch.core.geometry import transform_points
 from aom_torch.core.types import CameraIntrinsics, Frame
 from aom_torch.mapping.objects import Observation
+from aom_torch.stairs import _fast
 from aom_torch.stairs.frames import check_rigid, up_vector
 from aom_torch.stairs.lines import dominant_slope, merge_collinear, vertical_overlap_set
 
@@ -180,23 +181,36 @@ def depth_edges(depth: np.ndarray, cfg: StairsConfig) -> tuple[np.ndarray, np.nd
     """
     d0 = np.ascontiguousarray(depth, dtype=np.float32)
     # invalid: 0, and anything below min_depth (cv2.threshold keeps values above the threshold)
-    d0 = cv2.threshold(d0, np.nextafter(np.float32(max(cfg.min_depth, 1e-6)), np.float32(0)), 0, cv2.THRESH_TOZERO)[1]
-    valid = d0 > 0
-    filled, ok = fill_small_holes(d0, valid, cfg.fill_holes)
-    inv = np.zeros(depth.shape, dtype=np.float32)
-    np.divide(np.float32(INVERSE_DEPTH_SCALE), cv2.min(filled, float(cfg.max_depth)), out=inv, where=ok)
+    thr = np.nextafter(np.float32(max(cfg.min_depth, 1e-6)), np.float32(0))
+    fast = _fast.AVAILABLE and d0.ndim == 2
+    if fast:  # the same masks and inverse depth, in one compiled pass
+        valid, ok, inv = _fast.prepare_depth(d0, thr, cfg.max_depth, cfg.fill_holes)
+    else:
+        d0 = cv2.threshold(d0, thr, 0, cv2.THRESH_TOZERO)[1]
+        valid = d0 > 0
+        filled, ok = fill_small_holes(d0, valid, cfg.fill_holes)
+        inv = np.zeros(depth.shape, dtype=np.float32)
+        np.divide(np.float32(INVERSE_DEPTH_SCALE), cv2.min(filled, float(cfg.max_depth)), out=inv, where=ok)
     fx = cv2.Sobel(inv, cv2.CV_32F, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
     fy = cv2.Sobel(inv, cv2.CV_32F, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    # |Sobel| <= 8 * 1000 / min_depth, inside int16 for min_depth >= 0.25 m
     if cfg.gradient_excess > 0:
         g = cv2.magnitude(fx, fy)
         mean = cv2.blur(g, (cfg.excess_window, cfg.excess_window))
-        ratio = cv2.divide(mean, cv2.max(g, 1e-3), scale=float(cfg.gradient_excess))
-        scale = cv2.max(cv2.subtract(1.0, ratio), 0.0)
-        fx = cv2.multiply(fx, scale)
-        fy = cv2.multiply(fy, scale)
-    # |Sobel| <= 8 * 1000 / min_depth, inside int16 for min_depth >= 0.25 m
-    edges = cv2.Canny(fx.astype(np.int16), fy.astype(np.int16), cfg.canny_low, cfg.canny_high, L2gradient=True)
+        if fast:
+            ix, iy = _fast.excess_gradient(fx, fy, g, mean, cfg.gradient_excess)
+        else:
+            ratio = cv2.divide(mean, cv2.max(g, 1e-3), scale=float(cfg.gradient_excess))
+            scale = cv2.max(cv2.subtract(1.0, ratio), 0.0)
+            ix = cv2.multiply(fx, scale).astype(np.int16)
+            iy = cv2.multiply(fy, scale).astype(np.int16)
+    else:
+        ix, iy = fx.astype(np.int16), fy.astype(np.int16)
+    edges = cv2.Canny(ix, iy, cfg.canny_low, cfg.canny_high, L2gradient=True)
     m = int(cfg.boundary_margin)
+    if fast:
+        _fast.clear_margin(edges, ok, m)
+        return edges, valid, inv
     invalid = (~ok).view(np.uint8)
     if m > 0:
         invalid = cv2.dilate(invalid, np.ones((2 * m + 1, 2 * m + 1), np.uint8))
@@ -261,7 +275,9 @@ def line_edge_points(edges: np.ndarray, depth: np.ndarray, valid: np.ndarray, li
         keep = (uu >= window[0]) & (uu <= window[1])
         uu, vv, idx = uu[keep], vv[keep], idx[keep]
     r = int(near_radius)
-    if r > 0 and len(uu):
+    if r > 0 and len(uu) and _fast.AVAILABLE:
+        z = _fast.near_depths(depth, valid, uu, vv, r, near_tolerance)
+    elif r > 0 and len(uu):
         dv, du = np.meshgrid(np.arange(-r, r + 1), np.arange(-1, 2), indexing="ij")
         rows = np.clip(vv[:, None] + dv.reshape(1, -1), 0, h - 1)
         cols = np.clip(uu[:, None] + du.reshape(1, -1), 0, w - 1)
@@ -299,10 +315,12 @@ def line_jumps(inv: np.ndarray, lines: np.ndarray, samples: int = 32, near: int 
         return np.zeros(0)
     h, w = inv.shape
     t = np.linspace(0.05, 0.95, samples)
+    offs = np.array([near, near + 1, -near, -(near + 1)], dtype=np.float64)
+    if _fast.AVAILABLE and inv.ndim == 2:
+        return _fast.line_jumps(inv, seg, t, offs)
     p = seg[:, None, :2] + t[None, :, None] * (seg[:, None, 2:] - seg[:, None, :2])  # (L, S, 2)
     d = seg[:, 2:] - seg[:, :2]
     nrm = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
-    offs = np.array([near, near + 1, -near, -(near + 1)], dtype=np.float64)
     q = p[:, :, None, :] + offs[None, None, :, None] * nrm[:, None, None, :]  # (L, S, 4, 2)
     u = np.clip(np.floor(q[..., 0] + 0.5).astype(np.int64), 0, w - 1)
     v = np.clip(np.floor(q[..., 1] + 0.5).astype(np.int64), 0, h - 1)
