@@ -47,7 +47,8 @@ def _prepare(depth, thr, max_depth, radius, hmax, valid, ok, inv):
     pixels take the maximum of ``d0`` over the ``(2 radius + 1)^2`` square inside the image (the
     dilation), ``ok`` = filled depth > 0, ``inv = 1000 / min(filled, max_depth)`` where ok, else 0.
     ``inv`` holds the filled depth until the last pass; ``hmax`` is scratch (rows' horizontal
-    maxima, only the rows an invalid pixel's square reaches)."""
+    maxima, only the rows an invalid pixel's square reaches). The depth has no NaN after the
+    threshold, so the order of the maxima does not matter."""
     h, w = depth.shape
     row_bad = np.zeros(h, np.bool_)
     zero = np.float32(0.0)
@@ -81,25 +82,26 @@ def _prepare(depth, thr, max_depth, radius, hmax, valid, ok, inv):
                 a = dst[:w - o]
                 b = src[o:]
                 for x in range(w - o):
-                    a[x] = b[x] if b[x] > a[x] else a[x]
+                    a[x] = max(a[x], b[x])
                 a = dst[o:]
                 b = src[:w - o]
                 for x in range(w - o):
-                    a[x] = b[x] if b[x] > a[x] else a[x]
+                    a[x] = max(a[x], b[x])
+        vmax = np.empty(w, np.float32)
         for y in range(h):
             if not row_bad[y]:
                 continue
             y0 = max(y - radius, 0)
             y1 = min(y + radius, h - 1)
+            vmax[:] = hmax[y0]
+            for yy in range(y0 + 1, y1 + 1):        # the square's maximum, a row at a time
+                b = hmax[yy]
+                for x in range(w):
+                    vmax[x] = max(vmax[x], b[x])
             vr = valid[y]
             dst = inv[y]
             for x in range(w):
-                if not vr[x]:
-                    z = hmax[y0, x]
-                    for yy in range(y0 + 1, y1 + 1):
-                        v = hmax[yy, x]
-                        z = v if v > z else z
-                    dst[x] = z
+                dst[x] = dst[x] if vr[x] else vmax[x]
     scale = np.float32(1000.0)
     for y in range(h):
         src = inv[y]
