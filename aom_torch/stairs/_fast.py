@@ -1,22 +1,28 @@
 """Compiled CPU kernels (numba) for the per-frame image passes of the stair detector and the
 statistics of the modeller's outlier removal.
 
-* :func:`prepare_depth` — the invalid-depth threshold, the hole filling (a maximum filter at
-  the invalid pixels only) and the inverse depth of :func:`~aom_torch.stairs.detector.depth_edges`
-  in one pass (``cv2.threshold``, ``cv2.dilate``, ``cv2.copyTo``, ``cv2.min`` and ``np.divide``);
+* :func:`prepare_depth` — the invalid-depth threshold, the hole filling (a maximum filter,
+  on the rows near invalid pixels only) and the inverse depth of
+  :func:`~aom_torch.stairs.detector.depth_edges` in one kernel (``cv2.threshold``,
+  ``cv2.dilate``, ``cv2.copyTo``, ``cv2.min`` and ``np.divide``);
 * :func:`excess_gradient` — the gradient in excess of its local mean and its int16 conversion
   for Canny (``cv2.max``, ``cv2.divide``, ``cv2.subtract``, ``cv2.multiply``, ``astype``);
 * :func:`clear_margin` — the boundary-edge removal (``cv2.dilate`` of the invalid mask and the
-  masked assignment), visiting the edge pixels only;
+  masked assignment), on the rows near invalid pixels only;
 * :func:`line_jumps` — the occlusion test's samples, extrapolations and signed medians;
 * :func:`near_depths` — the near-side depth (median of a window's near values) of the edge pixels;
 * :func:`open3d_inliers` — Open3D's ``remove_statistical_outlier`` statistics on k-NN distances.
 
-Each computes what the OpenCV / numpy code computes, operation for operation in the same
-float32 / float64 arithmetic and order (no fast-math), so the results are the same bit for bit
-(tests/stairs/test_fast.py compares both paths). The Sobel gradients, their magnitude, the box
-filter, Canny and the Hough transform stay OpenCV's. Without numba, or with ``AOM_NUMBA=0``,
-:data:`AVAILABLE` is False and the OpenCV / numpy code runs.
+Each computes what the OpenCV / numpy / Open3D code computes, operation for operation in the
+same float32 / float64 arithmetic and order (no fast-math), so the results are the same bit for
+bit (tests/stairs/test_fast.py compares both paths; NaN depth, which the detector replaces by 0
+before, is invalid here while OpenCV's threshold keeps it). The Sobel gradients (OpenCV sums
+their border columns in an order not reproduced here), their magnitude (OpenCV's rounds
+differently, in the last bit, with the alignment of its output buffer), the box filter, Canny and
+the Hough transform stay OpenCV's. Divisions follow numba's ``"numpy"`` error model (no zero
+test, so the loops vectorise; the inverse depth's 1000 / 0 at invalid pixels gives inf, which
+is discarded). Without numba, or with
+``AOM_NUMBA=0``, :data:`AVAILABLE` is False and the OpenCV / numpy / Open3D code runs.
 """
 
 from __future__ import annotations

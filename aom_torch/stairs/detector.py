@@ -66,6 +66,11 @@ Notes:
       rejected (an addition: no stair flight is flatter than about 20 degrees).
     * The pitch test needs gravity, i.e. the camera pose; without a pose the camera is taken
       to be level (camera y along gravity).
+    * Where numba is available, the per-pixel passes of :func:`depth_edges` (threshold, hole
+      filling, inverse depth, excess gradient, boundary margin), :func:`line_jumps` and the
+      near-side depths of :func:`line_edge_points` run as compiled kernels
+      (:mod:`aom_torch.stairs._fast`) with the same results; Sobel, the gradient magnitude, the
+      box filter, Canny and the Hough transform stay OpenCV's.
 """
 
 from __future__ import annotations
@@ -171,7 +176,8 @@ def depth_edges(depth: np.ndarray, cfg: StairsConfig) -> tuple[np.ndarray, np.nd
     gradients (L2 norm), and the edges within ``boundary_margin`` of invalid depth cleared.
 
     Args:
-        depth: ``(H, W)`` float32 metres, 0 = invalid.
+        depth: ``(H, W)`` float32 metres, 0 = invalid (NaN too with the compiled kernels; the
+            OpenCV path needs NaN replaced, as :func:`detect_stair_edges` does).
         cfg: thresholds (``canny_low``, ``canny_high`` in 1e-3 per metre per pixel of the
             3x3 Sobel response of inverse depth), depth range, hole filling, margin.
     Returns:
