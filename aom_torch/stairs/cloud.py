@@ -17,6 +17,7 @@ Each filter returns the indices it kept (as Open3D's ``remove_statistical_outlie
 
 from __future__ import annotations
 
+import sys
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -73,11 +74,13 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
     Args:
         points: ``(N, 3)`` (``(N, D)`` with the scipy backend).
         backend: ``"open3d"`` (Open3D's ``remove_statistical_outlier``: the neighbours include
-            the point itself, scores of 0 are outliers; where numba is available its statistics
-            run on the compiled grid k-NN of :mod:`aom_torch.reconstruction.knn_grid` instead,
-            which keeps the same points without importing Open3D; the cKDTree below when neither
-            is available) or ``"scipy"`` (a cKDTree on the ``k`` nearest other points; on the
-            clouds of the tests the two keep the same points).
+            the point itself, scores of 0 are outliers; where numba is available and Open3D
+            has not been imported yet, its statistics run on the compiled grid k-NN of
+            :mod:`aom_torch.reconstruction.knn_grid` instead, which keeps the same points and
+            saves Open3D's import, about 1 s, but takes 1.3-3x as long a call on edge clouds
+            of 1-6k points; the cKDTree below when neither is available) or ``"scipy"`` (a
+            cKDTree on the ``k`` nearest other points; on the clouds of the tests the two keep
+            the same points).
     Returns:
         ``(M,)`` sorted indices of the inliers.
     """
@@ -85,7 +88,8 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
     n = len(pts)
     if n <= k or k <= 0:
         return np.arange(n)
-    if backend == "open3d" and pts.shape[1] == 3 and _fast.AVAILABLE and np.isfinite(pts).all():
+    if (backend == "open3d" and pts.shape[1] == 3 and _fast.AVAILABLE and "open3d" not in sys.modules
+            and np.isfinite(pts).all()):
         from aom_torch.reconstruction.knn_grid import knn_distances
 
         return _fast.open3d_inliers(knn_distances(pts, int(k), threads=1), std_ratio)

@@ -1,6 +1,7 @@
 """The compiled stair kernels (aom_torch/stairs/_fast.py) against the OpenCV / numpy / Open3D code."""
 
 import dataclasses
+import sys
 
 import numpy as np
 import pytest
@@ -135,10 +136,15 @@ def _clouds():
 
 
 def test_statistical_outliers_keep_what_open3d_keeps(monkeypatch):
-    pytest.importorskip("open3d")
+    o3d = pytest.importorskip("open3d")
     for p, k, std in _clouds():
-        fast, slow = _both(monkeypatch, lambda: cloud.statistical_outliers(p, k, std))
-        assert fast.dtype == slow.dtype and np.array_equal(fast, slow)
+        _, ref = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p)).remove_statistical_outlier(k, std)
+        ref = np.sort(np.asarray(ref, dtype=np.int64))
+        with monkeypatch.context() as m:        # Open3D not imported: the grid k-NN
+            m.delitem(sys.modules, "open3d")
+            fast = cloud.statistical_outliers(p, k, std)
+        assert fast.dtype == ref.dtype and np.array_equal(fast, ref)
+        assert np.array_equal(cloud.statistical_outliers(p, k, std), ref)   # Open3D imported: Open3D
     p = np.random.default_rng(0).random((10, 3))
     assert np.array_equal(cloud.statistical_outliers(p, 30, 1.0), np.arange(10))
 
