@@ -189,7 +189,7 @@ def depth_edges(depth: np.ndarray, cfg: StairsConfig) -> tuple[np.ndarray, np.nd
     # invalid: 0, and anything below min_depth (cv2.threshold keeps values above the threshold)
     thr = np.nextafter(np.float32(max(cfg.min_depth, 1e-6)), np.float32(0))
     fast = _fast.AVAILABLE and d0.ndim == 2
-    if fast:  # the same masks and inverse depth, in one compiled pass
+    if fast:  # the same masks and inverse depth, in one compiled kernel
         valid, ok, inv = _fast.prepare_depth(d0, thr, cfg.max_depth, cfg.fill_holes)
     else:
         d0 = cv2.threshold(d0, thr, 0, cv2.THRESH_TOZERO)[1]
