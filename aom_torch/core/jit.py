@@ -80,6 +80,21 @@ def warm_up() -> float:
     knn_mean_distances(rng.random((600, 3)), 8, threads=1)
     box_votes(rng.random((50, 3)), rng.random((2, 22)), 0.1)
     try:
+        from aom_torch.stairs import _fast as stairs_fast
+    except ImportError:         # no OpenCV
+        stairs_fast = None
+    if stairs_fast is not None:  # the stair detector's image passes and the modeller's outlier test
+        depth = np.full((24, 32), 2.0, np.float32)
+        depth[5:9, 6:12] = 0.0
+        valid, ok, inv = stairs_fast.prepare_depth(depth, np.float32(0.3), 5.0, 3)
+        g = np.ones(depth.shape, np.float32)
+        stairs_fast.excess_gradient(g, g, g, g, 1.5)
+        stairs_fast.clear_margin(np.zeros(depth.shape, np.uint8), ok, 2)
+        stairs_fast.line_jumps(inv, np.array([[2.0, 12, 30, 12]]), np.linspace(0.05, 0.95, 8),
+                               np.array([2.0, 3, -2, -3]))
+        stairs_fast.near_depths(depth, valid, np.array([3, 20]), np.array([4, 15]), 3, 0.02)
+        stairs_fast.open3d_inliers(knn_distances(rng.random((60, 3)), 8, threads=1), 1.0)
+    try:
         import torch
     except ImportError:         # the robot runtime: only the k-NN and the box vote
         return time.perf_counter() - t
