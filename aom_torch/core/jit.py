@@ -69,12 +69,14 @@ def warm_up() -> float:
     import numpy as np
 
     from aom_torch.reconstruction.knn_grid import knn_distances
+    from aom_torch.segmentation import _fast as segmentation_kernels
 
     rng = np.random.default_rng(0)
     knn_distances(rng.random((600, 3)), 8, threads=1)
+    segmentation_kernels.warm_up()
     try:
         import torch
-    except ImportError:         # the robot runtime: only the k-NN
+    except ImportError:         # the robot runtime: only the k-NN and the segmenter's CPU terms
         return time.perf_counter() - t
     from aom_torch.attributes.testing import random_image, random_model
 

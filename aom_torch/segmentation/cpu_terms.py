@@ -9,9 +9,9 @@ box in far fewer, larger numpy ops, with the same float32 arithmetic in the same
    the cut uses. One gather per box from a per-class float64 table that holds exactly
    ``float64(alpha * -ln OSH_bg) - float64(alpha * -ln OSH_fg)`` of the float32 terms (the
    ``(u_n, v_n)`` table of pixels without depth merged in), so the t-links are bitwise those of
-   the tensor path. The table is laid out ``[v_n][u_n][d_n]`` (a row of pixels reads nearby
-   memory), the no-depth entry of a cell after its ``B`` depth bins. The Gaussian prior (GCS,
-   classes without OSH) depends on the box size only and is kept per size.
+   the tensor path. The table is laid out ``[v_n][d_n][u_n]`` (a row of pixels at about one
+   depth reads consecutive entries), the no-depth entries after the ``B`` depth bins. The
+   Gaussian prior (GCS, classes without OSH) depends on the box size only and is kept per size.
 2. n-links: ``D_XYZ + D_color + kappa`` (eqs. 2.4-2.6) of the ``h (w - 1)`` right edges, then
    the ``(h - 1) w`` lower edges, as one flat float64 vector in the edge order of
    :func:`~.graphcut.lattice_edges`, ready for :func:`~.graphcut.lattice_cut`.
@@ -32,6 +32,7 @@ import numpy as np
 
 from aom_torch.attributes.colour import hue_numerator
 from aom_torch.core.errors import InputError
+from aom_torch.segmentation import _fast
 from aom_torch.segmentation.methods import GAUSSIAN_SIGMA_FRACTION, METHOD_TERMS
 
 _F32 = np.float32
@@ -83,7 +84,7 @@ class BoxTerms:
     def tlink_table(self, class_index: int) -> np.ndarray:
         """``(B * B * (B + 1),)`` float64 t-link table of a class (built on first use).
 
-        Entry ``(iv * B + iu) * (B + 1) + id`` holds the 3D bin ``(iu, iv, id)`` for ``id < B``,
+        Entry ``(iv * (B + 1) + id) * B + iu`` holds the 3D bin ``(iu, iv, id)`` for ``id < B``,
         and the no-depth bin ``(iu, iv)`` for ``id = B``: one gather for every pixel.
         """
         t = self._tables.get(class_index)
@@ -92,9 +93,9 @@ class BoxTerms:
             b, a = self.bins, _F32(self.alpha)
             u3 = (a * self.neglog3[class_index]).reshape(2, b, b, b)  # float32 alpha * -ln p, [label][iu][iv][id]
             u2 = (a * self.neglog2[class_index]).reshape(2, b, b)
-            t = np.empty((b, b, b + 1), dtype=np.float64)  # [iv][iu][id or no depth]
-            t[:, :, :b] = (u3[1].astype(np.float64) - u3[0]).transpose(1, 0, 2)
-            t[:, :, b] = (u2[1].astype(np.float64) - u2[0]).T
+            t = np.empty((b, b + 1, b), dtype=np.float64)  # [iv][id or no depth][iu]
+            t[:, :b, :] = (u3[1].astype(np.float64) - u3[0]).transpose(1, 2, 0)
+            t[:, b, :] = (u2[1].astype(np.float64) - u2[0]).T
             t = self._tables[class_index] = t.reshape(-1)
         return t
 
@@ -109,19 +110,31 @@ class BoxTerms:
             self._gauss[(h, w)] = t
         return t
 
-    def osh_tlinks(self, depth: np.ndarray, valid: np.ndarray, class_index: int, image_size: tuple[int, int]
-                   ) -> np.ndarray:
-        """``(h, w)`` float64 t-links of eq. 2.3 by backprojection (``depth`` >= 0, 0 where invalid)."""
+    def osh_tlinks(self, depth: np.ndarray, valid: Optional[np.ndarray], class_index: int,
+                   image_size: tuple[int, int]) -> np.ndarray:
+        """``(h, w)`` float64 t-links of eq. 2.3 by backprojection (``depth`` >= 0, 0 where invalid;
+        ``valid``: ``depth > 0``, or None to have it computed)."""
         h, w = depth.shape
         b = self.bins
         W, H = image_size
         diag = np.sqrt(_F32(w * w + h * h)) / np.sqrt(_F32(W * W + H * H))
+        if _fast.AVAILABLE and depth.dtype == np.float32:  # one pass (valid is depth > 0 there)
+            _fast._compile()
+            iu, iv = _cell_axes(h, w, b)
+            out = np.empty((h, w), dtype=np.float64)
+            _fast._osh_tlinks(np.ascontiguousarray(depth), iu, iv * ((b + 1) * b),
+                              self.tlink_table(class_index), diag, _F32(1.0 / self.scale_max), _F32(b), _F32(b - 1),
+                              b, out)
+            return out
+        if valid is None:
+            valid = depth > 0
         dz = depth * diag
         dz *= _F32(1.0 / self.scale_max)
         dz *= _F32(b)
         np.minimum(dz, _F32(b - 1), out=dz)  # >= 0: the cast truncates, i.e. floors
         idx = dz.astype(np.intp)  # 0 where there is no depth ...
         idx += (~valid) * b  # ... so exactly b, the no-depth entry
+        idx *= b
         idx += _cells(h, w, b)
         return np.take(self.tlink_table(class_index), idx)
 
@@ -150,12 +163,17 @@ class BoxTerms:
         s *= np.sin(hue)
         return c, s, maxc
 
-    def nlinks(self, rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, x0: int, y0: int,
+    def nlinks(self, rgb: np.ndarray, depth: np.ndarray, valid: Optional[np.ndarray], x0: int, y0: int,
                intrinsics: tuple[float, float, float, float]) -> np.ndarray:
-        """``(h (w - 1) + (h - 1) w,)`` float64 weights of the right, then the lower edges."""
+        """``(h (w - 1) + (h - 1) w,)`` float64 weights of the right, then the lower edges
+        (``depth`` >= 0, 0 where invalid; ``valid``: ``depth > 0``, or None to have it computed)."""
         h, w = depth.shape
         nr = h * (w - 1)
         caps = np.empty(nr + (h - 1) * w, dtype=np.float64)
+        if _fast.AVAILABLE and depth.dtype == np.float32 and rgb.dtype == np.uint8:
+            return self._nlinks_fast(rgb, depth, x0, y0, intrinsics, caps)
+        if valid is None:
+            valid = depth > 0
         cone = self._cone(rgb) if self.colour and self.gamma > 0 else None
         xyz = None
         if self.spatial and self.beta > 0:
@@ -195,6 +213,32 @@ class BoxTerms:
                 out.reshape(wgt.shape)[...] = wgt
         return caps
 
+    def _nlinks_fast(self, rgb: np.ndarray, depth: np.ndarray, x0: int, y0: int,
+                     intrinsics: tuple[float, float, float, float], caps: np.ndarray) -> np.ndarray:
+        """:meth:`nlinks` with the compiled kernels (:mod:`._fast`), bit for bit: the hue, ``s`` and
+        ``v`` in one pass, numpy's ``cos`` / ``sin`` of the hue, then every edge in one pass."""
+        _fast._compile()
+        h, w = depth.shape
+        depth = np.ascontiguousarray(depth)
+        colour = bool(self.colour and self.gamma > 0)
+        spatial = bool(self.spatial and self.beta > 0)
+        c0 = c1 = c2 = px = py = depth  # the terms left out are not read
+        if colour:
+            planes = np.empty((3, h, w), dtype=np.uint8)
+            _fast._planes(rgb, planes[0], planes[1], planes[2])
+            hue, sat, c2 = np.empty((3, h, w), dtype=_F32)
+            _fast._hue_cone(planes[0], planes[1], planes[2], _F32(self.hsv_scale), hue, sat, c2)
+            c0 = np.cos(hue)
+            c1 = np.sin(hue, out=hue)
+            _fast._cone(c0, c1, sat)
+        fx, fy, cx, cy = (_F32(v) for v in intrinsics)
+        if spatial:
+            px, py = np.empty((2, h, w), dtype=_F32)
+            _fast._xyz(depth, x0, y0, fx, fy, cx, cy, px, py)
+        _fast._nlinks(c0, c1, c2, px, py, depth, colour, spatial, _F32(self.gamma), _F32(self.beta),
+                      _F32(self.kappa), _F32(self.colour_floor), _F32(self.xyz_floor), caps)
+        return caps
+
     # ------------------------------------------------------------------ both
 
     def terms(self, rgb: np.ndarray, depth: np.ndarray, box: tuple[int, int, int, int], class_index: int,
@@ -218,10 +262,17 @@ class BoxTerms:
         if self.has_tables and class_index >= n_classes:
             raise InputError(f"class index {class_index} is outside the {n_classes} classes of the OSH tables")
         depth = np.asarray(depth, dtype=np.float32)
-        valid = depth > 0
-        if not (depth.min() >= 0 and depth.max() < np.inf):  # NaN, inf or < 0: no depth (as a Frame)
-            valid &= np.isfinite(depth)
-            depth = np.where(valid, depth, _F32(0.0))
+        if _fast.AVAILABLE:  # the kernels take valid as depth > 0, and rows read from 0
+            _fast._compile()
+            valid = None
+            depth = np.ascontiguousarray(depth)
+            if _fast._needs_sanitising(depth):  # NaN, inf or < 0: no depth (as a Frame)
+                depth = np.where((depth > 0) & np.isfinite(depth), depth, _F32(0.0))
+        else:
+            valid = depth > 0
+            if not (depth.min() >= 0 and depth.max() < np.inf):  # NaN, inf or < 0: no depth (as a Frame)
+                valid &= np.isfinite(depth)
+                depth = np.where(valid, depth, _F32(0.0))
         if self.has_tables and class_index >= 0:
             t = self.osh_tlinks(depth, valid, class_index, image_size)
         else:
@@ -229,15 +280,21 @@ class BoxTerms:
         return t, self.nlinks(rgb, depth, valid, box[0], box[1], intrinsics)
 
 
-@lru_cache(maxsize=16)
-def _cells(h: int, w: int, bins: int) -> np.ndarray:
-    """``(h, w)`` ``(iv * B + iu) * (B + 1)``: where the ``(u_n, v_n)`` cell of each pixel of an
-    ``h x w`` box starts in a t-link table (eq. 2.1, the float32 operations of ``osh_unary``).
-    Read-only."""
+def _cell_axes(h: int, w: int, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """``iu (w,)`` and ``iv (h,)`` intp: the ``u_n`` bin of each column and the ``v_n`` bin of each
+    row of an ``h x w`` box (eq. 2.1, the float32 operations of ``osh_unary``)."""
     fb = _F32(bins)
     iu = np.minimum(np.floor((np.arange(w, dtype=_F32) + _F32(0.5)) / _F32(w) * fb), bins - 1).astype(np.intp)
     iv = np.minimum(np.floor((np.arange(h, dtype=_F32) + _F32(0.5)) / _F32(h) * fb), bins - 1).astype(np.intp)
-    c = (iv[:, None] * bins + iu[None, :]) * (bins + 1)
+    return iu, iv
+
+
+@lru_cache(maxsize=16)
+def _cells(h: int, w: int, bins: int) -> np.ndarray:
+    """``(h, w)`` ``iv * (B + 1) * B + iu``: the entry of the ``(u_n, v_n)`` cell of each pixel of
+    an ``h x w`` box for ``d_n`` bin 0 in a t-link table (:func:`_cell_axes`). Read-only."""
+    iu, iv = _cell_axes(h, w, bins)
+    c = iv[:, None] * ((bins + 1) * bins) + iu[None, :]
     c.flags.writeable = False
     return c
 

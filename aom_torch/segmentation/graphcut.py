@@ -24,7 +24,7 @@ from functools import lru_cache
 import numpy as np
 
 from aom_torch.core.errors import InputError
-
+from aom_torch.segmentation import _fast
 
 
 def _maxflow():
@@ -75,6 +75,12 @@ def _lattice_edges_u32(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     """
     nr = h * (w - 1)
     i = np.empty(nr + (h - 1) * w, dtype=np.uint32)
+    if _fast.AVAILABLE:  # one pass writing both
+        _fast._compile()
+        j = np.empty_like(i)
+        _fast._lattice_edges(h, w, i, j)
+        i.flags.writeable = j.flags.writeable = False
+        return i, j
     if nr:
         i[:nr].reshape(h, w - 1)[...] = np.arange(h * w, dtype=np.uint32).reshape(h, w)[:, :-1]
     i[nr:] = np.arange((h - 1) * w, dtype=np.uint32)

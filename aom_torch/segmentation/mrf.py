@@ -43,11 +43,13 @@ from aom_torch.core.errors import InputError, ModelFileError, PathLike
 from aom_torch.core.geometry import backproject, transform_points
 from aom_torch.core.optional import require
 from aom_torch.core.types import Detection, Frame, clamp_box
+from aom_torch.segmentation import _fast
 from aom_torch.segmentation.cpu_terms import BoxTerms
 from aom_torch.segmentation.graphcut import grid_recut, lattice_cut, lattice_recut
 from aom_torch.segmentation.methods import METHOD_TERMS, METHODS, Method
 from aom_torch.segmentation.osh import ObjectScaleHistograms, load_osh
-from aom_torch.segmentation.refine import appearance_codes, appearance_tlinks, appearance_unary, ring_pixels
+from aom_torch.segmentation.refine import (appearance_codes, appearance_tlinks, appearance_unary, ring_histogram,
+                                           ring_pixels)
 
 if TYPE_CHECKING:
     import torch
@@ -332,19 +334,22 @@ class MRFSegmenter:
         fg, state = lattice_cut(tlinks, nlinks, keep_graph=True)
         codes, rng, n = appearance_codes(rgb, depth, c.refine_levels, c.refine_depth_bins)
         margin = int(round(c.refine_ring * max(box[2] - box[0], box[3] - box[1])))
-        ring, ring_w = None, 1.0
+        ring, ring_w, step = None, 1.0, 1
         if margin > 0:
             x0, y0, x1, y1 = box
             area = (min(x1 + margin, frame.width) - max(x0 - margin, 0)) * \
                 (min(y1 + margin, frame.height) - max(y0 - margin, 0)) - depth.size
             step = max(1, int(np.ceil(np.sqrt(area / max(depth.size, 1)))))  # about as many ring samples as box pixels
+            ring_w = float(step * step)
+        if c.refine_iterations == 1:  # the default: t-link form, one gather (bitwise the loop below)
+            counts = None if margin <= 0 else ring_histogram(frame.rgb, frame.depth, box, margin, step,
+                                                             c.refine_levels, c.refine_depth_bins, rng)
+            extra_t = appearance_tlinks(codes, n, fg, None, c.refine_weight, ring_w, ring_counts=counts)
+            return fg if extra_t is None else lattice_recut(state, extra_t)
+        if margin > 0:
             ring, _, _ = appearance_codes(ring_pixels(frame.rgb, box, margin, step),
                                           ring_pixels(frame.depth, box, margin, step),
                                           c.refine_levels, c.refine_depth_bins, rng)
-            ring_w = float(step * step)
-        if c.refine_iterations == 1:  # the default: t-link form, one gather (bitwise the loop below)
-            extra_t = appearance_tlinks(codes, n, fg, ring, c.refine_weight, ring_w)
-            return fg if extra_t is None else lattice_recut(state, extra_t)
         applied = None
         for _ in range(c.refine_iterations):
             extra = appearance_unary(codes, n, fg, ring, c.refine_weight, ring_w)
@@ -365,6 +370,12 @@ class MRFSegmenter:
                 mask: np.ndarray, status: Status) -> Segmentation:
         if box is None:
             pts, idx = backproject(frame.depth, frame.intrinsics.K, mask)
+        elif _fast.AVAILABLE and frame.depth.dtype == np.float32:  # the same, compiled: one pass over the box
+            _fast._compile()
+            x0, y0, x1, y1 = box
+            k = frame.intrinsics.K
+            pts, idx = _fast._box_points(mask, frame.depth, x0, y0, x1, y1, float(k[0, 0]), float(k[0, 2]),
+                                         float(k[1, 1]), float(k[1, 2]))
         else:  # only the box can hold mask pixels: back-project its crop (same points, less work)
             x0, y0, x1, y1 = box
             sub = frame.depth[y0:y1, x0:x1]

@@ -19,6 +19,8 @@ from typing import Optional
 
 import numpy as np
 
+from aom_torch.segmentation import _fast
+
 
 def appearance_codes(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins: int,
                      depth_range: Optional[tuple[float, float]] = None) -> tuple[np.ndarray, tuple[float, float], int]:
@@ -38,6 +40,9 @@ def appearance_codes(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins
     >>> c.tolist(), rng, n
     ([[0, 22]], (1.0, 2.0), 24)
     """
+    if (_fast.AVAILABLE and rgb.dtype == np.uint8 and rgb.ndim == 3 and isinstance(depth, np.ndarray)
+            and depth.dtype == np.float32 and depth.shape == rgb.shape[:2]):
+        return _codes_fast(rgb, depth, levels, depth_bins, depth_range)
     # level (channel * levels) >> 8 (0..levels-1) of each channel, in Horner form: int32 arithmetic
     # on the channels is several times faster than gathers with uint8 indices
     colour = (rgb[..., 0].astype(np.int32) * levels) >> 8
@@ -70,6 +75,35 @@ def appearance_codes(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins
     return colour, depth_range, levels ** 3 * (depth_bins + 1)
 
 
+def _code_scale(depth_bins: int, depth_range: tuple[float, float]) -> tuple[np.float32, np.float32]:
+    """``(lo, scale)`` float32 of the depth part of the codes over ``depth_range``."""
+    lo, hi = depth_range
+    return np.float32(lo), np.float32(depth_bins / max(hi - lo, 1e-6))
+
+
+def _codes_fast(rgb: np.ndarray, depth: np.ndarray, levels: int, depth_bins: int,
+                depth_range: Optional[tuple[float, float]]) -> tuple[np.ndarray, tuple[float, float], int]:
+    """:func:`appearance_codes` of ``(h, w, 3)`` uint8 and ``(h, w)`` float32 with the compiled
+    kernels (:mod:`._fast`): the depth range in one pass, the codes in another (the same integer
+    and float32 operations)."""
+    _fast._compile()
+    h, w = depth.shape
+    depth = np.ascontiguousarray(depth)
+    bins = int(depth_bins)
+    if bins > 0 and depth_range is None:
+        lo, hi = _fast._depth_range(depth.view(np.int32))
+        depth_range = (float(np.array(lo, np.int32).view(np.float32)), float(np.array(hi, np.int32).view(np.float32))) \
+            if hi > 0 else (0.0, 0.0)
+    planes = np.empty((3, h, w), dtype=np.uint8)
+    _fast._planes(rgb, planes[0], planes[1], planes[2])
+    codes = np.empty((h, w), dtype=np.int32)
+    lo32, scale = _code_scale(bins, depth_range) if bins > 0 else (np.float32(0.0), np.float32(0.0))
+    _fast._codes(planes[0], planes[1], planes[2], depth, levels, max(bins, 0), lo32, scale, np.float32(bins - 1), codes)
+    if bins <= 0:
+        return codes, (0.0, 0.0), levels ** 3
+    return codes, depth_range, levels ** 3 * (bins + 1)
+
+
 def _min_positive(depth: np.ndarray) -> float:
     """Smallest value > 0 of a float32 array that has one, without a masked copy.
 
@@ -81,14 +115,28 @@ def _min_positive(depth: np.ndarray) -> float:
 
 
 def _label_log_likelihoods(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes: Optional[np.ndarray],
-                           ring_weight: float, pseudo_count: float) -> Optional[tuple[np.ndarray, np.ndarray]]:
-    """``ln p(code | fg)`` and ``ln p(code | bg)`` per code (``(n_codes,)`` each), or None."""
-    # one bincount of code * 2 + label gives both histograms (no boolean-mask copies)
-    both = np.bincount((codes.reshape(-1) * 2 + fg.reshape(-1)), minlength=2 * n_codes)
-    cf = both[1::2].astype(np.float64)
-    cb = both[0::2].astype(np.float64)
-    if ring_codes is not None and ring_codes.size and ring_weight > 0:
-        cb += ring_weight * np.bincount(ring_codes.reshape(-1), minlength=n_codes)
+                           ring_weight: float, pseudo_count: float, ring_counts: Optional[np.ndarray] = None
+                           ) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """``ln p(code | fg)`` and ``ln p(code | bg)`` per code (``(n_codes,)`` each), or None.
+
+    ``ring_counts``: the histogram of the ring's codes (:func:`ring_histogram`), instead of the
+    codes themselves."""
+    if (_fast.AVAILABLE and codes.ndim == 2 and codes.dtype == np.int32 and fg.dtype == np.bool_
+            and fg.shape == codes.shape):
+        _fast._compile()  # both histograms in one pass, the same counts as the bincount below
+        nf = np.zeros(n_codes, dtype=np.int64)
+        nb = np.zeros(n_codes, dtype=np.int64)
+        _fast._label_counts(codes, fg, nf, nb)
+        cf = nf.astype(np.float64)
+        cb = nb.astype(np.float64)
+    else:  # one bincount of code * 2 + label gives both histograms (no boolean-mask copies)
+        both = np.bincount((codes.reshape(-1) * 2 + fg.reshape(-1)), minlength=2 * n_codes)
+        cf = both[1::2].astype(np.float64)
+        cb = both[0::2].astype(np.float64)
+    if ring_counts is None and ring_codes is not None and ring_codes.size:
+        ring_counts = np.bincount(ring_codes.reshape(-1), minlength=n_codes)
+    if ring_counts is not None and ring_weight > 0 and ring_counts.any():
+        cb += ring_weight * ring_counts
     if cf.sum() <= 0 or cb.sum() <= 0:
         return None
     lf = np.log(cf + pseudo_count) - np.log(cf.sum() + pseudo_count * n_codes)
@@ -121,12 +169,13 @@ def appearance_unary(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes
 
 
 def appearance_tlinks(codes: np.ndarray, n_codes: int, fg: np.ndarray, ring_codes: Optional[np.ndarray] = None,
-                      weight: float = 1.0, ring_weight: float = 1.0, pseudo_count: float = 1.0
-                      ) -> Optional[np.ndarray]:
+                      weight: float = 1.0, ring_weight: float = 1.0, pseudo_count: float = 1.0,
+                      ring_counts: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
     """``(h, w)`` float64 ``u[1] - u[0]`` of :func:`appearance_unary` (the t-link form of
     :func:`~.graphcut.lattice_cut`), bitwise the same, with one gather per pixel instead of
-    two: the difference is taken per code first."""
-    ll = _label_log_likelihoods(codes, n_codes, fg, ring_codes, ring_weight, pseudo_count)
+    two: the difference is taken per code first. ``ring_counts``: the ring's histogram
+    (:func:`ring_histogram`) in place of ``ring_codes``."""
+    ll = _label_log_likelihoods(codes, n_codes, fg, ring_codes, ring_weight, pseudo_count, ring_counts)
     if ll is None:
         return None
     lf, lb = ll
@@ -151,3 +200,26 @@ def ring_pixels(image: np.ndarray, box: tuple[int, int, int, int], margin: int, 
     parts = [image[max(y0 - margin, 0):y0:k, a0:a1:k], image[y1:min(y1 + margin, H):k, a0:a1:k],
              image[y0:y1:k, a0:x0:k], image[y0:y1:k, x1:a1:k]]
     return np.concatenate([p.reshape((-1,) + image.shape[2:]) for p in parts], axis=0)
+
+
+def ring_histogram(rgb: np.ndarray, depth: np.ndarray, box: tuple[int, int, int, int], margin: int, step: int,
+                   levels: int, depth_bins: int, depth_range: tuple[float, float]) -> np.ndarray:
+    """``(n_codes,)`` int64 counts of the codes (:func:`appearance_codes` over ``depth_range``) of
+    the :func:`ring_pixels` of a frame's ``(H, W, 3)`` uint8 ``rgb`` and ``(H, W)`` ``depth``.
+
+    With the compiled kernels (float32 depth) the ring is counted where it lies, without being
+    gathered; the counts are those of ``np.bincount`` of the gathered codes.
+    """
+    n_codes = levels ** 3 * (depth_bins + 1) if depth_bins > 0 else levels ** 3
+    if _fast.AVAILABLE and rgb.dtype == np.uint8 and depth.dtype == np.float32 and rgb.ndim == 3 and margin > 0:
+        _fast._compile()
+        bins = int(depth_bins)
+        lo, scale = _code_scale(bins, depth_range) if bins > 0 else (np.float32(0.0), np.float32(0.0))
+        counts = np.zeros(n_codes, dtype=np.int64)
+        x0, y0, x1, y1 = (int(v) for v in box)
+        _fast._ring_counts(rgb, depth, x0, y0, x1, y1, int(margin), max(int(step), 1), levels, max(bins, 0), lo,
+                           scale, np.float32(bins - 1), counts)
+        return counts
+    codes, _, _ = appearance_codes(ring_pixels(rgb, box, margin, step), ring_pixels(depth, box, margin, step),
+                                   levels, depth_bins, depth_range)
+    return np.bincount(codes.reshape(-1), minlength=n_codes)
