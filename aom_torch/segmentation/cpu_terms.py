@@ -19,7 +19,9 @@ box in far fewer, larger numpy ops, with the same float32 arithmetic in the same
 Notes:
     The HSV cone coordinates use numpy's ``cos`` / ``sin``, which may differ from torch's in the
     last bit; everything else is the same IEEE float32 operation as the tensor path. The normal
-    term of HCSN is not implemented here (that variant keeps the tensor path).
+    term of HCSN is not implemented here (that variant keeps the tensor path). Where numba is
+    available, :mod:`._fast`'s kernels compute both terms, bit for bit the numpy code below, in
+    a few passes per box (the numpy code runs where :data:`._fast.AVAILABLE` is False).
 """
 
 from __future__ import annotations

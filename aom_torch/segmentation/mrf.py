@@ -5,9 +5,9 @@ Stages, for all detections of a frame at once:
 1. clamp every box to the image; boxes under ``min_box_size`` px a side are not segmented;
 2. unary and pairwise terms: OSH backprojection (eq. 2.3) or the Gaussian prior (GCS),
    ``D_XYZ`` (eq. 2.5), ``D_color`` (eq. 2.6), ``kappa`` (eq. 2.4) and, for HCSN, the normal
-   term of Lai et al. On the CPU (every variant but HCSN) with numpy, box by box, straight in
-   the form the cut takes (:mod:`.cpu_terms`: a box of 100x100 px is too small for torch's
-   per-op overhead); on CUDA (and for HCSN) in one tensor call for all boxes
+   term of Lai et al. On the CPU (every variant but HCSN) with numpy (or its compiled kernels,
+   :mod:`._fast`), box by box, straight in the form the cut takes (:mod:`.cpu_terms`: a box of
+   100x100 px is too small for torch's per-op overhead); on CUDA (and for HCSN) in one tensor call for all boxes
    (:func:`~.potentials.mrf_potentials` on one padded batch ``(N, C, Hm, Wm)``). Both give the
    same terms (the t-links bitwise, the n-links to the last bit of ``cos`` / ``sin``);
 3. one graph cut per box on the CPU (:func:`~.graphcut.lattice_cut`), then, with

@@ -10,7 +10,8 @@ and cuts again. ``iterations`` repeats the step.
 
 Codes: ``levels`` levels per RGB channel (``levels**3`` colours) times ``depth_bins`` bins of
 depth over the box's own depth range, plus one bin for pixels without depth. Histograms are
-counted with one ``np.bincount`` per label and box: no loop over pixels.
+counted with one ``np.bincount`` per label and box: no loop over pixels (where numba is
+available, by :mod:`._fast`'s kernels, with the same codes and counts).
 """
 
 from __future__ import annotations
