@@ -74,11 +74,13 @@ def warm_up() -> float:
 
     from aom_torch.mapping._fast import box_votes
     from aom_torch.reconstruction.knn_grid import knn_distances, knn_mean_distances
+    from aom_torch.segmentation import _fast as segmentation_kernels
 
     rng = np.random.default_rng(0)
     knn_distances(rng.random((600, 3)), 8, threads=1)
     knn_mean_distances(rng.random((600, 3)), 8, threads=1)
     box_votes(rng.random((50, 3)), rng.random((2, 22)), 0.1)
+    segmentation_kernels.warm_up()
     try:
         from aom_torch.stairs import _fast as stairs_fast
     except ImportError:         # no OpenCV
@@ -96,7 +98,7 @@ def warm_up() -> float:
         stairs_fast.open3d_inliers(knn_distances(rng.random((60, 3)), 8, threads=1), 1.0)
     try:
         import torch
-    except ImportError:         # the robot runtime: only the k-NN and the box vote
+    except ImportError:         # the robot runtime: only the torch-free kernels above
         return time.perf_counter() - t
     from aom_torch.attributes.testing import random_image, random_model
 
