@@ -5,7 +5,9 @@ mask head's file reader.
 Nothing here needs torch, so the onnxruntime scorer (:mod:`aom_torch.attributes.onnx_scorer`)
 computes the mask stage with numpy alone; the torch path (:func:`~aom_torch.attributes.pooling.mask_stage`)
 uses the same statistics and a test checks that the numpy membership and histograms equal its
-tensor ones.
+tensor ones. Where numba is available, the pixel statistics of uint8 images and the gathering,
+centring and filtering of the shape statistics' points run as compiled kernels
+(:mod:`aom_torch.attributes._fast`, the same values bit for bit; BLAS and LAPACK stay numpy's).
 
 >>> import numpy as np
 >>> appearance_statistics(np.full((4, 4, 3), 200, np.uint8), [np.ones((4, 4), bool)], [[0, 0, 4, 4]]).shape
@@ -19,6 +21,7 @@ from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
 
+from aom_torch.attributes import _fast
 from aom_torch.attributes.colour import HUE_MIN_SATURATION, HUE_MIN_VALUE, colour_fractions, plane_fractions
 from aom_torch.attributes.files import META_FILE, TENSORS_FILE
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
@@ -112,6 +115,10 @@ def pixel_statistics(rgb: np.ndarray, masks: Sequence[Optional[np.ndarray]], box
     h, w = img.shape[:2]
     app = np.zeros((len(boxes), APPEARANCE_SIZE))
     mat = np.zeros((len(boxes), MATERIAL_SIZE))
+    if _fast.AVAILABLE and img.dtype == np.uint8 and all(
+            m is None or np.shape(m) == (h, w) for m in masks[:len(boxes)]):
+        _fast.pixel_statistics_u8(img, masks, boxes, appearance, material, app, mat)   # the same values
+        return np.clip(app, 0.0, 1.0), np.clip(mat, 0.0, 1.0)
     vmed = 0.0
     if appearance and h and w:  # the frame's median value, on every 4th pixel
         sub = _float_pixels(img[::4, ::4], img.dtype)
@@ -255,29 +262,46 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
     else:
         rot, up = np.eye(3), np.array([0.0, -1.0, 0.0])
     basis = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]  # of the horizontal plane
+    # the compiled kernels gather, centre and filter the points (the same values); BLAS and LAPACK stay numpy's
+    fast = _fast.AVAILABLE and all(m is None or np.shape(m) == (h, w) for m in masks[:len(boxes)])
+    if fast:
+        d = np.ascontiguousarray(d)
     for i, box in enumerate(boxes):
         ys, xs = _box_slices(box, w, h)
         m = masks[i] if i < len(masks) else None
-        if m is not None:
-            sel = np.asarray(m, dtype=bool)[ys, xs]
-        else:
-            sel = np.ones((ys.stop - ys.start, xs.stop - xs.start), bool)
-        if not sel.any():
-            continue
-        dd = d[ys, xs]
-        ok = sel & (dd > 0) & np.isfinite(dd)
-        flat = np.flatnonzero(ok)  # row-major, as np.nonzero, and far faster
-        if len(flat) < 10:
-            continue
-        flat = flat[::max(1, len(flat) // MAX_POINTS)]
-        r, c = np.divmod(flat, ok.shape[1])
-        z = dd.reshape(-1)[flat].astype(np.float64)
-        u, v = c + xs.start + 0.5, r + ys.start + 0.5
-        p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], 1) @ rot.T
-        q = p - np.median(p, 0)
-        dist = np.linalg.norm(q, axis=1)
-        q = q[dist < 5 * np.median(dist) + 1e-6]                        # flying pixels out
-        q -= q.mean(0)
+        if fast:
+            nsel, nok, pc = _fast.shape_points(d, None if m is None else np.asarray(m, dtype=bool), (ys, xs),
+                                               (fx, fy, cx, cy), MAX_POINTS)
+            if nsel == 0 or nok < 10:
+                continue
+            p = pc @ rot.T
+            valid = nok / nsel
+            if np.isfinite(p).all():
+                q = _fast.shape_centre(p)
+            else:
+                fast = False
+        if not fast:
+            if m is not None:
+                sel = np.asarray(m, dtype=bool)[ys, xs]
+            else:
+                sel = np.ones((ys.stop - ys.start, xs.stop - xs.start), bool)
+            if not sel.any():
+                continue
+            dd = d[ys, xs]
+            ok = sel & (dd > 0) & np.isfinite(dd)
+            flat = np.flatnonzero(ok)  # row-major, as np.nonzero, and far faster
+            if len(flat) < 10:
+                continue
+            flat = flat[::max(1, len(flat) // MAX_POINTS)]
+            r, c = np.divmod(flat, ok.shape[1])
+            z = dd.reshape(-1)[flat].astype(np.float64)
+            u, v = c + xs.start + 0.5, r + ys.start + 0.5
+            p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], 1) @ rot.T
+            q = p - np.median(p, 0)
+            dist = np.linalg.norm(q, axis=1)
+            q = q[dist < 5 * np.median(dist) + 1e-6]                        # flying pixels out
+            q -= q.mean(0)
+            valid = float(ok.sum()) / float(sel.sum())
         ev, vec = np.linalg.eigh(q.T @ q / max(len(q), 1))
         s = 2 * np.sqrt(np.clip(ev[::-1], 0, None))                    # s1 >= s2 >= s3
         vec = vec[:, ::-1]
@@ -286,11 +310,11 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
         xy = horiz @ basis
         hev = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(xy.T) if len(xy) > 2 else np.zeros((2, 2))), 0, None))[::-1]
         line, circ = _fit_residuals(xy)
-        p95, p5 = np.percentile(hz, [95, 5])
+        p95, p5 = _fast.percentile_95_5(hz) if fast else np.percentile(hz, [95, 5])
         vz = p95 - p5
         out[i] = [1.0, *(s / EXTENT_SCALE), s[1] / max(s[0], 1e-9), s[2] / max(s[0], 1e-9),
                   s[2] / max(s[1], 1e-9), abs(vec[:, 0] @ up), abs(vec[:, 2] @ up), vz / EXTENT_SCALE,
-                  *(4 * hev / EXTENT_SCALE), line, circ, float(ok.sum()) / float(sel.sum())]
+                  *(4 * hev / EXTENT_SCALE), line, circ, valid]
     return np.clip(out, 0.0, 1.0)
 
 

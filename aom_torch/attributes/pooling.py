@@ -132,10 +132,12 @@ def box_stage(features: AttributeFeatures, image, boxes) -> BoxStage:
 
 def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequence[Optional[np.ndarray]]] = None,
                depth: Optional[np.ndarray] = None, intrinsics: Optional[Sequence[float]] = None,
-               T_world_cam: Optional[np.ndarray] = None, fractions: bool = False):
+               T_world_cam: Optional[np.ndarray] = None, fractions: bool = False, pixels: Optional[np.ndarray] = None):
     """The rest of :func:`pooled_features` once the masks are known: ``(box, pooled)`` features;
     with ``fractions`` also the masks' HSV fractions ``(D, 10)`` float64 (the appearance
-    statistics' first columns, :func:`~aom_torch.attributes.colour.hue_probabilities` reuses them)."""
+    statistics' first columns, :func:`~aom_torch.attributes.colour.hue_probabilities` reuses them).
+    ``pixels``: the ``(H, W, 3)`` uint8 image ``st.rgb`` was made from (``/ 255``, the same float32
+    values), read by the pixel statistics instead of ``st.rgb`` (their compiled kernels take uint8)."""
     b, rgb = st.boxes, st.rgb
     d = b.shape[0]
     if d == 0:
@@ -150,7 +152,9 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
         hb = mask_membership(s.hog_xy, mt)
         pooled = torch.cat([mask_histograms(codes[0], px, kc), mask_histograms(codes[1], px, kt),
                             mask_histograms(codes[2], hb, kh)], 1).cpu()
-    img = rgb[0].permute(1, 2, 0).cpu().numpy()
+    if pixels is not None and (pixels.dtype != np.uint8 or pixels.shape != (h, w, 3)):
+        raise InputError(f"pixels: expected the ({h}, {w}, 3) uint8 image, got {pixels.shape} {pixels.dtype}")
+    img = rgb[0].permute(1, 2, 0).cpu().numpy() if pixels is None else pixels
     bl = b.cpu().tolist()
     ml = [m.numpy() for m in mt.cpu()]
     app, mat = pixel_statistics(img, ml, bl)  # appearance and material statistics in one pass over the pixels

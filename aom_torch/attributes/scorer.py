@@ -160,8 +160,9 @@ class AttributeScorer:
 
         masks = list(masks)[:len(boxes)] + [None] * max(0, len(boxes) - len(masks))
         k = frame.intrinsics
+        rgb = frame.rgb if isinstance(frame.rgb, np.ndarray) and frame.rgb.dtype == np.uint8 else None
         xb, xm, fractions = mask_stage(self.model.features, st, masks, frame.depth, (k.fx, k.fy, k.cx, k.cy),
-                                       frame.T_world_cam, fractions=True)
+                                       frame.T_world_cam, fractions=True, pixels=rgb)
         dev = self.model.weight.device
         with torch.no_grad():
             p = attribute_probabilities(xb.to(dev), self.model.weight, self.model.bias)
