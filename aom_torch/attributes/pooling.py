@@ -42,7 +42,8 @@ import torch
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, EXTENT_SCALE, HEAD_FORMAT, HEAD_KEY,  # noqa: F401
                                                 HEAD_TENSOR_NAMES, HEAD_VERSION, MATERIAL_SIZE, MAX_POINTS,
                                                 RELATIVE_BINS, RELATIVE_MAX, SATURATION_BINS, SHAPE_SIZE, VALUE_BINS,
-                                                appearance_statistics, material_statistics, pixel_statistics,
+                                                appearance_statistics, box_mask_membership, check_masks,
+                                                code_histograms, material_statistics, pixel_statistics,
                                                 read_mask_head, shape_statistics)
 from aom_torch.core.errors import InputError, PathLike
 from aom_torch.features.extractor import AttributeFeatures, FrameSamples
@@ -146,17 +147,27 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
     h, w = int(rgb.shape[-2]), int(rgb.shape[-1])
     kc, kt, kh = features.sizes
     s, codes = st.samples, st.codes
-    with torch.no_grad():
-        mt = _mask_tensor(masks, b.cpu(), h, w).to(b.device)
-        px = mask_membership(s.pixel_xy, mt)
-        hb = mask_membership(s.hog_xy, mt)
-        pooled = torch.cat([mask_histograms(codes[0], px, kc), mask_histograms(codes[1], px, kt),
-                            mask_histograms(codes[2], hb, kh)], 1).cpu()
+    if b.device.type == "cpu":      # numpy's membership and histograms: the same values, without the (D, H, W) masks
+        check_masks(masks, d, h, w)
+        ml = [None] * d if masks is None else list(masks)
+        bn = b.numpy()
+        px = box_mask_membership(s.pixel_xy.numpy(), bn, ml, h, w)
+        hb = box_mask_membership(s.hog_xy.numpy(), bn, ml, h, w)
+        pooled = torch.from_numpy(np.concatenate([code_histograms(codes[0].numpy(), px, kc),
+                                                  code_histograms(codes[1].numpy(), px, kt),
+                                                  code_histograms(codes[2].numpy(), hb, kh)], 1))
+    else:
+        with torch.no_grad():
+            mt = _mask_tensor(masks, b.cpu(), h, w).to(b.device)
+            px = mask_membership(s.pixel_xy, mt)
+            hb = mask_membership(s.hog_xy, mt)
+            pooled = torch.cat([mask_histograms(codes[0], px, kc), mask_histograms(codes[1], px, kt),
+                                mask_histograms(codes[2], hb, kh)], 1).cpu()
+        ml = [m.numpy() for m in mt.cpu()]     # the masks cut to their boxes
     if pixels is not None and (pixels.dtype != np.uint8 or pixels.shape != (h, w, 3)):
         raise InputError(f"pixels: expected the ({h}, {w}, 3) uint8 image, got {pixels.shape} {pixels.dtype}")
     img = rgb[0].permute(1, 2, 0).cpu().numpy() if pixels is None else pixels
     bl = b.cpu().tolist()
-    ml = [m.numpy() for m in mt.cpu()]
     app, mat = pixel_statistics(img, ml, bl)  # appearance and material statistics in one pass over the pixels
     shp = shape_statistics(depth, ml, bl, intrinsics, T_world_cam)
     extra = torch.from_numpy(np.concatenate([app, shp, mat], 1)).float()

@@ -153,9 +153,10 @@ def test_shape_statistics_of_more_points_than_the_cap_and_of_a_non_contiguous_de
     _assert_same(*_both(monkeypatch, lambda: [M.shape_statistics(dt, masks, boxes, k, np.eye(4))]))
 
 
-def test_mask_stage_reading_the_uint8_frame_equals_the_float_image():
+def test_mask_stage_reading_the_uint8_frame_equals_the_float_image_and_the_tensor_histograms():
     import torch
 
+    from aom_torch.attributes import pooling as P
     from aom_torch.attributes.pooling import box_stage, mask_stage
     from aom_torch.attributes.testing import random_model
 
@@ -172,3 +173,10 @@ def test_mask_stage_reading_the_uint8_frame_equals_the_float_image():
     b = mask_stage(*args, fractions=True, pixels=img)
     assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
     np.testing.assert_array_equal(a[2], b[2])
+    # the code histograms (numpy's membership on the CPU) equal the tensor functions' on the (D, H, W) masks
+    mt = P._mask_tensor(masks, st.boxes, 48, 64)
+    px, hb = P.mask_membership(st.samples.pixel_xy, mt), P.mask_membership(st.samples.hog_xy, mt)
+    kc, kt, kh = model.features.sizes
+    ref = torch.cat([P.mask_histograms(st.codes[0], px, kc), P.mask_histograms(st.codes[1], px, kt),
+                     P.mask_histograms(st.codes[2], hb, kh)], 1)
+    assert torch.equal(a[1][:, :ref.shape[1]], ref) and ref.sum() > 0
