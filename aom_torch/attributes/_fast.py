@@ -29,9 +29,10 @@ AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``)."""
 
 _KERNELS = ("_pairwise_leaf", "_pairwise32", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts", "_value_median_u8",
-            "_pixel_row", "_shape_points", "_shape_centre", "_percentile_95_5")
+            "_pixel_row", "_cell_index", "_count_codes", "_mask_code_histograms", "_shape_points", "_shape_centre", "_percentile_95_5")
 
 _SQRT3 = float(np.sqrt(3.0))
+_INT64_MIN = np.iinfo(np.int64).min
 _BOUNDARY = 1e-9
 """Opponent coordinates with ``||y| - |x|| <= _BOUNDARY (|y| + |x|)`` are binned by numpy's ``arctan2``."""
 _QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95, 0.99)
@@ -528,3 +529,55 @@ def percentile_95_5(v: np.ndarray) -> tuple[float, float]:
     """``np.percentile(v, [95, 5])`` of a finite float64 array (numpy's sort is the faster one)."""
     _compile()
     return _percentile_95_5(np.sort(v))
+
+
+def _cell_index(v, n):
+    """``np.clip(np.floor(v).astype(np.int64), 0, n - 1)`` of one float32 coordinate (the cast of a
+    non-finite or out-of-range value gives int64's minimum on x86, so 0)."""
+    f = math.floor(np.float64(v))
+    i = int(f) if -9.2e18 < f < 9.2e18 else _INT64_MIN
+    return min(max(i, 0), n - 1)
+
+
+def _count_codes(xy, codes, x0, y0, x1, y1, mask, has_mask, h, w, out, k0, k):
+    """The normalised histogram (float32, into ``out[k0:k0 + k]``) of the ``codes`` of the samples
+    whose centre pixel ``xy[i]`` lies in box ``[x0, x1) x [y0, y1)`` and in ``mask``."""
+    counts = np.zeros(k, np.int64)
+    for i in range(xy.shape[0]):
+        xi = _cell_index(xy[i, 0], w)
+        yi = _cell_index(xy[i, 1], h)
+        if xi >= x0 and xi < x1 and yi >= y0 and yi < y1 and (not has_mask or mask[yi, xi]):
+            c = codes[i]
+            if 0 <= c < k:
+                counts[c] += 1
+    total = 0
+    for j in range(k):
+        total += counts[j]
+    den = np.float32(max(np.float64(total), 1.0))
+    for j in range(k):
+        out[k0 + j] = np.float32(np.float32(counts[j]) / den)
+
+
+def _mask_code_histograms(pxy, hxy, cc, ct, ch, x0, y0, x1, y1, mask, has_mask, h, w, kc, kt, kh, out):
+    """One detection's colour, texton (pixel samples ``pxy``) and HOG (blocks ``hxy``) histograms."""
+    _count_codes(pxy, cc, x0, y0, x1, y1, mask, has_mask, h, w, out, 0, kc)
+    _count_codes(pxy, ct, x0, y0, x1, y1, mask, has_mask, h, w, out, kc, kt)
+    _count_codes(hxy, ch, x0, y0, x1, y1, mask, has_mask, h, w, out, kc + kt, kh)
+
+
+def mask_code_histograms(pixel_xy, hog_xy, codes, boxes, masks, sizes, height: int, width: int) -> np.ndarray:
+    """:func:`~aom_torch.attributes.mask_features.box_mask_membership` and
+    :func:`~aom_torch.attributes.mask_features.code_histograms` of the three codes in one kernel
+    call per detection: ``(D, Kc + Kt + Kh)`` float32."""
+    _compile()
+    kc, kt, kh = (int(k) for k in sizes)
+    out = np.zeros((len(boxes), kc + kt + kh), np.float32)
+    pxy, hxy = np.ascontiguousarray(pixel_xy), np.ascontiguousarray(hog_xy)
+    cc, ct, ch = (np.ascontiguousarray(c, np.int64) for c in codes)
+    none = np.zeros((1, 1), bool)
+    for i, (x0, y0, x1, y1) in enumerate(np.round(np.asarray(boxes, np.float64)).astype(np.int64).tolist()):
+        m = None if masks[i] is None else np.asarray(masks[i])
+        m = none if m is None else (m if m.dtype == np.bool_ else m != 0)
+        _mask_code_histograms(pxy, hxy, cc, ct, ch, x0, y0, x1, y1, m, m is not none, height, width,
+                              kc, kt, kh, out[i])
+    return out

@@ -360,6 +360,23 @@ def code_histograms(codes: np.ndarray, member: np.ndarray, num_codes: int) -> np
     return out
 
 
+def mask_code_histograms(pixel_xy: np.ndarray, hog_xy: np.ndarray, codes: Sequence[np.ndarray], boxes: np.ndarray,
+                         masks: Sequence[Optional[np.ndarray]], sizes: Sequence[int], height: int,
+                         width: int) -> np.ndarray:
+    """``(D, Kc + Kt + Kh)`` float32: the colour and texton histograms of the pixel samples
+    (``pixel_xy``, ``codes[0]``, ``codes[1]``) and the HOG histogram of the blocks (``hog_xy``,
+    ``codes[2]``) in each box and mask: :func:`box_mask_membership` then :func:`code_histograms`
+    (with numba, one compiled kernel call per detection, the same values). Masks must be
+    ``(height, width)`` (:func:`check_masks`)."""
+    if _fast.AVAILABLE:
+        return _fast.mask_code_histograms(pixel_xy, hog_xy, codes, boxes, masks, sizes, height, width)
+    px = box_mask_membership(pixel_xy, boxes, masks, height, width)
+    hb = box_mask_membership(hog_xy, boxes, masks, height, width)
+    kc, kt, kh = sizes
+    return np.concatenate([code_histograms(codes[0], px, kc), code_histograms(codes[1], px, kt),
+                           code_histograms(codes[2], hb, kh)], 1)
+
+
 HEAD_FORMAT = "aom_torch.attributes.mask_head"
 HEAD_VERSION = 2
 """2: the mask features end with :func:`material_statistics` (YAML ``material_size``); a version-1

@@ -38,9 +38,9 @@ import numpy as np
 
 from aom_torch.attributes.colour import COLOUR_NAMES, hue_probabilities
 from aom_torch.attributes.files import META_FILE, ONNX_FILE, default_model_dir
-from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, MATERIAL_SIZE, SHAPE_SIZE, HeadArrays,
-                                                box_mask_membership, check_masks, code_histograms, pixel_statistics,
-                                                read_mask_head, shape_statistics)
+from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, MATERIAL_SIZE, SHAPE_SIZE, HeadArrays, check_masks,
+                                                mask_code_histograms, pixel_statistics, read_mask_head,
+                                                shape_statistics)
 from aom_torch.core.errors import ConfigError, InputError, ModelFileError, PathLike
 
 BOX_STAGE_GRAPH = "box_stage"
@@ -244,10 +244,7 @@ class OnnxAttributeScorer:
         check_masks(masks, d, h, w)
         sub, boxes = [masks[i] for i in rows], st.boxes[rows]
         kc, kt, kh = self.sizes
-        px = box_mask_membership(st.pixel_xy, boxes, sub, h, w)
-        hb = box_mask_membership(st.hog_xy, boxes, sub, h, w)
-        pooled = [code_histograms(st.codes[0], px, kc), code_histograms(st.codes[1], px, kt),
-                  code_histograms(st.codes[2], hb, kh)]
+        pooled = [mask_code_histograms(st.pixel_xy, st.hog_xy, st.codes, boxes, sub, (kc, kt, kh), h, w)]
         bl = boxes.tolist()
         k = frame.intrinsics
         # uint8 / 255 in float32 inside, the same values as the torch path's float image

@@ -42,9 +42,9 @@ import torch
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, EXTENT_SCALE, HEAD_FORMAT, HEAD_KEY,  # noqa: F401
                                                 HEAD_TENSOR_NAMES, HEAD_VERSION, MATERIAL_SIZE, MAX_POINTS,
                                                 RELATIVE_BINS, RELATIVE_MAX, SATURATION_BINS, SHAPE_SIZE, VALUE_BINS,
-                                                appearance_statistics, box_mask_membership, check_masks,
-                                                code_histograms, material_statistics, pixel_statistics,
-                                                read_mask_head, shape_statistics)
+                                                appearance_statistics, check_masks, mask_code_histograms,
+                                                material_statistics, pixel_statistics, read_mask_head,
+                                                shape_statistics)
 from aom_torch.core.errors import InputError, PathLike
 from aom_torch.features.extractor import AttributeFeatures, FrameSamples
 
@@ -150,12 +150,8 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
     if b.device.type == "cpu":      # numpy's membership and histograms: the same values, without the (D, H, W) masks
         check_masks(masks, d, h, w)
         ml = [None] * d if masks is None else list(masks)
-        bn = b.numpy()
-        px = box_mask_membership(s.pixel_xy.numpy(), bn, ml, h, w)
-        hb = box_mask_membership(s.hog_xy.numpy(), bn, ml, h, w)
-        pooled = torch.from_numpy(np.concatenate([code_histograms(codes[0].numpy(), px, kc),
-                                                  code_histograms(codes[1].numpy(), px, kt),
-                                                  code_histograms(codes[2].numpy(), hb, kh)], 1))
+        pooled = torch.from_numpy(mask_code_histograms(s.pixel_xy.numpy(), s.hog_xy.numpy(),
+                                                       [c.numpy() for c in codes], b.numpy(), ml, (kc, kt, kh), h, w))
     else:
         with torch.no_grad():
             mt = _mask_tensor(masks, b.cpu(), h, w).to(b.device)

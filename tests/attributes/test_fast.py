@@ -180,3 +180,26 @@ def test_mask_stage_reading_the_uint8_frame_equals_the_float_image_and_the_tenso
     ref = torch.cat([P.mask_histograms(st.codes[0], px, kc), P.mask_histograms(st.codes[1], px, kt),
                      P.mask_histograms(st.codes[2], hb, kh)], 1)
     assert torch.equal(a[1][:, :ref.shape[1]], ref) and ref.sum() > 0
+
+
+def test_mask_code_histograms_equal_numpys_membership_and_histograms(monkeypatch):
+    rng = np.random.default_rng(10)
+    for trial in range(30):
+        h, w, d, n, m = (int(rng.integers(5, 50)), int(rng.integers(5, 50)), int(rng.integers(1, 6)),
+                         int(rng.integers(0, 400)), int(rng.integers(0, 100)))
+        dtype = np.float32 if trial % 3 else np.float64
+        pxy = np.stack([rng.uniform(-2, w + 2, n), rng.uniform(-2, h + 2, n)], 1).astype(dtype)
+        hxy = np.stack([rng.uniform(-2, w + 2, m), rng.uniform(-2, h + 2, m)], 1).astype(dtype)
+        if n > 3:
+            pxy[:3] = [[np.nan, 1.0], [np.inf, 2.0], [1.0, -np.inf]]                # non-finite centres: cell 0
+        x0, y0 = rng.integers(0, w - 1, d), rng.integers(0, h - 1, d)
+        boxes = np.stack([x0, y0, x0 + rng.integers(1, w - x0 + 1), y0 + rng.integers(1, h - y0 + 1)], 1)
+        boxes = np.minimum(boxes, [w, h, w, h]).astype(np.float32)
+        masks = [None if rng.random() < 0.3 else (rng.random((h, w)) < 0.5).astype(rng.choice([np.uint8, bool]))
+                 for _ in range(d)]
+        sizes = (7, 9, 5)
+        codes = [rng.integers(0, k, len(xy)) for k, xy in zip(sizes, (pxy, pxy, hxy))]
+        with np.errstate(invalid="ignore"):
+            fast, slow = _both(monkeypatch, lambda: M.mask_code_histograms(pxy, hxy, codes, boxes, masks, sizes, h, w))
+        assert fast.dtype == slow.dtype == np.float32
+        np.testing.assert_array_equal(fast, slow)
