@@ -260,13 +260,16 @@ def _pixel_row(img, mask, has_mask, y0, y1, x0, x1, lut, den, quantiles, do_app,
                     q = np.float32(q - np.float32(360.0))
                 s6 = int(np.float32(q / np.float32(60.0)))
                 hue[0 if s6 >= 6 else s6] += 1
-            val4[min(int(np.float32(mx * np.float32(4.0))), 3)] += 1
-            vh[min(int(np.float32(mx * np.float32(8.0))), 7)] += 1
             sh[min(int(np.float32(sat * np.float32(4.0))), 3)] += 1
-            rel[min(int(np.float32(np.float32(mx / den) * np.float32(4.0))), 7)] += 1
             if mx >= np.float32(0.9) and sat < np.float32(0.2):
                 highlight += 1
-    if do_app:
+    if do_app:          # the value histograms from the counts of the value levels
+        for lv in range(256):
+            c = vcount[lv]
+            mx = lut[lv]
+            val4[min(int(np.float32(mx * np.float32(4.0))), 3)] += c
+            vh[min(int(np.float32(mx * np.float32(8.0))), 7)] += c
+            rel[min(int(np.float32(np.float32(mx / den) * np.float32(4.0))), 7)] += c
         for j in range(6):
             app[j] = hue[j] / n
         for j in range(4):
