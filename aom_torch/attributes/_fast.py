@@ -1,5 +1,8 @@
 """Compiled kernels (numba) of the mask statistics of :mod:`aom_torch.attributes.mask_features`: the
-appearance and material statistics of a uint8 image's masked pixels in one kernel call per mask.
+appearance and material statistics of a uint8 image's masked pixels in one kernel call per mask,
+the shape statistics' point gathering, centring and outlier filter (the 3x3 products, ``eigh``,
+``cov`` and the circle fit stay numpy's BLAS / LAPACK calls, whose summation order a kernel cannot
+reproduce), and the sample membership with the three code histograms of a detection.
 
 They compute what the numpy code computes, in the same float32 / float64 operations and order, so
 the statistics are the same bit for bit: uint8 pixels take only 256 float32 values (``k / 255``),
@@ -28,8 +31,9 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``)."""
 
-_KERNELS = ("_pairwise_leaf", "_pairwise32", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts", "_value_median_u8",
-            "_pixel_row", "_cell_index", "_count_codes", "_mask_code_histograms", "_shape_points", "_shape_centre", "_percentile_95_5")
+_KERNELS = ("_pairwise_leaf", "_pairwise32", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts",
+            "_value_median_u8", "_pixel_row", "_cell_index", "_count_codes", "_mask_code_histograms", "_shape_points",
+            "_shape_centre", "_percentile_95_5")
 
 _SQRT3 = float(np.sqrt(3.0))
 _INT64_MIN = np.iinfo(np.int64).min

@@ -74,7 +74,8 @@ def warm_up() -> float:
     knn_distances(rng.random((600, 3)), 8, threads=1)
     from aom_torch.attributes.mask_features import mask_code_histograms, pixel_statistics, shape_statistics  # no torch
 
-    img, mask, boxes = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8), rng.random((24, 32)) < 0.6, [[2, 3, 30, 22]] * 2
+    img, mask = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8), rng.random((24, 32)) < 0.6
+    boxes = [[2, 3, 30, 22]] * 2
     pixel_statistics(img, [mask, None], boxes)
     shape_statistics(np.full((24, 32), 1.5, np.float32), [mask, None], boxes, (30.0, 30.0, 16.0, 12.0), np.eye(4))
     xy = (rng.random((40, 2)) * 20).astype(np.float32)
