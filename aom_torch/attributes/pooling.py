@@ -42,8 +42,9 @@ import torch
 from aom_torch.attributes.mask_features import (APPEARANCE_SIZE, EXTENT_SCALE, HEAD_FORMAT, HEAD_KEY,  # noqa: F401
                                                 HEAD_TENSOR_NAMES, HEAD_VERSION, MATERIAL_SIZE, MAX_POINTS,
                                                 RELATIVE_BINS, RELATIVE_MAX, SATURATION_BINS, SHAPE_SIZE, VALUE_BINS,
-                                                appearance_statistics, material_statistics, pixel_statistics,
-                                                read_mask_head, shape_statistics)
+                                                appearance_statistics, check_masks, mask_code_histograms,
+                                                material_statistics, pixel_statistics, read_mask_head,
+                                                shape_statistics)
 from aom_torch.core.errors import InputError, PathLike
 from aom_torch.features.extractor import AttributeFeatures, FrameSamples
 
@@ -132,10 +133,12 @@ def box_stage(features: AttributeFeatures, image, boxes) -> BoxStage:
 
 def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequence[Optional[np.ndarray]]] = None,
                depth: Optional[np.ndarray] = None, intrinsics: Optional[Sequence[float]] = None,
-               T_world_cam: Optional[np.ndarray] = None, fractions: bool = False):
+               T_world_cam: Optional[np.ndarray] = None, fractions: bool = False, pixels: Optional[np.ndarray] = None):
     """The rest of :func:`pooled_features` once the masks are known: ``(box, pooled)`` features;
     with ``fractions`` also the masks' HSV fractions ``(D, 10)`` float64 (the appearance
-    statistics' first columns, :func:`~aom_torch.attributes.colour.hue_probabilities` reuses them)."""
+    statistics' first columns, :func:`~aom_torch.attributes.colour.hue_probabilities` reuses them).
+    ``pixels``: the ``(H, W, 3)`` uint8 image ``st.rgb`` was made from (``/ 255``, the same float32
+    values), read by the pixel statistics instead of ``st.rgb`` (their compiled kernels take uint8)."""
     b, rgb = st.boxes, st.rgb
     d = b.shape[0]
     if d == 0:
@@ -144,15 +147,23 @@ def mask_stage(features: AttributeFeatures, st: BoxStage, masks: Optional[Sequen
     h, w = int(rgb.shape[-2]), int(rgb.shape[-1])
     kc, kt, kh = features.sizes
     s, codes = st.samples, st.codes
-    with torch.no_grad():
-        mt = _mask_tensor(masks, b.cpu(), h, w).to(b.device)
-        px = mask_membership(s.pixel_xy, mt)
-        hb = mask_membership(s.hog_xy, mt)
-        pooled = torch.cat([mask_histograms(codes[0], px, kc), mask_histograms(codes[1], px, kt),
-                            mask_histograms(codes[2], hb, kh)], 1).cpu()
-    img = rgb[0].permute(1, 2, 0).cpu().numpy()
+    if b.device.type == "cpu":      # numpy's membership and histograms: the same values, without the (D, H, W) masks
+        check_masks(masks, d, h, w)
+        ml = [None] * d if masks is None else list(masks)
+        pooled = torch.from_numpy(mask_code_histograms(s.pixel_xy.numpy(), s.hog_xy.numpy(),
+                                                       [c.numpy() for c in codes], b.numpy(), ml, (kc, kt, kh), h, w))
+    else:
+        with torch.no_grad():
+            mt = _mask_tensor(masks, b.cpu(), h, w).to(b.device)
+            px = mask_membership(s.pixel_xy, mt)
+            hb = mask_membership(s.hog_xy, mt)
+            pooled = torch.cat([mask_histograms(codes[0], px, kc), mask_histograms(codes[1], px, kt),
+                                mask_histograms(codes[2], hb, kh)], 1).cpu()
+        ml = [m.numpy() for m in mt.cpu()]     # the masks cut to their boxes
+    if pixels is not None and (pixels.dtype != np.uint8 or pixels.shape != (h, w, 3)):
+        raise InputError(f"pixels: expected the ({h}, {w}, 3) uint8 image, got {pixels.shape} {pixels.dtype}")
+    img = rgb[0].permute(1, 2, 0).cpu().numpy() if pixels is None else pixels
     bl = b.cpu().tolist()
-    ml = [m.numpy() for m in mt.cpu()]
     app, mat = pixel_statistics(img, ml, bl)  # appearance and material statistics in one pass over the pixels
     shp = shape_statistics(depth, ml, bl, intrinsics, T_world_cam)
     extra = torch.from_numpy(np.concatenate([app, shp, mat], 1)).float()

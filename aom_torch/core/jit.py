@@ -96,6 +96,15 @@ def warm_up() -> float:
                                np.array([2.0, 3, -2, -3]))
         stairs_fast.near_depths(depth, valid, np.array([3, 20]), np.array([4, 15]), 3, 0.02)
         stairs_fast.open3d_inliers(knn_distances(rng.random((60, 3)), 8, threads=1), 1.0)
+    from aom_torch.attributes.mask_features import mask_code_histograms, pixel_statistics, shape_statistics  # no torch
+
+    img, mask = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8), rng.random((24, 32)) < 0.6
+    boxes = [[2, 3, 30, 22]] * 2
+    pixel_statistics(img, [mask, None], boxes)
+    shape_statistics(np.full((24, 32), 1.5, np.float32), [mask, None], boxes, (30.0, 30.0, 16.0, 12.0), np.eye(4))
+    xy = (rng.random((40, 2)) * 20).astype(np.float32)
+    mask_code_histograms(xy, xy[:10], [np.zeros(40, np.int64)] * 2 + [np.zeros(10, np.int64)],
+                         np.array(boxes, np.float32), [mask, None], (4, 4, 4), 24, 32)
     try:
         import torch
     except ImportError:         # the robot runtime: only the torch-free kernels above
