@@ -588,3 +588,19 @@ def mask_code_histograms(pixel_xy, hog_xy, codes, boxes, masks, sizes, height: i
         _mask_code_histograms(pxy, hxy, cc, ct, ch, x0, y0, x1, y1, m, m is not none, height, width,
                               kc, kt, kh, out[i])
     return out
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) the mask-statistics kernels on a tiny frame, through
+    the functions of :mod:`aom_torch.attributes.mask_features` that call them (no torch). Called by
+    :func:`aom_torch.core.jit.warm_up`."""
+    from aom_torch.attributes.mask_features import mask_code_histograms, pixel_statistics, shape_statistics
+
+    rng = np.random.default_rng(0)
+    img, mask = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8), rng.random((24, 32)) < 0.6
+    boxes = [[2, 3, 30, 22]] * 2
+    pixel_statistics(img, [mask, None], boxes)
+    shape_statistics(np.full((24, 32), 1.5, np.float32), [mask, None], boxes, (30.0, 30.0, 16.0, 12.0), np.eye(4))
+    xy = (rng.random((40, 2)) * 20).astype(np.float32)
+    mask_code_histograms(xy, xy[:10], [np.zeros(40, np.int64)] * 2 + [np.zeros(10, np.int64)],
+                         np.array(boxes, np.float32), [mask, None], (4, 4, 4), 24, 32)

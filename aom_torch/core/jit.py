@@ -82,29 +82,14 @@ def warm_up() -> float:
     box_votes(rng.random((50, 3)), rng.random((2, 22)), 0.1)
     segmentation_kernels.warm_up()
     try:
-        from aom_torch.stairs import _fast as stairs_fast
+        from aom_torch.stairs import _fast as stairs_kernels
     except ImportError:         # no OpenCV
-        stairs_fast = None
-    if stairs_fast is not None:  # the stair detector's image passes and the modeller's outlier test
-        depth = np.full((24, 32), 2.0, np.float32)
-        depth[5:9, 6:12] = 0.0
-        valid, ok, inv = stairs_fast.prepare_depth(depth, np.float32(0.3), 5.0, 3)
-        g = np.ones(depth.shape, np.float32)
-        stairs_fast.excess_gradient(g, g, g, g, 1.5)
-        stairs_fast.clear_margin(np.zeros(depth.shape, np.uint8), ok, 2)
-        stairs_fast.line_jumps(inv, np.array([[2.0, 12, 30, 12]]), np.linspace(0.05, 0.95, 8),
-                               np.array([2.0, 3, -2, -3]))
-        stairs_fast.near_depths(depth, valid, np.array([3, 20]), np.array([4, 15]), 3, 0.02)
-        stairs_fast.open3d_inliers(knn_distances(rng.random((60, 3)), 8, threads=1), 1.0)
-    from aom_torch.attributes.mask_features import mask_code_histograms, pixel_statistics, shape_statistics  # no torch
+        stairs_kernels = None
+    if stairs_kernels is not None:
+        stairs_kernels.warm_up()
+    from aom_torch.attributes import _fast as attribute_kernels   # no torch: the robot runtime's too
 
-    img, mask = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8), rng.random((24, 32)) < 0.6
-    boxes = [[2, 3, 30, 22]] * 2
-    pixel_statistics(img, [mask, None], boxes)
-    shape_statistics(np.full((24, 32), 1.5, np.float32), [mask, None], boxes, (30.0, 30.0, 16.0, 12.0), np.eye(4))
-    xy = (rng.random((40, 2)) * 20).astype(np.float32)
-    mask_code_histograms(xy, xy[:10], [np.zeros(40, np.int64)] * 2 + [np.zeros(10, np.int64)],
-                         np.array(boxes, np.float32), [mask, None], (4, 4, 4), 24, 32)
+    attribute_kernels.warm_up()
     try:
         import torch
     except ImportError:         # the robot runtime: only the torch-free kernels above

@@ -370,3 +370,20 @@ def open3d_inliers(dist: np.ndarray, std_ratio: float) -> np.ndarray:
     keep = np.empty(len(dist), np.bool_)
     _open3d_keep(np.ascontiguousarray(dist, dtype=np.float64), float(std_ratio), keep)
     return np.flatnonzero(keep).astype(np.int64)
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) the detector's image passes and the modeller's outlier
+    test on a tiny depth image. Called by :func:`aom_torch.core.jit.warm_up`."""
+    from aom_torch.reconstruction.knn_grid import knn_distances
+
+    rng = np.random.default_rng(0)
+    depth = np.full((24, 32), 2.0, np.float32)
+    depth[5:9, 6:12] = 0.0
+    valid, ok, inv = prepare_depth(depth, np.float32(0.3), 5.0, 3)
+    g = np.ones(depth.shape, np.float32)
+    excess_gradient(g, g, g, g, 1.5)
+    clear_margin(np.zeros(depth.shape, np.uint8), ok, 2)
+    line_jumps(inv, np.array([[2.0, 12, 30, 12]]), np.linspace(0.05, 0.95, 8), np.array([2.0, 3, -2, -3]))
+    near_depths(depth, valid, np.array([3, 20]), np.array([4, 15]), 3, 0.02)
+    open3d_inliers(knn_distances(rng.random((60, 3)), 8, threads=1), 1.0)
