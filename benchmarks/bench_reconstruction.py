@@ -3,7 +3,9 @@
 For each cloud and size, runs ``open3d ... remove_statistical_outlier(k, s)`` and
 ``aom_torch.reconstruction.statistical_outlier_removal(points, k, s)`` interleaved, ``--repeats``
 times each (after one warm-up), and reports the median times, their ratio (ours / Open3D) and
-the agreement of the inlier sets. Clouds:
+the agreement of the inlier sets; with numba installed also the CPU path of the refits,
+``remove_statistical_outliers(..., backend="grid")`` on float64 points (the compiled grid k-NN,
+column ``grid``). Clouds:
 
 * ``object``: an assembled multi-view object cloud as in Fig. 2.4 — a 30 cm sphere's surface
   with 2 mm noise, 95% of the points, and 5% sparse background points in a 2 m cube;
@@ -64,7 +66,11 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("this benchmark needs open3d (pip install open3d)")
     import torch
 
+    from aom_torch.reconstruction import knn_grid
     from aom_torch.reconstruction.outliers import statistical_outlier_removal
+    from aom_torch.reconstruction.outliers_numpy import remove_statistical_outliers
+
+    with_grid = knn_grid.AVAILABLE and args.device == "cpu"
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -85,9 +91,13 @@ def main(argv: list[str] | None = None) -> int:
                     torch.cuda.synchronize()
                 return r
 
+            def grid():
+                return remove_statistical_outliers(same, args.k, args.std, backend="grid")
+
             ref = np.asarray(pc.remove_statistical_outlier(args.k, args.std)[1])
             got = ours().cpu().numpy()
-            t_o3d, t_ours = [], []
+            got_grid = grid() if with_grid else None
+            t_o3d, t_ours, t_grid = [], [], []
             for _ in range(args.repeats):
                 t0 = time.perf_counter()
                 pc.remove_statistical_outlier(args.k, args.std)
@@ -95,13 +105,22 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 ours()
                 t_ours.append(time.perf_counter() - t0)
+                if with_grid:
+                    t0 = time.perf_counter()
+                    grid()
+                    t_grid.append(time.perf_counter() - t0)
             mo, mu = statistics.median(t_o3d), statistics.median(t_ours)
             row = {"cloud": kind, "n": n, "k": args.k, "std_ratio": args.std, "open3d_s": mo, "ours_s": mu,
                    "ratio": mu / mo, "open3d_inliers": int(len(ref)), "ours_inliers": int(len(got)),
                    "symmetric_difference": int(len(np.setxor1d(ref, got))), "identical": bool(np.array_equal(ref, got))}
+            line = ""
+            if with_grid:
+                mg = statistics.median(t_grid)
+                row.update(grid_s=mg, grid_ratio=mg / mo, grid_identical=bool(np.array_equal(ref, got_grid)))
+                line = f"  grid {mg:7.3f} s  ratio {mg / mo:5.2f}  identical={row['grid_identical']}"
             rows.append(row)
             print(f"{kind:8s} n={n:>7d}  open3d {mo:7.3f} s  ours {mu:7.3f} s  ratio {mu / mo:5.2f}  "
-                  f"inliers {len(ref)} / {len(got)}  identical={row['identical']}", flush=True)
+                  f"inliers {len(ref)} / {len(got)}  identical={row['identical']}{line}", flush=True)
     info = {"torch": torch.__version__, "open3d": o3d.__version__, "threads": torch.get_num_threads(),
             "cpu_count": os.cpu_count(), "machine": platform.processor() or platform.machine(),
             "dtype": args.dtype, "device": args.device, "repeats": args.repeats,
@@ -110,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"info": info, "results": rows}, fh, indent=1)
-    return 0 if all(r["identical"] for r in rows) else 1
+    return 0 if all(r["identical"] and r.get("grid_identical", True) for r in rows) else 1
 
 
 if __name__ == "__main__":
