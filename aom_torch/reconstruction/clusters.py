@@ -15,14 +15,173 @@ which Alg. 5.3 still runs on the model at every refit.
 
 from __future__ import annotations
 
+import sys
 from typing import Optional, Sequence
 
 import numpy as np
 from scipy import ndimage
 
+from aom_torch.core import jit
+
 __all__ = ["SegmentCache", "depth_segments", "main_component", "view_pixels"]
 
+AVAILABLE = jit.AVAILABLE
+"""Whether the compiled kernels label the segments and components (numba installed, ``AOM_NUMBA``
+not 0); the SciPy code runs otherwise (the same labels)."""
+
 _MAX_CELLS = 2_000_000
+
+_KERNELS = ("_mask_window", "_root", "_union", "_steps", "_depth_labels")
+
+
+def _compile() -> None:
+    jit.compile_kernels(globals(), _KERNELS)
+
+
+def _mask_window(words, per):
+    """Rows ``y0:y1`` and columns ``x0:x1`` holding the True pixels of a bool image seen as
+    ``(H, W / per)`` unsigned words of ``per`` pixels each (little-endian: pixel ``per * i + j`` is
+    byte ``j`` of word ``i``); ``y0 == y1`` when there are none."""
+    h, nw = words.shape
+    colany = np.zeros(nw, words.dtype)
+    y0 = h
+    y1 = 0
+    for y in range(h):
+        row = words[y]
+        r = words.dtype.type(0)
+        for i in range(nw):
+            v = row[i]
+            colany[i] |= v
+            r |= v
+        if r:
+            y0 = min(y0, y)
+            y1 = y + 1
+    if y0 >= y1:
+        return 0, 0, 0, 0
+    i0 = 0
+    while not colany[i0]:
+        i0 += 1
+    i1 = nw - 1
+    while not colany[i1]:
+        i1 -= 1
+    j0 = 0
+    while not (colany[i0] >> (8 * j0)) & 0xFF:
+        j0 += 1
+    j1 = per - 1
+    while not (colany[i1] >> (8 * j1)) & 0xFF:
+        j1 -= 1
+    return y0, y1, per * i0 + j0, per * i1 + j1 + 1
+
+
+def _root(parent, p):
+    """Root of ``p`` in the union-find forest ``parent`` (path halving): the first node whose parent
+    is itself or negative."""
+    while True:
+        q = parent[p]
+        if q == p or q < 0:
+            return p
+        g = parent[q]
+        if g < 0 or g == q:
+            return q
+        parent[p] = g
+        p = g
+
+
+def _union(parent, rp, q):
+    """Join the tree of root ``rp`` and that of node ``q``; returns the joined tree's root, the
+    smaller of the two."""
+    rq = _root(parent, q)
+    if rq < rp:
+        parent[rp] = rq
+        return rq
+    if rp < rq:
+        parent[rq] = rp
+    return rp
+
+
+def _steps(za, zb, va, vb, jump, jump_z2, code, bit):
+    """``code |= bit`` where pixels ``a`` and ``b`` (depths ``za``, ``zb``; valid ``va``, ``vb``) are
+    both valid and no depth step parts them (:func:`depth_segments`'s rule)."""
+    for i in range(len(code)):
+        a = np.float64(za[i])
+        b = np.float64(zb[i])
+        zm = min(a, b)
+        ok = va[i] & vb[i] & (abs(a - b) <= jump + jump_z2 * zm * zm)
+        code[i] |= np.uint8(bit) if ok else np.uint8(0)
+
+
+def _depth_labels(depth, mask, words, per, jump, jump_z2, labels):
+    """:func:`depth_segments` into ``labels`` (``(H, W)`` int32, all -1) over the window of ``mask``
+    (``words``, ``per``: :func:`_mask_window`'s view of it). Per pixel a code (16: valid depth in the
+    mask; 1, 2, 4, 8: joined to its left, upper left, upper and upper right neighbour), then
+    union-find in raster order, every root the smallest pixel of its tree (a union is skipped where
+    the neighbour is joined to one already joined: inside a surface only the left one is), then
+    the roots numbered as met: the order of SciPy's ``connected_components`` (by smallest node).
+    Returns the number of segments and their pixel counts."""
+    y0, y1, x0, x1 = _mask_window(words, per)
+    if y0 >= y1:
+        return 0, np.zeros(0, np.int64)
+    ww = x1 - x0
+    n = (y1 - y0) * ww
+    code = np.empty(n, np.uint8)
+    valid = np.empty(ww, np.bool_)
+    prev = np.empty(ww, np.bool_)
+    for y in range(y0, y1):
+        c = code[(y - y0) * ww:(y - y0 + 1) * ww]
+        d = depth[y, x0:x1]
+        mk = mask[y, x0:x1]
+        for i in range(ww):
+            v = (d[i] > 0) & mk[i]
+            valid[i] = v
+            c[i] = np.uint8(16) if v else np.uint8(0)
+        _steps(d[1:], d[:-1], valid[1:], valid[:-1], jump, jump_z2, c[1:], 1)
+        if y > y0:
+            u = depth[y - 1, x0:x1]
+            _steps(d[1:], u[:-1], valid[1:], prev[:-1], jump, jump_z2, c[1:], 2)
+            _steps(d, u, valid, prev, jump, jump_z2, c, 4)
+            _steps(d[:-1], u[1:], valid[:-1], prev[1:], jump, jump_z2, c[:-1], 8)
+        prev[:] = valid
+    parent = np.empty(n, np.int32)
+    rp = 0
+    for p in range(n):
+        k = code[p]
+        if k == 0:
+            parent[p] = -1
+            continue
+        if k & 1:                       # the left neighbour's root (nothing joined since)
+            parent[p] = rp
+        else:
+            parent[p] = p
+            rp = p
+        if k & 2 and not (k & 1 and code[p - 1] & 4):
+            rp = _union(parent, rp, p - ww - 1)
+        if k & 4 and not (k & 2 and code[p - ww] & 1) and not (k & 1 and code[p - 1] & 8):
+            rp = _union(parent, rp, p - ww)
+        if k & 8 and not (k & 4 and code[p - ww + 1] & 1):
+            rp = _union(parent, rp, p - ww + 1)
+    # number the roots as met; a numbered pixel's parent becomes -2 - its label
+    sizes = np.empty(n, np.int64)
+    num = 0
+    for p in range(n):
+        r = parent[p]
+        if r == -1:
+            continue
+        if r == p:
+            lab = num
+            num += 1
+            sizes[lab] = 0
+        else:
+            r = _root(parent, r)
+            lab = -2 - parent[r]
+        parent[p] = -2 - lab
+        sizes[lab] += 1
+    for y in range(y0, y1):
+        pr = parent[(y - y0) * ww:(y - y0 + 1) * ww]
+        out = labels[y, x0:x1]
+        for i in range(ww):
+            if pr[i] != -1:
+                out[i] = -2 - pr[i]
+    return num, sizes[:num].copy()
 
 
 def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
@@ -98,14 +257,30 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     Returns:
         ``(H, W)`` int32 labels (-1 outside the mask or without depth) and the number of components.
     """
+    return _segments(depth, mask, jump, jump_z2)[:2]
+
+
+def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) -> tuple[np.ndarray, int, Optional[np.ndarray]]:
+    """:func:`depth_segments`, and from the compiled kernel the pixels per segment (else None)."""
+    depth = np.asarray(depth)
+    mask = np.asarray(mask, dtype=bool)
+    labels = np.full(depth.shape, -1, dtype=np.int32)
+    if AVAILABLE and depth.ndim == 2 and mask.shape == depth.shape:
+        _compile()
+        if not mask.flags.c_contiguous:
+            mask = np.ascontiguousarray(mask)
+        if mask.shape[1] % 8 == 0 and sys.byteorder == "little":
+            words, per = mask.view(np.uint64), 8
+        else:
+            words, per = mask.view(np.uint8), 1
+        num, sizes = _depth_labels(depth, mask, words, per, float(jump), float(jump_z2), labels)
+        return labels, int(num), sizes
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
-    depth = np.asarray(depth)
-    valid = np.asarray(mask, dtype=bool) & (depth > 0)
-    labels = np.full(depth.shape, -1, dtype=np.int32)
+    valid = mask & (depth > 0)
     if not valid.any():
-        return labels, 0
+        return labels, 0, None
     rows = np.flatnonzero(valid.any(1))
     cols = np.flatnonzero(valid.any(0))
     y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
@@ -129,7 +304,7 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     graph = csr_matrix((np.ones(4 * n), nbr.reshape(-1), np.arange(0, 4 * n + 1, 4, dtype=np.int32)), shape=(n, n))
     num, lab = connected_components(graph, directed=False)
     labels[y0:y1, x0:x1][v] = lab.astype(np.int32)
-    return labels, int(num)
+    return labels, int(num), None
 
 
 class SegmentCache:
@@ -158,8 +333,10 @@ class SegmentCache:
         m = np.asarray(mask, dtype=bool)
         if self.exclude is not None:
             m = m & ~self.exclude
-        labels, num = depth_segments(self.depth, m, self.jump, self.jump_z2)
+        labels, num, sizes = _segments(self.depth, m, self.jump, self.jump_z2)
         self._items.append((mask, labels, num))
+        if sizes is not None:                       # the kernel counted them
+            self._sizes.append((mask, sizes))
         return labels, num
 
 

@@ -1,0 +1,98 @@
+"""The compiled kernels of the view cleaning (``reconstruction/clusters.py``, numba) against the
+SciPy / numpy code they replace: the same depth-segment labels, numbered in the same order, the
+same pixels per segment, and the same kept pixels and points."""
+
+import numpy as np
+import pytest
+
+from aom_torch.reconstruction import clusters
+
+pytestmark = pytest.mark.skipif(not clusters.AVAILABLE, reason="numba not installed (pip install aom-torch[fast])")
+
+
+def _both(monkeypatch, fn):
+    """``fn()`` with the compiled kernels, then with them switched off."""
+    fast = fn()
+    monkeypatch.setattr(clusters, "AVAILABLE", False)
+    slow = fn()
+    monkeypatch.setattr(clusters, "AVAILABLE", True)
+    return fast, slow
+
+
+def _scene(h, w, seed, dtype=np.float32):
+    """A depth image of a few planes with steps, noise, holes, NaN and far pixels."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:h, 0:w]
+    z = 1.0 + 0.01 * xx + 0.005 * yy
+    for _ in range(4):                              # boxes in front and behind
+        y0, x0 = rng.integers(0, h), rng.integers(0, w)
+        z[y0:y0 + rng.integers(1, h + 1), x0:x0 + rng.integers(1, w + 1)] += rng.uniform(-0.6, 0.8)
+    z += rng.normal(0, 0.004, (h, w))              # noise near the step threshold
+    z[rng.random((h, w)) < 0.05] = 0.0              # holes
+    z[rng.random((h, w)) < 0.01] = np.nan
+    z[rng.random((h, w)) < 0.01] = -1.0
+    return z.astype(dtype)
+
+
+def _mask(h, w, seed, fill=0.6):
+    rng = np.random.default_rng(seed + 100)
+    m = np.zeros((h, w), bool)
+    y0, x0 = rng.integers(0, max(1, h // 2)), rng.integers(0, max(1, w // 2))
+    m[y0:y0 + rng.integers(1, h + 1), x0:x0 + rng.integers(1, w + 1)] = True
+    return m & (rng.random((h, w)) < fill) | (rng.random((h, w)) < 0.02)
+
+
+def _same_segments(monkeypatch, depth, mask, jump=0.01, jump_z2=0.01):
+    (fl, fn, fs), (sl, sn, ss) = _both(monkeypatch, lambda: clusters._segments(depth, mask, jump, jump_z2))
+    assert fn == sn and fl.dtype == sl.dtype == np.int32 and np.array_equal(fl, sl)
+    assert ss is None and np.array_equal(fs, np.bincount(sl[sl >= 0], minlength=sn))
+    return fn
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", [(48, 64), (37, 51), (1, 9), (9, 1), (120, 160)])
+def test_depth_segments_equal_scipys_labels(monkeypatch, dtype, shape):
+    h, w = shape
+    nums = [_same_segments(monkeypatch, _scene(h, w, seed, dtype), _mask(h, w, seed, fill))
+            for seed in range(6) for fill in (0.5, 0.95, 1.0)]
+    assert max(nums) > 2 or h * w < 20
+
+
+def test_depth_segments_edge_cases(monkeypatch):
+    h, w = 24, 32
+    depth = _scene(h, w, 1)
+    assert _same_segments(monkeypatch, depth, np.zeros((h, w), bool)) == 0
+    assert _same_segments(monkeypatch, np.zeros((h, w)), np.ones((h, w), bool)) == 0
+    for y, x in ((0, 0), (h - 1, w - 1), (0, w - 1), (h - 1, 0), (7, 13)):
+        one = np.zeros((h, w), bool)
+        one[y, x] = True
+        assert _same_segments(monkeypatch, np.ones((h, w)), one) == 1
+    full = np.ones((h, w), bool)
+    assert _same_segments(monkeypatch, np.ones((h, w), np.float32), full) == 1
+    _same_segments(monkeypatch, depth, full)
+    # a checkerboard: only diagonal neighbours; an inf pixel joins nothing
+    check = (np.add.outer(np.arange(h), np.arange(w)) % 2 == 0)
+    inf = np.ones((h, w))
+    inf[5, 7] = np.inf
+    assert _same_segments(monkeypatch, inf, check) == 2
+    # views and non-bool masks (the kernel gets a contiguous copy)
+    big_d, big_m = _scene(2 * h, 2 * w, 2), _mask(2 * h, 2 * w, 2)
+    _same_segments(monkeypatch, big_d[::2, ::2], big_m[::2, ::2])
+    _same_segments(monkeypatch, big_d[3:3 + h, 5:5 + w], big_m[3:3 + h, 5:5 + w].astype(np.uint8))
+    # other thresholds
+    _same_segments(monkeypatch, depth, full, 0.0, 0.05)
+    _same_segments(monkeypatch, depth, full, 0.05, 0.0)
+
+
+def test_segment_cache_sizes_match_the_labels(monkeypatch):
+    depth, mask = _scene(60, 80, 4), _mask(60, 80, 4)
+    exclude = np.zeros((60, 80), bool)
+    exclude[40:] = True
+
+    def run():
+        cache = clusters.SegmentCache(depth, 0.01, 0.01, exclude)
+        labels, num = cache.get(mask)
+        return labels, num, cache.sizes(mask)
+
+    (fl, fn, fs), (sl, sn, ss) = _both(monkeypatch, run)
+    assert fn == sn and np.array_equal(fl, sl) and np.array_equal(fs, ss) and fs.dtype == ss.dtype
