@@ -15,6 +15,7 @@ which Alg. 5.3 still runs on the model at every refit.
 
 from __future__ import annotations
 
+import math
 import sys
 from typing import Optional, Sequence
 
@@ -22,6 +23,7 @@ import numpy as np
 from scipy import ndimage
 
 from aom_torch.core import jit
+from aom_torch.reconstruction.voxel import bounds
 
 __all__ = ["SegmentCache", "depth_segments", "main_component", "view_pixels"]
 
@@ -31,7 +33,7 @@ not 0); the SciPy code runs otherwise (the same labels)."""
 
 _MAX_CELLS = 2_000_000
 
-_KERNELS = ("_mask_window", "_root", "_union", "_steps", "_depth_labels")
+_KERNELS = ("_mask_window", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
 
 
 def _compile() -> None:
@@ -184,6 +186,82 @@ def _depth_labels(depth, mask, words, per, jump, jump_z2, labels):
     return num, sizes[:num].copy()
 
 
+def _main_voxels(pts, lo, edge, cells, min_points, keep_fraction):
+    """:func:`main_component` on its grid (origin ``lo``, edge ``edge``, ``cells`` per axis):
+    union-find over the occupied voxels in raster order, each joined to its 13 earlier
+    26-neighbours; a component's size is its points; a point of a sparse voxel is kept when one
+    of its voxel's 26 neighbours is a kept voxel (SciPy's ``binary_dilation``)."""
+    n = pts.shape[0]
+    c0, c1, c2 = cells[0], cells[1], cells[2]
+    flat = np.empty(n, np.int64)
+    count = np.zeros(c0 * c1 * c2, np.int32)
+    for i in range(n):
+        a = min(np.int64(math.floor((pts[i, 0] - lo[0]) / edge)), c0 - 1)
+        b = min(np.int64(math.floor((pts[i, 1] - lo[1]) / edge)), c1 - 1)
+        c = min(np.int64(math.floor((pts[i, 2] - lo[2]) / edge)), c2 - 1)
+        f = (a * c1 + b) * c2 + c
+        flat[i] = f
+        count[f] += 1
+    parent = np.full(c0 * c1 * c2, -1, np.int32)
+    occupied = 0
+    for a in range(c0):
+        for b in range(c1):
+            for c in range(c2):
+                f = (a * c1 + b) * c2 + c
+                if count[f] < min_points:
+                    continue
+                occupied += 1
+                parent[f] = f
+                rp = f
+                for da in range(-1, 1):
+                    aa = a + da
+                    if aa < 0:
+                        continue
+                    for db in range(-1, 2):
+                        bb = b + db
+                        if bb < 0 or bb >= c1 or (da == 0 and db > 0):
+                            continue
+                        for dc in range(-1, 2):
+                            cc = c + dc
+                            if cc < 0 or cc >= c2 or (da == 0 and db == 0 and dc >= 0):
+                                continue
+                            g = (aa * c1 + bb) * c2 + cc
+                            if parent[g] >= 0:
+                                rp = _union(parent, rp, g)
+    keep = np.ones(n, np.bool_)
+    if occupied == 0:
+        return keep
+    size = np.zeros(c0 * c1 * c2, np.int64)       # points per component, at its root
+    for f in range(c0 * c1 * c2):
+        if parent[f] >= 0:
+            r = _root(parent, f)
+            parent[f] = r
+            size[r] += count[f]
+    big = 0
+    for f in range(c0 * c1 * c2):
+        big = max(big, size[f])
+    thr = max(1.0, keep_fraction * big)
+    kept = np.zeros(c0 * c1 * c2, np.bool_)
+    for f in range(c0 * c1 * c2):
+        if parent[f] >= 0:
+            kept[f] = size[parent[f]] >= thr
+    for i in range(n):
+        f = flat[i]
+        if parent[f] >= 0:
+            keep[i] = kept[f]
+            continue
+        a = f // (c1 * c2)
+        b = (f // c2) % c1
+        c = f % c2
+        near = False
+        for aa in range(max(a - 1, 0), min(a + 2, c0)):
+            for bb in range(max(b - 1, 0), min(b + 2, c1)):
+                for cc in range(max(c - 1, 0), min(c + 2, c2)):
+                    near |= kept[(aa * c1 + bb) * c2 + cc]
+        keep[i] = near
+    return keep
+
+
 def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
                    keep_fraction: float = 0.25) -> np.ndarray:
     """Boolean mask of the points in the main connected component(s) of ``points``.
@@ -210,13 +288,17 @@ def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=bool)
-    lo = pts.min(0)
-    ext = pts.max(0) - lo
+    box = bounds(pts)                           # pts.min(0), pts.max(0) by a kernel
+    lo, hi = (pts.min(0), pts.max(0)) if box is None else box
+    ext = hi - lo
     edge = float(voxel)
     cells = np.floor(ext / edge).astype(np.int64) + 1
     while int(np.prod(cells)) > _MAX_CELLS:
         edge *= 1.5
         cells = np.floor(ext / edge).astype(np.int64) + 1
+    if AVAILABLE and box is not None:
+        _compile()
+        return _main_voxels(pts, lo, edge, cells, int(min_points), float(keep_fraction))
     ijk = np.minimum(np.floor((pts - lo) / edge).astype(np.int64), cells - 1)
     flat = np.ravel_multi_index(ijk.T, cells)
     counts = np.bincount(flat, minlength=int(np.prod(cells)))

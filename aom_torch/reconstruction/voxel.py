@@ -20,7 +20,7 @@ from aom_torch.core.errors import InputError
 AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels run (numba installed, ``AOM_NUMBA`` not 0)."""
 
-_KERNELS = ("_grid", "_keys", "_count", "_voxels")
+_KERNELS = ("_bounds", "_grid", "_keys", "_count", "_voxels")
 
 
 def _compile() -> None:
@@ -49,9 +49,13 @@ def voxel_downsample_weighted(points: np.ndarray, voxel: float, weights: Optiona
         raise InputError(f"{len(pts)} points but {len(w)} weights")
     if len(pts) == 0:
         return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
-    o = pts.min(axis=0) if origin is None else np.asarray(origin, dtype=np.float64)
-    if AVAILABLE and o.shape == (3,):
-        out = _downsample_compiled(pts, float(voxel), w, o)
+    box = bounds(pts)
+    if origin is None:
+        o = pts.min(axis=0) if box is None else box[0]
+    else:
+        o = np.asarray(origin, dtype=np.float64)
+    if box is not None and o.shape == (3,):
+        out = _downsample_compiled(pts, float(voxel), w, o, box)
         if out is not None:
             return out
     cells = np.floor((pts - o) / voxel).astype(np.int64)
@@ -77,11 +81,10 @@ def voxel_downsample_weighted(points: np.ndarray, voxel: float, weights: Optiona
     return cen, wsum, inverse
 
 
-def _downsample_compiled(pts: np.ndarray, voxel: float, w: np.ndarray, o: np.ndarray):
-    """:func:`voxel_downsample_weighted` by the kernels; None where they do not apply (points that
-    are not finite, a grid of 2^62 cells or more: the numpy code decides)."""
-    _compile()
-    lo, span = _grid(pts, o, voxel)
+def _downsample_compiled(pts: np.ndarray, voxel: float, w: np.ndarray, o: np.ndarray, box):
+    """:func:`voxel_downsample_weighted` by the kernels (``box``: the points' :func:`bounds`); None
+    where they do not apply (a grid of 2^62 cells or more: the numpy code decides)."""
+    lo, span = _grid(box[0], box[1], o, voxel)
     if span[0] < 0 or float(span[0]) * float(span[1]) * float(span[2]) >= 2.0 ** 62:
         return None
     n = len(pts)
@@ -100,13 +103,20 @@ def _downsample_compiled(pts: np.ndarray, voxel: float, w: np.ndarray, o: np.nda
     return cen, wsum, inverse
 
 
-def _grid(pts, o, voxel):
-    """The smallest cell ``floor((p - o) / voxel)`` per axis and the cells spanned, ``(3,)`` int64
-    each (the subtraction, division and floor are monotonic: the cells of the extreme
-    coordinates); span -1 when a coordinate or cell is not finite or beyond 2^62."""
+def bounds(points: np.ndarray) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """``points.min(axis=0), points.max(axis=0)`` of ``(N, 3)`` float64 points (N >= 1) by a kernel
+    (numpy's strided reductions over the rows take longer than the grid itself); None without
+    numba or where a coordinate is not finite."""
+    if not AVAILABLE or points.dtype != np.float64 or points.ndim != 2 or points.shape[1] != 3 or not len(points):
+        return None
+    _compile()
+    lo, hi, finite = _bounds(points)
+    return (lo, hi) if finite else None
+
+
+def _bounds(pts):
+    """Per axis the smallest and largest coordinate ``(3,)`` each, and whether all are finite."""
     n = pts.shape[0]
-    lo = np.zeros(3, np.int64)
-    span = np.full(3, -1, np.int64)
     a0, a1, a2 = pts[0, 0], pts[0, 1], pts[0, 2]
     b0, b1, b2 = a0, a1, a2
     nan = 0.0
@@ -119,17 +129,29 @@ def _grid(pts, o, voxel):
         b0 = v0 if v0 > b0 else b0
         b1 = v1 if v1 > b1 else b1
         b2 = v2 if v2 > b2 else b2
-    if nan != 0.0:
-        return lo, span
-    for d, a, b in ((0, a0, b0), (1, a1, b1), (2, a2, b2)):
-        fa = math.floor((a - o[d]) / voxel)
-        fb = math.floor((b - o[d]) / voxel)
+    lo = np.empty(3)
+    hi = np.empty(3)
+    lo[0], lo[1], lo[2] = a0, a1, a2
+    hi[0], hi[1], hi[2] = b0, b1, b2
+    return lo, hi, nan == 0.0
+
+
+def _grid(lo, hi, o, voxel):
+    """The smallest cell ``floor((p - o) / voxel)`` per axis and the cells spanned, ``(3,)`` int64
+    each, from the points' :func:`_bounds` (the subtraction, division and floor are monotonic: the
+    cells of the extreme coordinates); span -1 when a cell is not finite or beyond 2^62."""
+    lo_c = np.zeros(3, np.int64)
+    span = np.full(3, -1, np.int64)
+    for d in range(3):
+        fa = math.floor((lo[d] - o[d]) / voxel)
+        fb = math.floor((hi[d] - o[d]) / voxel)
         if not (abs(fa) < 2.0 ** 62 and abs(fb) < 2.0 ** 62):
             span[0] = -1
-            return lo, span
-        lo[d] = np.int64(fa)
-        span[d] = np.int64(fb) - lo[d] + 1
-    return lo, span
+            return lo_c, span
+        lo_c[d] = np.int64(fa)
+    for d in range(3):
+        span[d] = np.int64(math.floor((hi[d] - o[d]) / voxel)) - lo_c[d] + 1
+    return lo_c, span
 
 
 def _keys(pts, o, voxel, lo, span, shift):

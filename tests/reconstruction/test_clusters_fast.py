@@ -5,7 +5,7 @@ same pixels per segment, and the same kept pixels and points."""
 import numpy as np
 import pytest
 
-from aom_torch.reconstruction import clusters
+from aom_torch.reconstruction import clusters, voxel
 
 pytestmark = pytest.mark.skipif(not clusters.AVAILABLE, reason="numba not installed (pip install aom-torch[fast])")
 
@@ -14,8 +14,10 @@ def _both(monkeypatch, fn):
     """``fn()`` with the compiled kernels, then with them switched off."""
     fast = fn()
     monkeypatch.setattr(clusters, "AVAILABLE", False)
+    monkeypatch.setattr(voxel, "AVAILABLE", False)
     slow = fn()
     monkeypatch.setattr(clusters, "AVAILABLE", True)
+    monkeypatch.setattr(voxel, "AVAILABLE", True)
     return fast, slow
 
 
@@ -96,3 +98,48 @@ def test_segment_cache_sizes_match_the_labels(monkeypatch):
 
     (fl, fn, fs), (sl, sn, ss) = _both(monkeypatch, run)
     assert fn == sn and np.array_equal(fl, sl) and np.array_equal(fs, ss) and fs.dtype == ss.dtype
+
+
+def _same_component(monkeypatch, pts, *args):
+    fast, slow = _both(monkeypatch, lambda: clusters.main_component(pts, *args))
+    assert fast.dtype == slow.dtype == bool and np.array_equal(fast, slow)
+    return fast
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_main_component_equals_scipys_labels(monkeypatch, seed):
+    rng = np.random.default_rng(seed)
+    parts = [rng.uniform(0, rng.uniform(0.05, 0.5), (rng.integers(1, 3000), 3)) + rng.uniform(-1, 1, 3)
+             for _ in range(rng.integers(1, 6))]
+    stray = rng.uniform(-2, 2, (rng.integers(0, 40), 3))                    # sparse voxels
+    pts = np.concatenate(parts + [stray])
+    for voxel_edge, min_points, keep in ((0.04, 2, 0.25), (0.02, 3, 0.1), (0.1, 1, 0.5), (0.04, 2, 1.0)):
+        _same_component(monkeypatch, pts, voxel_edge, min_points, keep)
+
+
+def test_main_component_edge_cases(monkeypatch):
+    g = np.stack(np.meshgrid(*[np.arange(10) * 0.01] * 3, indexing="ij"), -1).reshape(-1, 3)
+    keep = _same_component(monkeypatch, np.concatenate([g, g + 0.1, g[:100] + [2.0, 0, 0]]), 0.04, 2)
+    assert keep[:2000].all() and not keep[2000:].any()
+    assert _same_component(monkeypatch, np.zeros((0, 3))).shape == (0,)
+    assert _same_component(monkeypatch, np.array([[0.0, 0, 0]]), 0.04, 2).all()   # no component
+    _same_component(monkeypatch, np.zeros((20, 3)), 0.04, 2)                       # one voxel
+    _same_component(monkeypatch, np.array([[0.0, 0, 0], [0.05, 0, 0], [0.05, 0.0, 0.0]]), 0.04, 2)
+    line = np.zeros((400, 3))
+    line[:, 0] = np.repeat(np.arange(200) * 0.04, 2)                               # one long row of cells
+    _same_component(monkeypatch, line, 0.04, 2)
+    _same_component(monkeypatch, line[:, [1, 2, 0]], 0.04, 2)
+    big = np.concatenate([g, [[300.0, 300.0, 300.0], [300.0, 300.0, 300.01]]])  # the edge grows
+    _same_component(monkeypatch, big, 0.04, 2)
+    bad = g.copy()
+    bad[3, 1] = np.nan                                                               # SciPy's code decides
+    with np.errstate(invalid="ignore"):
+        fast, slow = _both(monkeypatch, lambda: _try(clusters.main_component, bad))
+    assert type(fast) is type(slow)
+
+
+def _try(fn, *args):
+    try:
+        return fn(*args)
+    except Exception as e:                  # noqa: BLE001 - the same outcome either way
+        return e

@@ -51,7 +51,7 @@ def test_wide_grids_and_points_that_are_not_finite(monkeypatch):
     rng = np.random.default_rng(7)
     pts = rng.uniform(-1, 1, (3000, 3))
     pts[:3] = [[-500, 0, 0], [500, 0, 0], [0, 2000, 0]]                 # key and index do not fit one int64
-    lo, span = voxel._grid(pts, pts.min(0), 0.001)
+    lo, span = voxel._grid(pts.min(0), pts.max(0), pts.min(0), 0.001)
     assert 2 ** 51 < np.prod(span.astype(float)) < 2 ** 62              # the stable argsort's path
     _same(monkeypatch, pts, 0.001)
     _same(monkeypatch, pts, 0.001, rng.uniform(0, 2, 3000))
@@ -65,3 +65,17 @@ def test_wide_grids_and_points_that_are_not_finite(monkeypatch):
     slow = voxel_downsample_weighted(bad, 0.1)
     for f, s in zip(fast, slow):
         np.testing.assert_array_equal(f, s)
+
+
+def test_bounds_are_numpys_min_and_max():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 5, 1000):
+        pts = rng.normal(0, 1, (n, 3))
+        lo, hi = voxel.bounds(pts)
+        np.testing.assert_array_equal(lo, pts.min(0))
+        np.testing.assert_array_equal(hi, pts.max(0))
+    pts[7, 2] = np.nan
+    assert voxel.bounds(pts) is None
+    pts[7, 2] = -np.inf
+    assert voxel.bounds(pts) is None
+    assert voxel.bounds(np.zeros((0, 3))) is None
