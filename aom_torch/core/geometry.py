@@ -6,9 +6,18 @@ OpenCV (x right, y down, z forward); quaternions are ``(qx, qy, qz, qw)`` as in 
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
+from aom_torch.core import jit
 from aom_torch.core.errors import InputError
+
+AVAILABLE = jit.AVAILABLE
+"""Whether :func:`backproject` runs its compiled kernel for masked pixels (numba installed,
+``AOM_NUMBA`` not 0); numpy otherwise (the same points)."""
+
+_KERNELS = ("_backproject_masked",)
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -136,6 +145,16 @@ def backproject(depth: np.ndarray, k: np.ndarray, mask: np.ndarray | None = None
     Returns:
         points ``(N, 3)`` float64 and their flat pixel indices ``(N,)``.
     """
+    if (AVAILABLE and mask is not None and depth.ndim == 2 and np.shape(mask) == depth.shape
+            and np.asarray(mask).dtype == bool and depth.dtype.kind in "fiu" and depth.dtype != np.float16):
+        jit.compile_kernels(globals(), _KERNELS)
+        m = np.ascontiguousarray(mask)
+        if m.shape[1] % 8 == 0 and sys.byteorder == "little":
+            words = m.view(np.uint64)
+        else:
+            words = m.view(np.uint8)
+        return _backproject_masked(depth, m, words, m.shape[1] // words.shape[1],
+                                   float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]))
     valid = depth > 0
     if mask is not None:
         valid &= mask
@@ -146,3 +165,34 @@ def backproject(depth: np.ndarray, k: np.ndarray, mask: np.ndarray | None = None
     x = (u - k[0, 2]) * z / k[0, 0]
     y = (v - k[1, 2]) * z / k[1, 1]
     return np.stack([x, y, z], axis=1), idx
+
+
+def _backproject_masked(depth, mask, words, per, fx, fy, cx, cy):
+    """:func:`backproject` of the pixels of ``mask`` (seen as ``words`` of ``per`` pixels: words
+    that are 0 are skipped): numpy's arithmetic, ``(u - cx) * z / fx``, in its order."""
+    h, w = depth.shape
+    nw = words.shape[1]
+    n = 0
+    for y in range(h):
+        row = words[y]
+        for i in range(nw):
+            if row[i]:
+                for x in range(per * i, per * i + per):
+                    n += mask[y, x] & (depth[y, x] > 0)
+    pts = np.empty((n, 3))
+    idx = np.empty(n, np.int64)
+    t = 0
+    for y in range(h):
+        row = words[y]
+        vf = np.float64(y) - cy
+        for i in range(nw):
+            if row[i]:
+                for x in range(per * i, per * i + per):
+                    if mask[y, x] and depth[y, x] > 0:
+                        z = np.float64(depth[y, x])
+                        pts[t, 0] = (np.float64(x) - cx) * z / fx
+                        pts[t, 1] = vf * z / fy
+                        pts[t, 2] = z
+                        idx[t] = y * w + x
+                        t += 1
+    return pts, idx

@@ -347,7 +347,7 @@ def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) 
     depth = np.asarray(depth)
     mask = np.asarray(mask, dtype=bool)
     labels = np.full(depth.shape, -1, dtype=np.int32)
-    if AVAILABLE and depth.ndim == 2 and mask.shape == depth.shape:
+    if AVAILABLE and depth.ndim == 2 and mask.shape == depth.shape and depth.dtype.kind in "fiu" and depth.dtype != np.float16:
         _compile()
         if not mask.flags.c_contiguous:
             mask = np.ascontiguousarray(mask)
