@@ -76,6 +76,7 @@ def warm_up() -> float:
         import torch
     except ImportError:         # the robot runtime: only the k-NN
         return time.perf_counter() - t
+    _warm_up_lifting(rng)
     from aom_torch.attributes.testing import random_image, random_model
 
     model = random_model((16, 16, 32), names=["a", "b"], density=0.1)
@@ -83,6 +84,29 @@ def warm_up() -> float:
     with torch.no_grad():
         model.predict(img, [[2, 3, 60, 50], [30, 10, 78, 62]])
     return time.perf_counter() - t
+
+
+def _warm_up_lifting(rng) -> None:
+    """The kernels of a view's lifting (depth segments, view cleaning, backprojection, main
+    component, voxel grid) on a 64 x 80 float32 depth image, as the mapping loop calls them."""
+    import numpy as np
+
+    from aom_torch.core.geometry import backproject
+    from aom_torch.reconstruction.clusters import depth_segments, main_component, view_pixels
+    from aom_torch.reconstruction.voxel import voxel_downsample_weighted
+
+    depth = rng.uniform(1.0, 1.05, (64, 80)).astype(np.float32)
+    depth[:, 50:] += 0.5
+    mask = np.zeros((64, 80), dtype=bool)
+    mask[10:50, 20:60] = True
+    for d, m in ((depth[:, :72], mask[:, :72]), (depth[:, :75], mask[:, :75]), (depth[:, :75].copy(), mask[:, :75])):
+        depth_segments(d, m)                    # window and frame layouts, 8-pixel words or bytes
+    keep = view_pixels(depth, mask, [mask[::-1].copy()], exclude=np.zeros_like(mask), box=(20, 10, 61, 50), focal=60.0)
+    k = np.array([[60.0, 0.0, 40.0], [0.0, 60.0, 32.0], [0.0, 0.0, 1.0]])
+    pts, _ = backproject(depth, k, keep)
+    pts = pts[main_component(pts, 0.04, 2)]
+    voxel_downsample_weighted(pts, 0.005, np.ones(len(pts)), origin=np.zeros(3))
+    voxel_downsample_weighted(pts, 0.005, np.ones(len(pts)))
 
 
 if __name__ == "__main__":

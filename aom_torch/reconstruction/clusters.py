@@ -33,7 +33,7 @@ not 0); the SciPy code runs otherwise (the same labels)."""
 
 _MAX_CELLS = 2_000_000
 
-_KERNELS = ("_mask_window", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
+_KERNELS = ("_mask_window", "_segment_sums", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
 
 
 def _compile() -> None:
@@ -73,6 +73,29 @@ def _mask_window(words, per):
     while not (colany[i1] >> (8 * j1)) & 0xFF:
         j1 -= 1
     return y0, y1, per * i0 + j0, per * i1 + j1 + 1
+
+
+def _words(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """A bool image as :func:`_mask_window`'s words: 8 pixels a word where the rows allow."""
+    mask = np.ascontiguousarray(mask)
+    if mask.shape[1] % 8 == 0 and sys.byteorder == "little":
+        return mask.view(np.uint64), 8
+    return mask.view(np.uint8), 1
+
+
+def _segment_sums(labels, depth, num):
+    """Pixels and summed depth (float64, in raster order as ``np.bincount``) per label ``0..num-1``
+    of ``labels`` (-1: none)."""
+    sizes = np.zeros(num, np.int64)
+    zsum = np.zeros(num)
+    h, w = labels.shape
+    for y in range(h):
+        for x in range(w):
+            lab = labels[y, x]
+            if lab >= 0:
+                sizes[lab] += 1
+                zsum[lab] += np.float64(depth[y, x])
+    return sizes, zsum
 
 
 def _root(parent, p):
@@ -349,13 +372,8 @@ def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) 
     labels = np.full(depth.shape, -1, dtype=np.int32)
     if AVAILABLE and depth.ndim == 2 and mask.shape == depth.shape and depth.dtype.kind in "fiu" and depth.dtype != np.float16:
         _compile()
-        if not mask.flags.c_contiguous:
-            mask = np.ascontiguousarray(mask)
-        if mask.shape[1] % 8 == 0 and sys.byteorder == "little":
-            words, per = mask.view(np.uint64), 8
-        else:
-            words, per = mask.view(np.uint8), 1
-        num, sizes = _depth_labels(depth, mask, words, per, float(jump), float(jump_z2), labels)
+        mask = np.ascontiguousarray(mask)
+        num, sizes = _depth_labels(depth, mask, *_words(mask), float(jump), float(jump_z2), labels)
         return labels, int(num), sizes
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
@@ -506,7 +524,11 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     keep = keep_full[win]                                          # a view: writes go to keep_full
     inside = labels >= 0
     lab = labels[inside]
-    sizes = np.bincount(lab, minlength=num)
+    if AVAILABLE and labels.shape == depth_w.shape and depth_w.dtype.kind in "fiu" and depth_w.dtype != np.float16:
+        _compile()
+        sizes, zsum = _segment_sums(labels, depth_w, num)  # the bincounts below, in one pass
+    else:
+        sizes, zsum = np.bincount(lab, minlength=num), None
     alive = sizes > 0
     for other in others:                                           # rule 1
         shared = inside & np.asarray(other, dtype=bool)[win]
@@ -526,7 +548,9 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
                 alive[c] = False
     if not alive.any():
         return keep_full
-    zmean = np.bincount(lab, weights=depth_w[inside], minlength=num) / np.maximum(sizes, 1)
+    if zsum is None:
+        zsum = np.bincount(lab, weights=depth_w[inside], minlength=num)
+    zmean = zsum / np.maximum(sizes, 1)
 
     def nearest_large(alive: np.ndarray) -> int:                   # rule 2
         big = alive & (sizes >= keep_fraction * sizes[alive].max())
@@ -575,11 +599,17 @@ def _band(box, margin: float) -> int:
 
 def _window(mask: np.ndarray, box, margin: float) -> Optional[tuple[slice, slice]]:
     """Rows and columns holding ``mask`` and, with a ``box``, the band of :func:`_band` around it."""
-    rows = np.flatnonzero(mask.any(1))
-    cols = np.flatnonzero(mask.any(0))
-    if not len(rows):
-        return None
-    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    if AVAILABLE and mask.ndim == 2 and mask.dtype == bool:
+        _compile()
+        y0, y1, x0, x1 = (int(v) for v in _mask_window(*_words(mask)))
+        if y0 >= y1:
+            return None
+    else:
+        rows = np.flatnonzero(mask.any(1))
+        cols = np.flatnonzero(mask.any(0))
+        if not len(rows):
+            return None
+        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
     if box is not None:
         h, w = mask.shape
         bx0, by0, bx1, by1 = (int(v) for v in box)

@@ -143,3 +143,47 @@ def _try(fn, *args):
         return fn(*args)
     except Exception as e:                  # noqa: BLE001 - the same outcome either way
         return e
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_view_pixels_keep_the_same_pixels(monkeypatch, seed):
+    h, w = 96, 128
+    rng = np.random.default_rng(seed)
+    depth = _scene(h, w, seed)
+    masks = [_mask(h, w, seed + 10 * k, 0.9) for k in range(3)]
+    exclude = np.zeros((h, w), bool)
+    exclude[rng.integers(h // 2, h):] = True
+    boxes = []
+    for m in masks:
+        ys, xs = np.nonzero(m)
+        boxes.append((int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1) if len(ys) else (0, 0, 1, 1))
+
+    def run():
+        cache = clusters.SegmentCache(depth, 0.01, 0.01, exclude)
+        out = []
+        for i, m in enumerate(masks):
+            others = [o for k, o in enumerate(masks) if k != i]
+            out.append(clusters.view_pixels(depth, m, others, exclude=exclude, box=boxes[i], focal=100.0,
+                                            cache=cache))
+            out.append(clusters.view_pixels(depth, m, others, box=boxes[i], focal=100.0, through=0.0))
+            out.append(clusters.view_pixels(depth, m))
+        return out
+
+    fast, slow = _both(monkeypatch, run)
+    assert all(f.dtype == s.dtype and np.array_equal(f, s) for f, s in zip(fast, slow))
+    assert any(f.any() for f in fast)
+
+
+def test_window_of_a_mask(monkeypatch):
+    for shape in ((40, 64), (33, 47)):
+        m = np.zeros(shape, bool)
+        fast, slow = _both(monkeypatch, lambda: clusters._window(m, None, 0.1))
+        assert fast is None and slow is None
+        for y0, y1, x0, x1 in ((0, 1, 0, 1), (3, 9, 7, 30), (shape[0] - 1, shape[0], shape[1] - 1, shape[1]), (0, shape[0], 0, shape[1])):
+            m = np.zeros(shape, bool)
+            m[y0:y1, x0:x1] = True
+            m[y0, x1 - 1] = m[y1 - 1, x0] = True
+            fast, slow = _both(monkeypatch, lambda: clusters._window(m, (5, 5, 20, 20), 0.1))
+            assert fast == slow
+            fast, slow = _both(monkeypatch, lambda: clusters._window(m, None, 0.1))
+            assert fast == slow == (slice(y0, y1), slice(x0, x1))
