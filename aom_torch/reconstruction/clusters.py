@@ -11,6 +11,11 @@ voxel counts as occupied only with ``min_points`` points, so isolated stray poin
 bridge two surfaces. It is a label pass over a dense grid of the view's extent
 (``scipy.ndimage.label``), milliseconds for a view, far cheaper than a k-NN outlier removal,
 which Alg. 5.3 still runs on the model at every refit.
+
+With numba (:mod:`aom_torch.core.jit`) the labelling of :func:`main_component` and
+:func:`depth_segments` and the per-segment sums of :func:`view_pixels` run in compiled kernels
+(union-find in raster order): the same components, numbered as SciPy numbers them, and the same
+kept pixels and points; the SciPy / numpy code runs where numba is off.
 """
 
 from __future__ import annotations
