@@ -11,18 +11,283 @@ voxel counts as occupied only with ``min_points`` points, so isolated stray poin
 bridge two surfaces. It is a label pass over a dense grid of the view's extent
 (``scipy.ndimage.label``), milliseconds for a view, far cheaper than a k-NN outlier removal,
 which Alg. 5.3 still runs on the model at every refit.
+
+With numba (:mod:`aom_torch.core.jit`) the labelling of :func:`main_component` and
+:func:`depth_segments` and the per-segment sums of :func:`view_pixels` run in compiled kernels
+(union-find in raster order): the same components, numbered as SciPy numbers them, and the same
+kept pixels and points; the SciPy / numpy code runs where numba is off.
 """
 
 from __future__ import annotations
 
+import math
+import sys
 from typing import Optional, Sequence
 
 import numpy as np
 from scipy import ndimage
 
+from aom_torch.core import jit
+from aom_torch.reconstruction.voxel import bounds
+
 __all__ = ["SegmentCache", "depth_segments", "main_component", "view_pixels"]
 
+AVAILABLE = jit.AVAILABLE
+"""Whether the compiled kernels label the segments and components (numba installed, ``AOM_NUMBA``
+not 0); the SciPy code runs otherwise (the same labels)."""
+
 _MAX_CELLS = 2_000_000
+
+_KERNELS = ("_mask_window", "_segment_sums", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
+
+
+def _compile() -> None:
+    jit.compile_kernels(globals(), _KERNELS)
+
+
+def _mask_window(words, per):
+    """Rows ``y0:y1`` and columns ``x0:x1`` holding the True pixels of a bool image seen as
+    ``(H, W / per)`` unsigned words of ``per`` pixels each (little-endian: pixel ``per * i + j`` is
+    byte ``j`` of word ``i``); ``y0 == y1`` when there are none."""
+    h, nw = words.shape
+    colany = np.zeros(nw, words.dtype)
+    y0 = h
+    y1 = 0
+    for y in range(h):
+        row = words[y]
+        r = words.dtype.type(0)
+        for i in range(nw):
+            v = row[i]
+            colany[i] |= v
+            r |= v
+        if r:
+            y0 = min(y0, y)
+            y1 = y + 1
+    if y0 >= y1:
+        return 0, 0, 0, 0
+    i0 = 0
+    while not colany[i0]:
+        i0 += 1
+    i1 = nw - 1
+    while not colany[i1]:
+        i1 -= 1
+    j0 = 0
+    while not (colany[i0] >> (8 * j0)) & 0xFF:
+        j0 += 1
+    j1 = per - 1
+    while not (colany[i1] >> (8 * j1)) & 0xFF:
+        j1 -= 1
+    return y0, y1, per * i0 + j0, per * i1 + j1 + 1
+
+
+def _words(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """A bool image as :func:`_mask_window`'s words: 8 pixels a word where the rows allow."""
+    mask = np.ascontiguousarray(mask)
+    if mask.shape[1] % 8 == 0 and sys.byteorder == "little":
+        return mask.view(np.uint64), 8
+    return mask.view(np.uint8), 1
+
+
+def _segment_sums(labels, depth, num):
+    """Pixels and summed depth (float64, in raster order as ``np.bincount``) per label ``0..num-1``
+    of ``labels`` (-1: none)."""
+    sizes = np.zeros(num, np.int64)
+    zsum = np.zeros(num)
+    h, w = labels.shape
+    for y in range(h):
+        for x in range(w):
+            lab = labels[y, x]
+            if lab >= 0:
+                sizes[lab] += 1
+                zsum[lab] += np.float64(depth[y, x])
+    return sizes, zsum
+
+
+def _root(parent, p):
+    """Root of ``p`` in the union-find forest ``parent`` (path halving): the first node whose parent
+    is itself or negative."""
+    while True:
+        q = parent[p]
+        if q == p or q < 0:
+            return p
+        g = parent[q]
+        if g < 0 or g == q:
+            return q
+        parent[p] = g
+        p = g
+
+
+def _union(parent, rp, q):
+    """Join the tree of root ``rp`` and that of node ``q``; returns the joined tree's root, the
+    smaller of the two."""
+    rq = _root(parent, q)
+    if rq < rp:
+        parent[rp] = rq
+        return rq
+    if rp < rq:
+        parent[rq] = rp
+    return rp
+
+
+def _steps(za, zb, va, vb, jump, jump_z2, code, bit):
+    """``code |= bit`` where pixels ``a`` and ``b`` (depths ``za``, ``zb``; valid ``va``, ``vb``) are
+    both valid and no depth step parts them (:func:`depth_segments`'s rule)."""
+    for i in range(len(code)):
+        a = np.float64(za[i])
+        b = np.float64(zb[i])
+        zm = min(a, b)
+        ok = va[i] & vb[i] & (abs(a - b) <= jump + jump_z2 * zm * zm)
+        code[i] |= np.uint8(bit) if ok else np.uint8(0)
+
+
+def _depth_labels(depth, mask, words, per, jump, jump_z2, labels):
+    """:func:`depth_segments` into ``labels`` (``(H, W)`` int32, all -1) over the window of ``mask``
+    (``words``, ``per``: :func:`_mask_window`'s view of it). Per pixel a code (16: valid depth in the
+    mask; 1, 2, 4, 8: joined to its left, upper left, upper and upper right neighbour), then
+    union-find in raster order, every root the smallest pixel of its tree (a union is skipped where
+    the neighbour is joined to one already joined: inside a surface only the left one is), then
+    the roots numbered as met: the order of SciPy's ``connected_components`` (by smallest node).
+    Returns the number of segments and their pixel counts."""
+    y0, y1, x0, x1 = _mask_window(words, per)
+    if y0 >= y1:
+        return 0, np.zeros(0, np.int64)
+    ww = x1 - x0
+    n = (y1 - y0) * ww
+    code = np.empty(n, np.uint8)
+    valid = np.empty(ww, np.bool_)
+    prev = np.empty(ww, np.bool_)
+    for y in range(y0, y1):
+        c = code[(y - y0) * ww:(y - y0 + 1) * ww]
+        d = depth[y, x0:x1]
+        mk = mask[y, x0:x1]
+        for i in range(ww):
+            v = (d[i] > 0) & mk[i]
+            valid[i] = v
+            c[i] = np.uint8(16) if v else np.uint8(0)
+        _steps(d[1:], d[:-1], valid[1:], valid[:-1], jump, jump_z2, c[1:], 1)
+        if y > y0:
+            u = depth[y - 1, x0:x1]
+            _steps(d[1:], u[:-1], valid[1:], prev[:-1], jump, jump_z2, c[1:], 2)
+            _steps(d, u, valid, prev, jump, jump_z2, c, 4)
+            _steps(d[:-1], u[1:], valid[:-1], prev[1:], jump, jump_z2, c[:-1], 8)
+        prev[:] = valid
+    parent = np.empty(n, np.int32)
+    rp = 0
+    for p in range(n):
+        k = code[p]
+        if k == 0:
+            parent[p] = -1
+            continue
+        if k & 1:                       # the left neighbour's root (nothing joined since)
+            parent[p] = rp
+        else:
+            parent[p] = p
+            rp = p
+        if k & 2 and not (k & 1 and code[p - 1] & 4):
+            rp = _union(parent, rp, p - ww - 1)
+        if k & 4 and not (k & 2 and code[p - ww] & 1) and not (k & 1 and code[p - 1] & 8):
+            rp = _union(parent, rp, p - ww)
+        if k & 8 and not (k & 4 and code[p - ww + 1] & 1):
+            rp = _union(parent, rp, p - ww + 1)
+    # number the roots as met; a numbered pixel's parent becomes -2 - its label
+    sizes = np.empty(n, np.int64)
+    num = 0
+    for p in range(n):
+        r = parent[p]
+        if r == -1:
+            continue
+        if r == p:
+            lab = num
+            num += 1
+            sizes[lab] = 0
+        else:
+            r = _root(parent, r)
+            lab = -2 - parent[r]
+        parent[p] = -2 - lab
+        sizes[lab] += 1
+    for y in range(y0, y1):
+        pr = parent[(y - y0) * ww:(y - y0 + 1) * ww]
+        out = labels[y, x0:x1]
+        for i in range(ww):
+            if pr[i] != -1:
+                out[i] = -2 - pr[i]
+    return num, sizes[:num].copy()
+
+
+def _main_voxels(pts, lo, edge, cells, min_points, keep_fraction):
+    """:func:`main_component` on its grid (origin ``lo``, edge ``edge``, ``cells`` per axis):
+    union-find over the occupied voxels in raster order, each joined to its 13 earlier
+    26-neighbours; a component's size is its points; a point of a sparse voxel is kept when one
+    of its voxel's 26 neighbours is a kept voxel (SciPy's ``binary_dilation``)."""
+    n = pts.shape[0]
+    c0, c1, c2 = cells[0], cells[1], cells[2]
+    flat = np.empty(n, np.int64)
+    count = np.zeros(c0 * c1 * c2, np.int32)
+    for i in range(n):
+        a = min(np.int64(math.floor((pts[i, 0] - lo[0]) / edge)), c0 - 1)
+        b = min(np.int64(math.floor((pts[i, 1] - lo[1]) / edge)), c1 - 1)
+        c = min(np.int64(math.floor((pts[i, 2] - lo[2]) / edge)), c2 - 1)
+        f = (a * c1 + b) * c2 + c
+        flat[i] = f
+        count[f] += 1
+    parent = np.full(c0 * c1 * c2, -1, np.int32)
+    occupied = 0
+    for a in range(c0):
+        for b in range(c1):
+            for c in range(c2):
+                f = (a * c1 + b) * c2 + c
+                if count[f] < min_points:
+                    continue
+                occupied += 1
+                parent[f] = f
+                rp = f
+                for da in range(-1, 1):
+                    aa = a + da
+                    if aa < 0:
+                        continue
+                    for db in range(-1, 2):
+                        bb = b + db
+                        if bb < 0 or bb >= c1 or (da == 0 and db > 0):
+                            continue
+                        for dc in range(-1, 2):
+                            cc = c + dc
+                            if cc < 0 or cc >= c2 or (da == 0 and db == 0 and dc >= 0):
+                                continue
+                            g = (aa * c1 + bb) * c2 + cc
+                            if parent[g] >= 0:
+                                rp = _union(parent, rp, g)
+    keep = np.ones(n, np.bool_)
+    if occupied == 0:
+        return keep
+    size = np.zeros(c0 * c1 * c2, np.int64)       # points per component, at its root
+    for f in range(c0 * c1 * c2):
+        if parent[f] >= 0:
+            r = _root(parent, f)
+            parent[f] = r
+            size[r] += count[f]
+    big = 0
+    for f in range(c0 * c1 * c2):
+        big = max(big, size[f])
+    thr = max(1.0, keep_fraction * big)
+    kept = np.zeros(c0 * c1 * c2, np.bool_)
+    for f in range(c0 * c1 * c2):
+        if parent[f] >= 0:
+            kept[f] = size[parent[f]] >= thr
+    for i in range(n):
+        f = flat[i]
+        if parent[f] >= 0:
+            keep[i] = kept[f]
+            continue
+        a = f // (c1 * c2)
+        b = (f // c2) % c1
+        c = f % c2
+        near = False
+        for aa in range(max(a - 1, 0), min(a + 2, c0)):
+            for bb in range(max(b - 1, 0), min(b + 2, c1)):
+                for cc in range(max(c - 1, 0), min(c + 2, c2)):
+                    near |= kept[(aa * c1 + bb) * c2 + cc]
+        keep[i] = near
+    return keep
 
 
 def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
@@ -51,13 +316,17 @@ def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
     n = len(pts)
     if n == 0:
         return np.zeros(0, dtype=bool)
-    lo = pts.min(0)
-    ext = pts.max(0) - lo
+    box = bounds(pts)                           # pts.min(0), pts.max(0) by a kernel
+    lo, hi = (pts.min(0), pts.max(0)) if box is None else box
+    ext = hi - lo
     edge = float(voxel)
     cells = np.floor(ext / edge).astype(np.int64) + 1
     while int(np.prod(cells)) > _MAX_CELLS:
         edge *= 1.5
         cells = np.floor(ext / edge).astype(np.int64) + 1
+    if AVAILABLE and box is not None:
+        _compile()
+        return _main_voxels(pts, lo, edge, cells, int(min_points), float(keep_fraction))
     ijk = np.minimum(np.floor((pts - lo) / edge).astype(np.int64), cells - 1)
     flat = np.ravel_multi_index(ijk.T, cells)
     counts = np.bincount(flat, minlength=int(np.prod(cells)))
@@ -98,14 +367,25 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     Returns:
         ``(H, W)`` int32 labels (-1 outside the mask or without depth) and the number of components.
     """
+    return _segments(depth, mask, jump, jump_z2)[:2]
+
+
+def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) -> tuple[np.ndarray, int, Optional[np.ndarray]]:
+    """:func:`depth_segments`, and from the compiled kernel the pixels per segment (else None)."""
+    depth = np.asarray(depth)
+    mask = np.asarray(mask, dtype=bool)
+    labels = np.full(depth.shape, -1, dtype=np.int32)
+    if AVAILABLE and depth.ndim == 2 and mask.shape == depth.shape and depth.dtype.kind in "fiu" and depth.dtype != np.float16:
+        _compile()
+        mask = np.ascontiguousarray(mask)
+        num, sizes = _depth_labels(depth, mask, *_words(mask), float(jump), float(jump_z2), labels)
+        return labels, int(num), sizes
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
-    depth = np.asarray(depth)
-    valid = np.asarray(mask, dtype=bool) & (depth > 0)
-    labels = np.full(depth.shape, -1, dtype=np.int32)
+    valid = mask & (depth > 0)
     if not valid.any():
-        return labels, 0
+        return labels, 0, None
     rows = np.flatnonzero(valid.any(1))
     cols = np.flatnonzero(valid.any(0))
     y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
@@ -129,7 +409,7 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     graph = csr_matrix((np.ones(4 * n), nbr.reshape(-1), np.arange(0, 4 * n + 1, 4, dtype=np.int32)), shape=(n, n))
     num, lab = connected_components(graph, directed=False)
     labels[y0:y1, x0:x1][v] = lab.astype(np.int32)
-    return labels, int(num)
+    return labels, int(num), None
 
 
 class SegmentCache:
@@ -158,8 +438,10 @@ class SegmentCache:
         m = np.asarray(mask, dtype=bool)
         if self.exclude is not None:
             m = m & ~self.exclude
-        labels, num = depth_segments(self.depth, m, self.jump, self.jump_z2)
+        labels, num, sizes = _segments(self.depth, m, self.jump, self.jump_z2)
         self._items.append((mask, labels, num))
+        if sizes is not None:                       # the kernel counted them
+            self._sizes.append((mask, sizes))
         return labels, num
 
 
@@ -247,7 +529,11 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     keep = keep_full[win]                                          # a view: writes go to keep_full
     inside = labels >= 0
     lab = labels[inside]
-    sizes = np.bincount(lab, minlength=num)
+    if AVAILABLE and labels.shape == depth_w.shape and depth_w.dtype.kind in "fiu" and depth_w.dtype != np.float16:
+        _compile()
+        sizes, zsum = _segment_sums(labels, depth_w, num)  # the bincounts below, in one pass
+    else:
+        sizes, zsum = np.bincount(lab, minlength=num), None
     alive = sizes > 0
     for other in others:                                           # rule 1
         shared = inside & np.asarray(other, dtype=bool)[win]
@@ -267,7 +553,9 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
                 alive[c] = False
     if not alive.any():
         return keep_full
-    zmean = np.bincount(lab, weights=depth_w[inside], minlength=num) / np.maximum(sizes, 1)
+    if zsum is None:
+        zsum = np.bincount(lab, weights=depth_w[inside], minlength=num)
+    zmean = zsum / np.maximum(sizes, 1)
 
     def nearest_large(alive: np.ndarray) -> int:                   # rule 2
         big = alive & (sizes >= keep_fraction * sizes[alive].max())
@@ -316,11 +604,17 @@ def _band(box, margin: float) -> int:
 
 def _window(mask: np.ndarray, box, margin: float) -> Optional[tuple[slice, slice]]:
     """Rows and columns holding ``mask`` and, with a ``box``, the band of :func:`_band` around it."""
-    rows = np.flatnonzero(mask.any(1))
-    cols = np.flatnonzero(mask.any(0))
-    if not len(rows):
-        return None
-    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    if AVAILABLE and mask.ndim == 2 and mask.dtype == bool:
+        _compile()
+        y0, y1, x0, x1 = (int(v) for v in _mask_window(*_words(mask)))
+        if y0 >= y1:
+            return None
+    else:
+        rows = np.flatnonzero(mask.any(1))
+        cols = np.flatnonzero(mask.any(0))
+        if not len(rows):
+            return None
+        y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
     if box is not None:
         h, w = mask.shape
         bx0, by0, bx1, by1 = (int(v) for v in box)
