@@ -90,11 +90,11 @@ def warm_up() -> float:
     from aom_torch.attributes import _fast as attribute_kernels   # no torch: the robot runtime's too
 
     attribute_kernels.warm_up()
+    _warm_up_lifting(rng)
     try:
         import torch
     except ImportError:         # the robot runtime: only the torch-free kernels above
         return time.perf_counter() - t
-    _warm_up_lifting(rng)
     from aom_torch.attributes.testing import random_image, random_model
 
     model = random_model((16, 16, 32), names=["a", "b"], density=0.1)
