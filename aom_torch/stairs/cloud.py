@@ -77,8 +77,8 @@ def statistical_outliers(points: np.ndarray, k: int = 30, std_ratio: float = 1.0
             the point itself, scores of 0 are outliers; where numba is available and Open3D
             has not been imported yet, its statistics run on the compiled grid k-NN of
             :mod:`aom_torch.reconstruction.knn_grid` instead, which keeps the same points and
-            saves Open3D's import, about 1 s, but takes 1.3-3x as long a call on edge clouds
-            of 1-6k points; the cKDTree below when neither is available) or ``"scipy"`` (a
+            saves Open3D's import, about 1 s, and takes 0.9-1.0x Open3D's time a call on
+            stair-edge clouds of 1-6k points; the cKDTree below when neither is available) or ``"scipy"`` (a
             cKDTree on the ``k`` nearest other points; on the clouds of the tests the two keep
             the same points).
     Returns:
