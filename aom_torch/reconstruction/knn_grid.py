@@ -8,7 +8,9 @@ cell: the points of a cell's 3 x 3 x 3 block are gathered once, and each query o
 the k smallest of its distances to them, found by a threshold from the previous query and a short
 insertion sort. Where the k-th is farther than the block's faces (or the block holds fewer than k
 points) the query instead visits the rings of cells around its own until the k-th best distance
-is no larger than the distance to the unvisited cells. The result is exact: the same sorted distances as ``cKDTree.query`` (squared
+is no larger than the distance to the unvisited cells; a query that four rings do not settle (a
+sparse point far from the surfaces that set the cell size) is answered afterwards by the same
+ring search on a grid of 8x coarser cells, built only when there is one. The result is exact: the same sorted distances as ``cKDTree.query`` (squared
 distances summed x, y, z in float64, then ``sqrt``; a test compares them bit for bit), so the
 mean distances, and the inliers kept, are the same. Large clouds are queried by two threads
 (the kernels release the GIL). No torch: part of the robot runtime.
@@ -32,9 +34,13 @@ PARALLEL_MIN_POINTS = 20000
 """Clouds at least this large are queried by two threads."""
 _SAMPLE_QUERIES = 64
 _CELL_OVER_KTH = 1.3
+_MAX_RINGS = 4
+"""Rings of cells a query of :func:`_query_cells` searches before it is left to a coarser grid."""
+_FAR_CELLS = 8.0
+"""How much coarser that grid's cells are."""
 _MAX_CELLS_PER_POINT = 8
 
-_KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_query_cells", "_sample_kth")
+_KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_query_cells", "_query_rows", "_sample_kth")
 
 
 def _compile() -> None:
@@ -75,10 +81,10 @@ def _build(p, lo, h, dims, cells, start, sp, order):
         order[j] = i
 
 
-def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best):
+def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best, rmax):
     """The ``k`` smallest squared distances from ``(px, py, pz)`` (in cell ``(a0, b0, c0)``) to the
     points ``sp``, ascending, into ``best``; returns how many were found (``< k`` only when the
-    cloud has fewer points)."""
+    cloud has fewer points), or -1 when ``rmax`` rings of cells around the query did not settle them."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     cnt = 0
     r = 0
@@ -127,6 +133,8 @@ def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best):
             and c0 + r >= nz - 1
         if covered or (cnt >= k and best[k - 1] <= bound * bound):
             return cnt
+        if r >= rmax:
+            return -1
         r += 1
 
 
@@ -160,14 +168,17 @@ def _pairwise_sum(a, s, n):
     return res
 
 
-def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_mean, out):
+def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_mean, out, deferred):
     """The queries of the cells ``cc0..cc1``, cell by cell: the points of the cell's 3 x 3 x 3 block
     are gathered once into contiguous rows, and each query of the cell takes its ``k`` smallest
     squared distances to them (those below 1.25 x the previous query's k-th, sorted; more if too
     few). They are its true nearest neighbours when the k-th is no farther than the block's faces
     (the same test as :func:`_query_one`'s); otherwise, or with fewer than ``k`` points in the
-    block, the query runs :func:`_query_one`. ``means`` False: the ``k`` distances into ``out (N, k)``;
-    True: their mean over the columns ``skip:`` into ``out_mean (N,)`` (:func:`_pairwise_sum`)."""
+    block, the query runs :func:`_query_one`, and a query that its rings do not settle within
+    :data:`_MAX_RINGS` (a sparse point far from the surfaces that set the cell size) is left to the
+    caller (:func:`_far_rows`): its index goes into ``deferred``, and the count of those is returned. ``means`` False:
+    the ``k`` distances into ``out (N, k)``; True: their mean over the columns ``skip:`` into
+    ``out_mean (N,)`` (:func:`_pairwise_sum`)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     cap = 64
     bx = np.empty(cap, np.float64)
@@ -177,6 +188,7 @@ def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_me
     sel = np.empty(cap, np.float64)
     best = np.empty(k, np.float64)
     tau = -1.0
+    nd = 0
     for cc in range(cc0, cc1):
         q0, q1 = start[cc], start[cc + 1]
         if q0 == q1:
@@ -252,8 +264,10 @@ def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_me
             if exact:
                 for s in range(k):
                     best[s] = sel[s]
-            else:
-                _query_one(px, py, pz, a, b, c, sp, start, dims, lo, h, k, best)
+            elif _query_one(px, py, pz, a, b, c, sp, start, dims, lo, h, k, best, _MAX_RINGS) < 0:
+                deferred[nd] = order[q]         # far from the rest: a coarser grid answers it
+                nd += 1
+                continue
             i = order[q]
             if means:
                 for s in range(k):
@@ -262,6 +276,24 @@ def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_me
             else:
                 for s in range(k):
                     out[i, s] = math.sqrt(best[s])
+    return nd
+
+
+def _query_rows(p, cells, sp, start, dims, lo, h, k, skip, means, rows, out_mean, out):
+    """:func:`_query_one` (no ring limit) for the points ``rows`` of ``p``, on a grid of their own
+    (``cells``: the cells of ``p``'s points in it), with :func:`_query_cells`'s outputs."""
+    best = np.empty(k, np.float64)
+    for j in range(rows.shape[0]):
+        i = rows[j]
+        _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
+                   best, 1 << 40)
+        if means:
+            for s in range(k):
+                best[s] = math.sqrt(best[s])
+            out_mean[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
+        else:
+            for s in range(k):
+                out[i, s] = math.sqrt(best[s])
 
 
 def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
@@ -269,7 +301,7 @@ def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
     for s in range(out.shape[0]):
         i = s * stride
         _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
-                   best)
+                   best, 1 << 40)
         out[s] = math.sqrt(best[k - 1])
 
 
@@ -326,18 +358,32 @@ def _points(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _run_cells(grid: _Grid, kk: int, skip: int, means: bool, threads: Optional[int], out_mean: np.ndarray,
-               out: np.ndarray) -> None:
-    """:func:`_query_cells` over every cell, the cells split between the threads by their points."""
+               out: np.ndarray) -> np.ndarray:
+    """:func:`_query_cells` over every cell, the cells split between the threads by their points;
+    returns the indices of the queries it left to :func:`_far_rows`."""
     n = len(grid.sp)
     ncell = len(grid.start) - 1
     nthreads = threads if threads is not None else (2 if n >= PARALLEL_MIN_POINTS else 1)
     args = (grid.sp, grid.order, grid.start, grid.dims, grid.lo, grid.h, kk, skip, means)
     if nthreads <= 1:
-        _query_cells(*args, 0, ncell, out_mean, out)
-        return
+        deferred = np.empty(n, np.int64)
+        return deferred[:_query_cells(*args, 0, ncell, out_mean, out, deferred)]
     cuts = [0] + [int(np.searchsorted(grid.start, n * t // nthreads)) for t in range(1, nthreads)] + [ncell]
+    bufs = [np.empty(int(grid.start[cuts[t + 1]] - grid.start[cuts[t]]), np.int64) for t in range(nthreads)]
     with ThreadPoolExecutor(nthreads) as pool:
-        list(pool.map(lambda t: _query_cells(*args, cuts[t], cuts[t + 1], out_mean, out), range(nthreads)))
+        counts = list(pool.map(lambda t: _query_cells(*args, cuts[t], cuts[t + 1], out_mean, out, bufs[t]),
+                               range(nthreads)))
+    return np.concatenate([b[:c] for b, c in zip(bufs, counts)])
+
+
+def _far_rows(p: np.ndarray, grid: _Grid, rows: np.ndarray, kk: int, skip: int, means: bool,
+              out_mean: np.ndarray, out: np.ndarray) -> None:
+    """The queries :func:`_run_cells` left over, by ring search on a grid of :data:`_FAR_CELLS` x
+    coarser cells (the same values: the ring search is exact on any grid)."""
+    lo = p.min(0)
+    coarse = _Grid(p, lo, p.max(0) - lo, grid.h * _FAR_CELLS)
+    _query_rows(p, coarse.cells, coarse.sp, coarse.start, coarse.dims, coarse.lo, coarse.h, kk, skip, means,
+                rows, out_mean, out)
 
 
 def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> np.ndarray:
@@ -364,7 +410,9 @@ def knn_distances(points: np.ndarray, k: int, threads: Optional[int] = None) -> 
 
         d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
         return d.reshape(n, kk)
-    _run_cells(grid, kk, 0, False, threads, np.empty(0), out)
+    far = _run_cells(grid, kk, 0, False, threads, np.empty(0), out)
+    if len(far):
+        _far_rows(p, grid, far, kk, 0, False, np.empty(0), out)
     return out
 
 
@@ -391,5 +439,7 @@ def knn_mean_distances(points: np.ndarray, k: int, skip: int = 0, threads: Optio
 
         d, _ = cKDTree(p).query(p, kk, workers=threads if threads is not None else -1)
         return d.reshape(n, kk)[:, skip:].mean(1)
-    _run_cells(grid, kk, skip, True, threads, out, np.empty((0, kk)))
+    far = _run_cells(grid, kk, skip, True, threads, out, np.empty((0, kk)))
+    if len(far):
+        _far_rows(p, grid, far, kk, skip, True, out, np.empty((0, kk)))
     return out

@@ -76,6 +76,22 @@ def test_mean_distances_with_two_threads_and_bad_skip():
         knn_grid.knn_mean_distances(p, 30, skip=2)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_sparse_points_far_from_the_surface_go_to_the_tree_with_the_same_result(threads):
+    """A surface with 5 % of its points spread through a 2 m cube (as flying pixels): the cells are
+    sized for the surface, the sparse points' rings do not settle within _MAX_RINGS and a k-d tree
+    answers them; the distances and means are still cKDTree's."""
+    rng = np.random.default_rng(7)
+    p = np.concatenate([_surface(24000, 8), rng.uniform(0, 2, (1200, 3)) + [1.0, -2.0, -0.5]])
+    grid = knn_grid._plan(p, 30)
+    far = knn_grid._run_cells(grid, 30, 0, True, threads, np.empty(len(p)), np.empty((0, 30)))
+    assert 0 < len(far) <= 1200 + 500 and len(np.unique(far)) == len(far)
+    ref, _ = cKDTree(p).query(p, 30)
+    assert np.array_equal(knn_grid.knn_distances(p, 30, threads=threads), ref)
+    for skip in (0, 1):
+        assert np.array_equal(knn_grid.knn_mean_distances(p, 30, skip, threads=threads), ref[:, skip:].mean(1))
+
+
 def test_one_and_two_threads_agree():
     p = _surface(25000, 3)
     assert np.array_equal(knn_grid.knn_distances(p, 31, threads=1), knn_grid.knn_distances(p, 31, threads=2))
