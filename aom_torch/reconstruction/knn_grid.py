@@ -10,10 +10,11 @@ insertion sort. Where the k-th is farther than the block's faces (or the block h
 points) the query instead visits the rings of cells around its own until the k-th best distance
 is no larger than the distance to the unvisited cells; a query that four rings do not settle (a
 sparse point far from the surfaces that set the cell size) is answered afterwards by the same
-ring search on a grid of 8x coarser cells, built only when there is one. The result is exact: the same sorted distances as ``cKDTree.query`` (squared
-distances summed x, y, z in float64, then ``sqrt``; a test compares them bit for bit), so the
-mean distances, and the inliers kept, are the same. Large clouds are queried by two threads
-(the kernels release the GIL). No torch: part of the robot runtime.
+ring search on a grid of 8x coarser cells, built only when there is one. The result is exact:
+the same sorted distances as ``cKDTree.query`` (squared distances summed x, y, z in float64, then
+``sqrt``; a test compares them bit for bit), so the mean distances, and the inliers kept, are the
+same. Large clouds are queried by two threads (the kernels release the GIL). No torch: part of
+the robot runtime.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ _FAR_CELLS = 8.0
 """How much coarser that grid's cells are."""
 _MAX_CELLS_PER_POINT = 8
 
-_KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_query_cells", "_query_rows", "_sample_kth")
+_KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_emit", "_query_cells", "_query_rows",
+            "_sample_kth")
 
 
 def _compile() -> None:
@@ -168,6 +170,18 @@ def _pairwise_sum(a, s, n):
     return res
 
 
+def _emit(best, k, skip, means, i, out_mean, out):
+    """Query ``i``'s result from its ``k`` squared distances ``best``: their square roots into the
+    row ``out[i]``, or (``means``) the mean of those past the first ``skip`` into ``out_mean[i]``."""
+    if means:
+        for s in range(k):
+            best[s] = math.sqrt(best[s])
+        out_mean[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
+    else:
+        for s in range(k):
+            out[i, s] = math.sqrt(best[s])
+
+
 def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_mean, out, deferred):
     """The queries of the cells ``cc0..cc1``, cell by cell: the points of the cell's 3 x 3 x 3 block
     are gathered once into contiguous rows, and each query of the cell takes its ``k`` smallest
@@ -268,14 +282,7 @@ def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_me
                 deferred[nd] = order[q]         # far from the rest: a coarser grid answers it
                 nd += 1
                 continue
-            i = order[q]
-            if means:
-                for s in range(k):
-                    best[s] = math.sqrt(best[s])
-                out_mean[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
-            else:
-                for s in range(k):
-                    out[i, s] = math.sqrt(best[s])
+            _emit(best, k, skip, means, order[q], out_mean, out)
     return nd
 
 
@@ -287,13 +294,7 @@ def _query_rows(p, cells, sp, start, dims, lo, h, k, skip, means, rows, out_mean
         i = rows[j]
         _query_one(p[i, 0], p[i, 1], p[i, 2], cells[i, 0], cells[i, 1], cells[i, 2], sp, start, dims, lo, h, k,
                    best, 1 << 40)
-        if means:
-            for s in range(k):
-                best[s] = math.sqrt(best[s])
-            out_mean[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
-        else:
-            for s in range(k):
-                out[i, s] = math.sqrt(best[s])
+        _emit(best, k, skip, means, i, out_mean, out)
 
 
 def _sample_kth(p, cells, sp, start, dims, lo, h, k, stride, out):
