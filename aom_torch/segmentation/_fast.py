@@ -3,8 +3,9 @@
 What :class:`~.cpu_terms.BoxTerms`, :mod:`.refine` and ``MRFSegmenter`` compute with a few dozen
 small numpy operations per box, here in one pass per stage: the HSV cone of the colour term, the
 n-links (``D_XYZ + D_color + kappa``), the OSH t-links, the refinement's appearance codes and
-their label histograms (the ring outside the box counted in place, without gathering it), the
-node pairs of the lattice and the object's camera-frame points. Each does the float32 / float64
+their label histograms (the ring outside the box counted in place, without gathering it) and the
+node pairs of the lattice (the object's camera-frame points come from
+:func:`aom_torch.core.geometry.backproject`'s kernel). Each does the float32 / float64
 operations of the numpy code in the same order (no fast-math), so the results are bit for bit
 those of the numpy code, which stays the reference and runs where :data:`AVAILABLE` is False;
 ``cos`` / ``sin`` of the hue stay numpy's (their float32 kernels differ from libm's in the last
@@ -22,7 +23,7 @@ AVAILABLE = jit.AVAILABLE
 
 _KERNELS = ("_max", "_min", "_needs_sanitising", "_planes", "_hue_cone", "_cone", "_xyz", "_colour_w", "_xyz_w",
             "_edges", "_nlinks", "_osh_tlinks", "_depth_range", "_codes", "_code_of", "_label_counts",
-            "_ring_counts", "_ring_part", "_lattice_edges", "_box_points")
+            "_ring_counts", "_ring_part", "_lattice_edges")
 
 
 def _compile() -> None:
@@ -286,41 +287,6 @@ def _lattice_edges(h, w, i, j):
     for v in range((h - 1) * w):
         il[v] = v
         jl[v] = v + w
-
-
-def _box_points(mask, depth, x0, y0, x1, y1, fx, cx, fy, cy):
-    """Camera-frame points ``(M, 3)`` float64 and flat pixel indices ``(M,)`` int64 of the pixels of
-    the box with ``mask`` and depth > 0 (``(H, W)`` frame arrays), in row-major order
-    (``MRFSegmenter._finish``: ``(u - cx) * z / fx``, ``(v - cy) * z / fy``, ``z`` in float64).
-    A row's coordinates are computed for all its pixels (one vectorised loop), then the kept
-    ones are copied."""
-    width = mask.shape[1]
-    n = x1 - x0
-    m = 0
-    for y in range(y0, y1):
-        mr, dr = mask[y, x0:x1], depth[y, x0:x1]
-        for x in range(n):
-            m += np.intp((dr[x] > 0) & mr[x])
-    pts = np.empty((m, 3), np.float64)
-    idx = np.empty(m, np.int64)
-    tx = np.empty(n, np.float64)
-    ty = np.empty(n, np.float64)
-    k = 0
-    for y in range(y0, y1):
-        mr, dr = mask[y, x0:x1], depth[y, x0:x1]
-        v = np.float64(y) - cy
-        for x in range(n):
-            z = np.float64(dr[x])
-            tx[x] = np.divide((np.float64(x0 + x) - cx) * z, fx)
-            ty[x] = np.divide(v * z, fy)
-        for x in range(n):
-            if (dr[x] > 0) & mr[x]:
-                pts[k, 0] = tx[x]
-                pts[k, 1] = ty[x]
-                pts[k, 2] = np.float64(dr[x])
-                idx[k] = np.int64(y) * width + x0 + x
-                k += 1
-    return pts, idx
 
 
 def warm_up() -> None:

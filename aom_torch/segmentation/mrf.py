@@ -39,11 +39,11 @@ from typing import TYPE_CHECKING, Literal, Optional, Sequence, Union
 import numpy as np
 
 from aom_torch.config import SegmentationConfig
+from aom_torch.core import geometry
 from aom_torch.core.errors import InputError, ModelFileError, PathLike
 from aom_torch.core.geometry import backproject, transform_points
 from aom_torch.core.optional import require
 from aom_torch.core.types import Detection, Frame, clamp_box
-from aom_torch.segmentation import _fast
 from aom_torch.segmentation.cpu_terms import BoxTerms
 from aom_torch.segmentation.graphcut import grid_recut, lattice_cut, lattice_recut
 from aom_torch.segmentation.methods import METHOD_TERMS, METHODS, Method
@@ -368,14 +368,9 @@ class MRFSegmenter:
 
     def _finish(self, frame: Frame, det: Detection, box: Optional[tuple[int, int, int, int]],
                 mask: np.ndarray, status: Status) -> Segmentation:
-        if box is None:
+        if box is None or geometry.AVAILABLE:
+            # compiled, backproject skips the mask's empty 8-pixel words: as cheap as the crop below
             pts, idx = backproject(frame.depth, frame.intrinsics.K, mask)
-        elif _fast.AVAILABLE and frame.depth.dtype == np.float32:  # the same, compiled: one pass over the box
-            _fast._compile()
-            x0, y0, x1, y1 = box
-            k = frame.intrinsics.K
-            pts, idx = _fast._box_points(mask, frame.depth, x0, y0, x1, y1, float(k[0, 0]), float(k[0, 2]),
-                                         float(k[1, 1]), float(k[1, 2]))
         else:  # only the box can hold mask pixels: back-project its crop (same points, less work)
             x0, y0, x1, y1 = box
             sub = frame.depth[y0:y1, x0:x1]

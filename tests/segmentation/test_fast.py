@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from aom_torch.config import SegmentationConfig
+from aom_torch.core import geometry
 from aom_torch.core.types import CameraIntrinsics, Detection, Frame
 from aom_torch.segmentation import _fast, graphcut, refine
 from aom_torch.segmentation.cpu_terms import BoxTerms
@@ -199,7 +200,10 @@ def test_object_points_equal_the_numpy_points(monkeypatch):
                 mask = np.zeros((48, 64), bool)
                 mask[y0:y1, x0:x1] = rng.random((y1 - y0, x1 - x0)) < p
                 det = Detection("chair", box)
-                f, s = _both(monkeypatch, lambda: seg._finish(frame, det, box, mask, "ok"))
+                f = seg._finish(frame, det, box, mask, "ok")        # backproject's compiled kernel
+                monkeypatch.setattr(geometry, "AVAILABLE", False)
+                s = seg._finish(frame, det, box, mask, "ok")        # the crop in numpy
+                monkeypatch.setattr(geometry, "AVAILABLE", True)
                 _same((f.points_cam, f.pixel_indices), (s.points_cam, s.pixel_indices))
                 if T is None:
                     assert f.points_world is None and s.points_world is None
@@ -247,6 +251,5 @@ def test_the_depth_checks_of_the_kernels():
 def test_warm_up_compiles_the_kernels_of_the_segmenters_path():
     _fast.warm_up()
     assert vars(_fast).get("_jit_compiled")
-    for name in ("_hue_cone", "_nlinks", "_osh_tlinks", "_codes", "_label_counts", "_ring_counts", "_lattice_edges",
-                 "_box_points"):
+    for name in ("_hue_cone", "_nlinks", "_osh_tlinks", "_codes", "_label_counts", "_ring_counts", "_lattice_edges"):
         assert getattr(_fast, name).signatures, name  # compiled, not Python
