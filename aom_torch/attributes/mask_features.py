@@ -269,18 +269,18 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
     for i, box in enumerate(boxes):
         ys, xs = _box_slices(box, w, h)
         m = masks[i] if i < len(masks) else None
-        if fast:
+        compiled = fast
+        if compiled:
             nsel, nok, pc = _fast.shape_points(d, None if m is None else np.asarray(m, dtype=bool), (ys, xs),
                                                (fx, fy, cx, cy), MAX_POINTS)
             if nsel == 0 or nok < 10:
                 continue
             p = pc @ rot.T
             valid = nok / nsel
-            if np.isfinite(p).all():
+            compiled = bool(np.isfinite(p).all())     # else this box in numpy (its NaN semantics)
+            if compiled:
                 q = _fast.shape_centre(p)
-            else:
-                fast = False
-        if not fast:
+        if not compiled:
             if m is not None:
                 sel = np.asarray(m, dtype=bool)[ys, xs]
             else:
@@ -310,7 +310,7 @@ def shape_statistics(depth: Optional[np.ndarray], masks: Sequence[Optional[np.nd
         xy = horiz @ basis
         hev = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(xy.T) if len(xy) > 2 else np.zeros((2, 2))), 0, None))[::-1]
         line, circ = _fit_residuals(xy)
-        p95, p5 = _fast.percentile_95_5(hz) if fast else np.percentile(hz, [95, 5])
+        p95, p5 = _fast.percentile_95_5(hz) if compiled else np.percentile(hz, [95, 5])
         vz = p95 - p5
         out[i] = [1.0, *(s / EXTENT_SCALE), s[1] / max(s[0], 1e-9), s[2] / max(s[0], 1e-9),
                   s[2] / max(s[1], 1e-9), abs(vec[:, 0] @ up), abs(vec[:, 2] @ up), vz / EXTENT_SCALE,
