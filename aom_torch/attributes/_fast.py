@@ -31,7 +31,7 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``)."""
 
-_KERNELS = ("_pairwise_leaf", "_pairwise32", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts",
+_KERNELS = ("_pairwise_leaf", "_pairwise32", "_mean_where", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts",
             "_value_median_u8", "_pixel_row", "_cell_index", "_count_codes", "_mask_code_histograms", "_shape_points",
             "_shape_centre", "_percentile_95_5")
 
@@ -116,6 +116,17 @@ def _pairwise32(a, lo, n):
             top += 1
             slo[top], sn[top] = slo[top - 1] + h, sn[top - 1] - h
             break
+
+
+def _mean_where(values, keys, threshold, above, n, tmp):
+    """:func:`_mean32` of ``values[:n]`` where ``keys >= threshold`` (``above``) or ``<= threshold``,
+    in order (as numpy's mean of the boolean-indexed array); ``tmp`` holds the selection."""
+    m = 0
+    for i in range(n):
+        if (keys[i] >= threshold) if above else (keys[i] <= threshold):
+            tmp[m] = values[i]
+            m += 1
+    return _mean32(tmp, m)
 
 
 def _mean32(a, n):
@@ -307,24 +318,9 @@ def _pixel_row(img, mask, has_mask, y0, y1, x0, x1, lut, den, quantiles, do_app,
         mat[j] = res
     q0, q2, q4, q5 = mat[0], mat[2], mat[4], mat[5]
     med = max(q2, 1e-3)
-    m = 0
-    for i in range(n):
-        if vbuf[i] >= q4:
-            tmp[m] = sbuf[i]
-            m += 1
-    s_hi = _mean32(tmp, m)
-    m = 0
-    for i in range(n):
-        if vbuf[i] <= q2:
-            tmp[m] = sbuf[i]
-            m += 1
-    s_lo = _mean32(tmp, m)
-    m = 0
-    for i in range(n):
-        if vbuf[i] >= q4:
-            tmp[m] = gbuf[i]
-            m += 1
-    g_hi = _mean32(tmp, m)
+    s_hi = _mean_where(sbuf, vbuf, q4, True, n, tmp)
+    s_lo = _mean_where(sbuf, vbuf, q2, False, n, tmp)
+    g_hi = _mean_where(gbuf, vbuf, q4, True, n, tmp)
     # neighbour differences inside the mask: the horizontal pairs, then the vertical ones (row-major)
     nd = 0
     for y in range(bh):
