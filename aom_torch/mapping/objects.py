@@ -21,6 +21,7 @@ from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.core.classes import PARAMETRIC_CLASSES, canonical_class
 from aom_torch.core.errors import InputError, OutputError, PathLike
 from aom_torch.io.ply import read_ply, write_ply
+from aom_torch.mapping import _fast
 
 SCHEMA_VERSION = 1
 
@@ -205,21 +206,20 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     seen = np.zeros(len(pts), dtype=np.int32)
     inside = np.zeros(len(pts), dtype=np.int32)
-    cams = []
-    for v in views:
+    # one row per view: R (world to camera, row-major), t, fx, cx, fy, cy, image width and height,
+    # and the box grown by margin, clipped to the image (the box test within the image)
+    cams = np.empty((len(views), 22))
+    for row, v in zip(cams, views):
         x0, y0, x1, y1 = v.box2d
         mx, my = margin * (x1 - x0) + 2, margin * (y1 - y0) + 2
-        # the box test within the image: the image bounds clip the grown box
-        cams.append((np.ascontiguousarray(v.T_cam_world[:3, :3].T), v.T_cam_world[:3, 3], v.K[0, 0], v.K[0, 2],
-                     v.K[1, 1], v.K[1, 2], float(v.width), float(v.height),
-                     max(x0 - mx, 0.0), min(x1 + mx, float(v.width)), max(y0 - my, 0.0), min(y1 + my, float(v.height))))
-    from aom_torch.mapping import _fast
-
+        row[:9] = v.T_cam_world[:3, :3].reshape(-1)
+        row[9:12] = v.T_cam_world[:3, 3]
+        row[12:] = (v.K[0, 0], v.K[0, 2], v.K[1, 1], v.K[1, 2], float(v.width), float(v.height),
+                    max(x0 - mx, 0.0), min(x1 + mx, float(v.width)), max(y0 - my, 0.0), min(y1 + my, float(v.height)))
     if _fast.AVAILABLE:
         # one compiled pass per block of points and view (the projection may round differently in
         # the last bit from numpy's matmul below)
-        cam = np.array([np.concatenate([Rt.T.reshape(-1), t, rest]) for Rt, t, *rest in cams]).reshape(len(cams), 22)
-        return _fast.box_votes(pts, cam, min_depth)
+        return _fast.box_votes(pts, cams, min_depth)
     # blocks of points small enough for the temporaries to stay in cache, reused for every view
     for s in range(0, len(pts), _BLOCK):
         p = pts[s:s + _BLOCK]
@@ -230,9 +230,10 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
         front = np.empty(len(p), dtype=bool)
         tmp = np.empty(len(p), dtype=bool)
         sb, ib = seen[s:s + _BLOCK], inside[s:s + _BLOCK]
-        for Rt, t, fx, cx, fy, cy, width, height, bx0, bx1, by0, by1 in cams:
-            np.matmul(p, Rt, out=c)
-            c += t
+        for row in cams:
+            fx, cx, fy, cy, width, height, bx0, bx1, by0, by1 = row[12:].tolist()
+            np.matmul(p, np.ascontiguousarray(row[:9].reshape(3, 3).T), out=c)
+            c += row[9:12]
             z = c[:, 2]
             np.greater(z, min_depth, out=front)
             np.copyto(zs, 1.0)
