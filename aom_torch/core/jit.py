@@ -81,6 +81,9 @@ def warm_up() -> float:
     knn_mean_distances(rng.random((600, 3)), 8, threads=1)
     box_votes(rng.random((50, 3)), rng.random((2, 22)), 0.1)
     segmentation_kernels.warm_up()
+    from aom_torch.segmentation import bk
+
+    bk.warm_up()
     try:
         from aom_torch.stairs import _fast as stairs_kernels
     except ImportError:         # no OpenCV

@@ -1,4 +1,9 @@
-"""Binary MRF energy minimisation on a 4-connected lattice with PyMaxflow's grid API.
+"""Binary MRF energy minimisation on a 4-connected lattice: Boykov-Kolmogorov max-flow, compiled
+(:mod:`.bk`, numba, no GIL held) where numba is available, else PyMaxflow's grid API.
+
+Both return the same segments (the nodes that can reach the sink in the residual graph are
+background; that set does not depend on the maximum flow found): identical on every box of
+the simulated sequences the tests and benchmarks segment. The PyMaxflow path:
 
 The energy (eq. 2.2) of a labelling ``y`` (True = foreground) is::
 
@@ -24,7 +29,7 @@ from functools import lru_cache
 import numpy as np
 
 from aom_torch.core.errors import InputError
-from aom_torch.segmentation import _fast
+from aom_torch.segmentation import _fast, bk
 
 
 def _maxflow():
@@ -136,6 +141,16 @@ def lattice_cut(tlinks: np.ndarray, nlinks: np.ndarray, keep_graph: bool = False
         raise InputError("MRF terms must be finite")
     if m and nlinks.min() < 0:
         raise InputError("pairwise weights must be >= 0")
+    if bk.AVAILABLE:  # the compiled max-flow: the same segments, no GIL held
+        return bk.lattice_cut(tlinks, nlinks, keep_graph)
+    return pymaxflow_cut(tlinks, nlinks, keep_graph)
+
+
+def pymaxflow_cut(tlinks: np.ndarray, nlinks: np.ndarray, keep_graph: bool = False):
+    """:func:`lattice_cut` by PyMaxflow (inputs checked by the caller): the path without numba,
+    and the reference of :mod:`.bk`'s tests."""
+    h, w = tlinks.shape
+    m = nlinks.size
     g = _maxflow().Graph[float](h * w, m)
     ids = g.add_grid_nodes((h, w))
     if m:
@@ -184,20 +199,28 @@ def grid_recut(state, extra_unary: np.ndarray) -> np.ndarray:
     >>> grid_recut(st, e).astype(int).tolist()
     [[1, 1, 0]]
     """
-    g, ids = state
-    if extra_unary.shape != (2,) + ids.shape:
-        raise InputError(f"extra_unary must have shape (2, {ids.shape[0]}, {ids.shape[1]}), got {extra_unary.shape}")
+    shape = _state_shape(state)
+    if extra_unary.shape != (2,) + shape:
+        raise InputError(f"extra_unary must have shape (2, {shape[0]}, {shape[1]}), got {extra_unary.shape}")
     return lattice_recut(state, extra_unary[1].astype(np.float64) - extra_unary[0])
+
+
+def _state_shape(state) -> tuple[int, int]:
+    """``(h, w)`` of a solved lattice: a :class:`~.bk.LatticeState` or PyMaxflow's ``(graph, ids)``."""
+    return state.shape if isinstance(state, bk.LatticeState) else state[1].shape
 
 
 def lattice_recut(state, extra_tlinks: np.ndarray) -> np.ndarray:
     """:func:`grid_recut` with the extra term in t-link form: ``(h, w)`` float64
     ``extra(background) - extra(foreground)``."""
-    g, ids = state
-    if extra_tlinks.shape != ids.shape:
-        raise InputError(f"extra_tlinks must have shape {ids.shape}, got {extra_tlinks.shape}")
+    shape = _state_shape(state)
+    if extra_tlinks.shape != shape:
+        raise InputError(f"extra_tlinks must have shape {shape}, got {extra_tlinks.shape}")
     if not np.isfinite(float(extra_tlinks.sum())):
         raise InputError("MRF terms must be finite")
+    if isinstance(state, bk.LatticeState):
+        return bk.lattice_recut(state, extra_tlinks)
+    g, ids = state
     g.add_grid_tedges(ids, extra_tlinks, _zeros(ids.shape))
     g.mark_grid_nodes(ids)
     g.maxflow(reuse_trees=True)
