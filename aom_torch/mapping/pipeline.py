@@ -378,7 +378,8 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
 
         hook = StairwayHook(mapper)
     threads = cfg.general.threads
-    workers = int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer, hook is not None))
+    workers = (int(cfg.mapping.refit_in_background) + int(_prefetches(cfg, scorer, hook is not None))
+               + int(cfg.mapping.prefetch_segmentation))
     if threads == 0 and workers:
         # each worker thread keeps a core busy: torch's OpenMP team on every core would then wait
         # for a descheduled thread in each parallel region (measured on 2 cores: 453 -> 319 ms a frame)
@@ -453,12 +454,17 @@ def _prefetches(cfg: Config, scorer, stairs: bool = False) -> bool:
     return cfg.mapping.prefetch_attributes and (scores or stairs)
 
 
-def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, hook, executor) -> Iterator[tuple]:
-    """``(frame, detections, prepared, stairs)`` with one frame of look-ahead: when frame t is handed
-    out, frame t+1 has been read and its attribute :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare`
-    and stairway detection (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) submitted to
-    ``executor``, so the worker thread runs them while frame t is segmented and mapped. Without an
-    executor both futures are None and the frame loop computes them itself."""
+def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, hook, executor,
+                     segmenter=None, seg_executor=None, mapping=None) -> Iterator[tuple]:
+    """``(frame, detections, prepared, stairs, masks)`` with one frame of look-ahead: when frame t is
+    handed out, frame t+1 has been read and its attribute
+    :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare` and stairway detection
+    (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) submitted to ``executor``, and its
+    segmentation to ``seg_executor``, so the worker threads run them while frame t is mapped. A
+    future is None where its executor is None (the frame loop computes that part itself), and the
+    segmentation's also where the loop will not map the frame's detections (no pose, no detection,
+    too little valid depth or a black image: the checks of the loop that depend on the frame
+    only)."""
     waiting: Optional[tuple] = None
     for frame in frames:
         posed = frame.T_world_cam is not None
@@ -466,9 +472,12 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
             d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and scorer is not None and dets else None
         stairs = executor.submit(hook.detect, frame) if executor is not None and hook is not None and posed else None
+        masks = None
+        if seg_executor is not None and dets and _mappable(frame, mapping):
+            masks = seg_executor.submit(segmenter.segment, frame, dets)
         if waiting is not None:
             yield waiting
-        waiting = (frame, dets, fut, stairs)
+        waiting = (frame, dets, fut, stairs, masks)
     if waiting is not None:
         yield waiting
 
@@ -480,17 +489,27 @@ def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, 
     from concurrent.futures import ThreadPoolExecutor
 
     executor = ThreadPoolExecutor(1, thread_name_prefix="aom-prefetch") if _prefetches(cfg, scorer, hook is not None) else None
+    seg_executor = ThreadPoolExecutor(1, thread_name_prefix="aom-segment") if cfg.mapping.prefetch_segmentation else None
     try:
         _frames(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
-                flog, gate, hook, classes, store, pending, commit, executor)
+                flog, gate, hook, classes, store, pending, commit, executor, seg_executor)
     finally:
-        if executor is not None:
-            executor.shutdown(wait=True, cancel_futures=True)
+        for ex in (executor, seg_executor):
+            if ex is not None:
+                ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _mappable(frame: Frame, m) -> bool:
+    """The frame loop's checks of a frame's own data before it maps its detections:
+    ``mapping.min_valid_depth`` and ``mapping.min_rgb_std``."""
+    if m.min_valid_depth > 0 and np.count_nonzero(frame.depth) < m.min_valid_depth * frame.depth.size:
+        return False
+    return not (m.min_rgb_std > 0 and float(frame.rgb[::4, ::4].std()) < m.min_rgb_std)
 
 
 def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
             stats: RunStats, timer: StageTimer, strict: bool, flog, gate: PoseGate, hook, classes, store,
-            pending: list, commit: Callable[[], None], executor) -> None:
+            pending: list, commit: Callable[[], None], executor, seg_executor=None) -> None:
     from tqdm import tqdm
 
     m = cfg.mapping
@@ -501,8 +520,8 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
     else:
         scorer_prefetch = scorer
     source = _with_detections(iter_readable(frames, stats, strict), detections_for, classes, scorer_prefetch, hook,
-                              executor)
-    for frame, dets, prepared, stair_det in tqdm(source, total=total, desc="mapping", unit="frame",
+                              executor, segmenter, seg_executor, m)
+    for frame, dets, prepared, stair_det, seg_masks in tqdm(source, total=total, desc="mapping", unit="frame",
                                                  disable=not progress, leave=False):
         if flog is not None:
             flog.tick(frame)
@@ -536,7 +555,7 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
             continue
         stats.detections += len(dets)
         t = time.perf_counter()
-        masks = segmenter.segment(frame, dets)
+        masks = segmenter.segment(frame, dets) if seg_masks is None else seg_masks.result()
         t1 = time.perf_counter()
         timer.add("segmentation", t1 - t)
         if prepared is not None:

@@ -73,3 +73,19 @@ def test_prefetched_attributes_give_the_same_map_as_the_plain_loop(seq, tmp_path
         assert any(o.get("attributes") for o in maps[flag]["objects"]), "no object got attributes"
         maps[flag + "_points"] = [(out / o["points"]).read_bytes() for o in maps[flag]["objects"]]
     assert maps["true"] == maps["false"] and maps["true_points"] == maps["false_points"]
+
+
+def test_prefetched_segmentation_gives_the_same_map_as_the_plain_loop(seq, tmp_path):
+    """``mapping.prefetch_segmentation`` segments the next frame in a worker thread of its own:
+    the map (boxes, points, OADs) must be the one the plain frame loop builds, byte for byte."""
+    maps = {}
+    for flag in ("true", "false"):
+        cfg = tmp_path / f"{flag}.yaml"
+        cfg.write_text(f"mapping:\n  modeling_period: 3\n  prefetch_segmentation: {flag}\n")
+        out = tmp_path / flag
+        assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
+        maps[flag] = (out / "map.json").read_bytes()
+        objects = json.loads(maps[flag])["objects"]
+        assert objects, "the map is empty"
+        maps[flag + "_points"] = [(out / o["points"]).read_bytes() for o in objects]
+    assert maps["true"] == maps["false"] and maps["true_points"] == maps["false_points"]
