@@ -86,14 +86,14 @@ def _solve(rcap, tr, w):
     off = np.array([1, -1, w2, -w2], dtype=np.int64)
     parent = np.full(n, -1, dtype=np.int8)
     sink = np.zeros(n, dtype=np.bool_)
-    ts = np.zeros(n, dtype=np.int64)
-    dist = np.zeros(n, dtype=np.int64)
+    ts = np.zeros(n, dtype=np.int32)
+    dist = np.zeros(n, dtype=np.int32)
     inq = np.zeros(n, dtype=np.bool_)
-    queue = np.empty(n + 1, dtype=np.int64)  # circular FIFO of active nodes (each at most once)
+    queue = np.empty(n + 1, dtype=np.int32)  # circular FIFO of active nodes (each at most once)
     qh = 0
     qt = 0
     qn = n + 1
-    orph = np.empty(n + 1, dtype=np.int64)  # circular deque of orphans
+    orph = np.empty(n + 1, dtype=np.int32)  # circular deque of orphans
     oh = 0
     ot = 0
     for p in range(n):
