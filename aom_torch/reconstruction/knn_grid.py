@@ -39,7 +39,11 @@ _MAX_RINGS = 4
 """Rings of cells a query of :func:`_query_cells` searches before it is left to a coarser grid."""
 _FAR_CELLS = 8.0
 """How much coarser that grid's cells are."""
-_MAX_CELLS_PER_POINT = 8
+_MAX_CELLS_PER_POINT = 32
+"""Memory cap of the grid: at most this many cells a point (the cell index, int64: 256 bytes a
+point). A surface inside a large box of sparse points needs many empty cells: the 30 cm sphere
+with 5 % sparse points in a 2 m cube of the reconstruction benchmark needs 28 a point at k = 30
+(8 sent it to cKDTree, 1.2x Open3D's time; 32: 0.44x)."""
 
 _KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_emit", "_query_cells", "_query_rows",
             "_sample_kth")
