@@ -539,18 +539,14 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         shared = inside & np.asarray(other, dtype=bool)[win]
         if not shared.any():
             continue
-        overlap = np.bincount(labels[shared], minlength=num)
-        contested = np.flatnonzero(alive & (overlap > claim * sizes))
-        if len(contested) == 0:
+        held_by = labels[shared]
+        overlap = np.bincount(held_by, minlength=num)
+        contested = alive & (overlap > claim * sizes)
+        if not contested.any():
             continue
         olabels_full, _ = cache.get(other)
         osizes = cache.sizes(other)
-        olabels = olabels_full[win]
-        for c in contested:
-            held = olabels[shared & (labels == c)]
-            held = held[held >= 0]
-            if len(held) and osizes[np.bincount(held).argmax()] > sizes[c]:
-                alive[c] = False
+        alive &= ~_claimed(held_by, olabels_full[win][shared], contested, osizes, sizes)
     if not alive.any():
         return keep_full
     if zsum is None:
@@ -587,6 +583,30 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         ok &= ~(behind & (spills > spill * sizes))
     keep[inside] = ok[lab]
     return keep_full
+
+
+def _claimed(labels: np.ndarray, olabels: np.ndarray, contested: np.ndarray, osizes: np.ndarray,
+             sizes: np.ndarray) -> np.ndarray:
+    """Rule 1 of :func:`view_pixels` for one other mask: per segment, whether it is ``contested`` and
+    the other mask's segment holding most of its shared pixels (the lowest label of those holding
+    the most) has more pixels (``osizes``) than it (``sizes``). ``labels``, ``olabels``: the two
+    labellings of the shared pixels (``olabels`` -1: none). One sort for all the contested segments
+    instead of one pass over the window for each (``np.bincount(held).argmax()`` per segment)."""
+    out = np.zeros(len(sizes), dtype=bool)
+    sel = contested[labels] & (olabels >= 0)
+    if not sel.any():
+        return out
+    c, o = labels[sel].astype(np.int64), olabels[sel].astype(np.int64)
+    span = int(o.max()) + 1
+    keys, counts = np.unique(c * span + o, return_counts=True)
+    kc, ko = keys // span, keys % span
+    order = np.lexsort((ko, -counts, kc))                 # per segment: most held first, then the lowest label
+    kc, ko = kc[order], ko[order]
+    first = np.ones(len(kc), dtype=bool)
+    first[1:] = kc[1:] != kc[:-1]
+    c, o = kc[first], ko[first]
+    out[c[osizes[o] > sizes[c]]] = True
+    return out
 
 
 def _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w) -> np.ndarray:

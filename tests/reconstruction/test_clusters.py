@@ -1,6 +1,7 @@
 """Main connected component of a view: the 26-connectivity and the size rule on known clouds."""
 
 import numpy as np
+import pytest
 
 from aom_torch.reconstruction.clusters import depth_segments, main_component
 
@@ -126,3 +127,29 @@ def test_depth_segments_equal_a_breadth_first_search():
         # the same partition: a one-to-one map between the two labelings
         pairs = np.unique(np.stack([labels[ref >= 0], ref[ref >= 0]]), axis=1)
         assert pairs.shape[1] == num
+
+
+def _claimed_by_loop(labels, olabels, contested, osizes, sizes):
+    """Rule 1 of view_pixels as it was written: one pass over the shared pixels per contested segment."""
+    out = np.zeros(len(sizes), dtype=bool)
+    for c in np.flatnonzero(contested):
+        held = olabels[labels == c]
+        held = held[held >= 0]
+        if len(held) and osizes[np.bincount(held).argmax()] > sizes[c]:
+            out[c] = True
+    return out
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_claimed_equals_the_per_segment_loop(seed):
+    from aom_torch.reconstruction.clusters import _claimed
+
+    rng = np.random.default_rng(seed)
+    num, onum, n = int(rng.integers(1, 40)), int(rng.integers(1, 30)), int(rng.integers(0, 3000))
+    labels = rng.integers(0, num, n).astype(np.int32)
+    olabels = rng.integers(-1, min(onum, int(rng.integers(1, 6)) if seed % 3 == 0 else onum), n).astype(np.int32)
+    sizes = np.bincount(labels, minlength=num) + rng.integers(0, 5, num)
+    osizes = rng.integers(0, 2 * max(1, n // max(num, 1)) + 3, onum)       # ties with sizes too
+    for contested in (rng.random(num) < 0.5, np.ones(num, bool), np.zeros(num, bool)):
+        got = _claimed(labels, olabels, contested, osizes, sizes)
+        assert got.dtype == bool and np.array_equal(got, _claimed_by_loop(labels, olabels, contested, osizes, sizes))
