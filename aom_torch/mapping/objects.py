@@ -22,6 +22,7 @@ from aom_torch.core.classes import PARAMETRIC_CLASSES, canonical_class
 from aom_torch.core.errors import InputError, OutputError, PathLike
 from aom_torch.io.ply import read_ply, write_ply
 from aom_torch.mapping import _fast
+from aom_torch.reconstruction.voxel import bounds
 
 SCHEMA_VERSION = 1
 
@@ -59,7 +60,11 @@ class Box3D:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if len(pts) == 0:
             raise InputError("cannot box an empty point set")
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        box = bounds(pts)               # by a kernel: numpy's strided reductions over (N, 3) take longer
+        if box is not None and np.all(box[0]) and np.all(box[1]):
+            lo, hi = box
+        else:                           # no kernel, a coordinate not finite, or an extreme 0 (its sign numpy's)
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
         return cls((lo + hi) / 2, hi - lo)
 
     @property

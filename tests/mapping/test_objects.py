@@ -105,3 +105,28 @@ def test_box_intersection_is_symmetric_and_handles_touching_and_yaw():
     yawed = Box3D([1.8, 0, 0], [2, 0.2, 1], np.radians(90))  # thin along x once turned
     assert not a.intersects(yawed) and not yawed.intersects(a)
     assert a.intersects(Box3D([1.8, 0, 0], [2, 0.2, 1]))
+
+
+def test_box_from_points_equals_numpys_min_and_max():
+    """Box3D.from_points takes the bounds from a kernel: the same box as numpy's min / max, bit
+    for bit, for clouds with exact and signed zeros at the extremes, and the same error for NaN."""
+    from aom_torch.core.errors import InputError
+    from aom_torch.mapping.objects import Box3D
+
+    rng = np.random.default_rng(3)
+    clouds = [rng.normal(size=(n, 3)) * rng.uniform(0.01, 10) + rng.normal(size=3) for n in (1, 2, 7, 1000)]
+    z = rng.normal(size=(50, 3))
+    z[[3, 9], 0] = 0.0
+    z[[4, 10], 1] = -0.0
+    z[:, 2] = np.abs(z[:, 2])
+    z[[5, 6], 2] = [-0.0, 0.0]
+    clouds += [z, -z, np.zeros((4, 3)), np.full((3, 3), -0.0), rng.normal(size=(20, 3)).astype(np.float32)]
+    for pts in clouds:
+        box = Box3D.from_points(pts)
+        p = np.asarray(pts, dtype=np.float64)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        assert box.center.tobytes() == ((lo + hi) / 2).tobytes() and box.size.tobytes() == (hi - lo).tobytes()
+    bad = clouds[3].copy()
+    bad[7, 1] = np.nan
+    with pytest.raises(InputError):
+        Box3D.from_points(bad)
