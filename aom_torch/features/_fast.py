@@ -35,7 +35,7 @@ AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``).
 numba itself is imported on the first kernel call (it takes about 0.4 s to import)."""
 
-_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_hog_window", "_blur_gather",
+_KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_nearest_pruned", "_hog_window", "_blur_gather",
             "_mr8_at", "_sample_cells", "_region_counts")
 
 
@@ -137,6 +137,78 @@ def _nearest_in_chunk(s, x_rows, i0, c64, cmax, tol_rel, best_v, second_v, best_
                     best_d = dist
                     pick = r
         codes[i0 + j] = pick
+
+
+PRUNE_MARGIN = 1e-9
+"""Relative widening of the triangle-inequality bound of :func:`_nearest_pruned`: float64
+distances are within ``(D + 3) eps ~ 1e-14`` (relative) of the exact ones for ``D`` up to ~100,
+so a centre beyond the widened bound is farther than the best one by far more than rounding."""
+
+
+def _nearest_pruned(x, c64, order, cdist, margin, codes):
+    """Float64 nearest centre of each row of ``x (N, D)`` float32 (the first of equal distances),
+    searching only near the previous row's code: ``order[c]`` lists all centres by increasing
+    distance ``cdist[c]`` from centre ``c`` (float64). A centre ``c`` can be as near to ``x`` as the
+    best ``b`` found so far only if ``|c - c0| <= |x - c0| + |x - b|`` (triangle inequality,
+    ``c0`` the start); the scan of ``order[c0]`` stops at the first centre beyond that bound
+    widened by ``margin`` (relative), which covers the rounding of every float64 distance, so
+    every centre whose float64 distance could equal or beat the best is visited. Distances as
+    :func:`_nearest_in_chunk` computes them (float64 differences squared, summed in coordinate
+    order); the codes are the float64 nearest centres with exact ties to the lowest index,
+    whatever the start (the pruning skips only centres strictly farther)."""
+    n, d = x.shape
+    k = c64.shape[0]
+    grow = 1.0 + margin
+    prev = 0
+    for i in range(n):
+        c0 = prev
+        d0 = 0.0
+        for q in range(d):
+            diff = np.float64(x[i, q]) - c64[c0, q]
+            d0 += diff * diff
+        best = c0
+        best_d = d0
+        r0 = math.sqrt(d0)
+        lim = (r0 + r0) * grow
+        nb = order[c0]
+        dist_row = cdist[c0]
+        for t in range(k):
+            if dist_row[t] > lim:
+                break
+            c = nb[t]
+            if c == c0:
+                continue
+            dist = 0.0
+            for q in range(d):
+                diff = np.float64(x[i, q]) - c64[c, q]
+                dist += diff * diff
+            if dist < best_d or (dist == best_d and c < best):
+                best = c
+                best_d = dist
+                lim = (r0 + math.sqrt(best_d)) * grow
+        codes[i] = best
+        prev = best
+
+
+def nearest_pruned(x: torch.Tensor, table: tuple, codes: np.ndarray) -> None:
+    """:func:`_nearest_pruned` of ``x (N, D)`` float32 CPU into ``codes (N,)`` int64; ``table``:
+    ``(centres64 (K, D), order (K, K) int32, cdist (K, K) float64)`` from :func:`centre_table`."""
+    _compile()
+    c64, order, cdist = table
+    _nearest_pruned(x.contiguous().numpy(), c64, order, cdist, PRUNE_MARGIN, codes)
+
+
+def centre_table(centres: torch.Tensor) -> tuple:
+    """``(centres64 (K, D), order (K, K) int32, cdist (K, K) float64)``: the centres in float64 and,
+    per centre, all centres sorted by their float64 distance from it (``cdist``, increasing; ties
+    by index) -- the table :func:`_nearest_pruned` scans (read-only arrays)."""
+    c64 = np.ascontiguousarray(centres.detach().cpu().to(torch.float64).numpy())
+    dist = np.sqrt(((c64[:, None, :] - c64[None, :, :]) ** 2).sum(-1))
+    order = np.argsort(dist, axis=1, kind="stable").astype(np.int32)
+    cdist = np.ascontiguousarray(np.take_along_axis(dist, order.astype(np.int64), 1))
+    for a in (c64, order, cdist):
+        a.flags.writeable = False
+    return c64, np.ascontiguousarray(order), cdist
 
 
 def nearest_in_chunk(scores: torch.Tensor, x_rows: torch.Tensor, i0: int, centres64: np.ndarray, cmax: float,

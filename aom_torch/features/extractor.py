@@ -310,9 +310,10 @@ class AttributeFeatures(nn.Module):
         """Stage 5: the ``(colour, texton, hog)`` nearest-centre codes of :class:`FrameSamples`."""
         chunk = None if torch.jit.is_tracing() else 2048
         with _Stopwatch(profile, s.lab.device)("quantise"):
-            return (nearest_centre(s.lab.float(), self.colour_centres, chunk),
-                    nearest_centre(s.texton.float(), self.texton_centres, chunk),
-                    nearest_centre(s.hog.float(), self.hog_centres, chunk))
+            # the samples come in image order (pixels row by row, HOG blocks level by level)
+            return (nearest_centre(s.lab.float(), self.colour_centres, chunk, coherent=True),
+                    nearest_centre(s.texton.float(), self.texton_centres, chunk, coherent=True),
+                    nearest_centre(s.hog.float(), self.hog_centres, chunk, coherent=True))
 
     def histograms(self, s: FrameSamples, codes: tuple[torch.Tensor, ...], boxes: torch.Tensor,
                    profile: Optional[dict] = None) -> torch.Tensor:

@@ -37,7 +37,7 @@ TIE_TOLERANCE = 1e-5
 
 
 def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] = DEFAULT_CHUNK,
-                   refine_ties: bool = True) -> torch.Tensor:
+                   refine_ties: bool = True, coherent: bool = False) -> torch.Tensor:
     """Index of the nearest centre (squared Euclidean distance) of every row.
 
     Args:
@@ -47,6 +47,11 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
         refine_ties: re-decide, in float64, the rows whose best two scores are closer than the
             float32 product can tell apart (:data:`TIE_TOLERANCE`). Then the codes no longer
             depend on how a BLAS library orders its sums: CPU, CUDA and onnxruntime agree.
+        coherent: the rows come in image order (neighbouring rows are neighbouring pixels with
+            near descriptors): where the compiled kernels are available and the codebook is one
+            the neighbour search wins on (:func:`_pruned_pays`), each row's search starts from the
+            previous row's centre and skips, by the triangle inequality, the centres that cannot
+            be nearest (:func:`aom_torch.features._fast.nearest_pruned`). The same codes.
     Returns:
         ``(N,)`` int64 in ``[0, K)``; exact ties go to the lowest index.
 
@@ -62,6 +67,8 @@ def nearest_centre(x: torch.Tensor, centres: torch.Tensor, chunk: Optional[int] 
     if torch.jit.is_tracing():
         return _nearest_centre_traced(x, centres, refine)
     if chunk is not None and _fast.usable(x, centres) and centres.shape[0] > 1:
+        if coherent and refine and _pruned_pays(int(centres.shape[0]), int(centres.shape[1])):
+            return _nearest_centre_pruned(x, centres)
         return _nearest_centre_fast(x, centres, chunk, refine)
     if x.device.type == "cpu" and not x.requires_grad and chunk is not None:
         return _nearest_centre_cpu(x, centres, chunk, refine)
@@ -278,6 +285,51 @@ def _nearest_centre_fast(x: torch.Tensor, centres: torch.Tensor, chunk: int, ref
         xt = x_aug[i:i + m].t()                 # a transposed view: the product reads it as it is
         scores = torch.mm(c_rows, xt, out=buf[:, :m]) if m == step else c_rows @ xt
         _fast.nearest_in_chunk(scores, x_aug, i, c64, cmax, tol, work, codes)
+    return torch.from_numpy(codes)
+
+
+PRUNED_DIMS = (4, 16)
+"""Dimensions (inclusive) where :func:`_nearest_centre_pruned` is used for coherent rows. Measured
+on the dining-room frames' descriptors (ms per frame, one thread, against
+:func:`_nearest_centre_fast`): MR8 textons (8-d, 256 centres) 3.7 against 7.3; LAB colour (3-d,
+128 centres) 3.9 against 2.9 (the product is cheap there); HOG (36-d, 1000 centres) 240 against
+16 (in 36 dimensions the triangle inequality prunes almost nothing)."""
+PRUNED_MIN_CENTRES = 32
+
+
+def _pruned_pays(k: int, d: int) -> bool:
+    return PRUNED_DIMS[0] <= d <= PRUNED_DIMS[1] and k >= PRUNED_MIN_CENTRES
+
+
+_tables: dict = {}
+_tables_lock = threading.Lock()
+
+
+def _centre_table(centres: torch.Tensor) -> tuple:
+    """:func:`aom_torch.features._fast.centre_table` of ``centres``, kept per codebook (by value:
+    the bytes are compared, so a changed or reallocated tensor never gets a stale table)."""
+    raw = centres.detach().cpu().contiguous().numpy().tobytes()
+    key = (tuple(centres.shape), hash(raw))
+    hit = _tables.get(key)
+    if hit is not None and hit[0] == raw:
+        return hit[1]
+    table = _fast.centre_table(centres)
+    with _tables_lock:
+        if len(_tables) >= 8:
+            _tables.clear()
+        _tables[key] = (raw, table)
+    return table
+
+
+def _nearest_centre_pruned(x: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+    """:func:`nearest_centre` of rows in image order by the compiled neighbour search
+    (:func:`aom_torch.features._fast.nearest_pruned`): the float64 nearest centre of every row,
+    exact ties to the lowest index -- what the float32 product with its float64 re-decision of
+    near ties gives (:func:`_nearest_centre_fast`), without the ``(K, N)`` product."""
+    n = int(x.shape[0])
+    codes = np.empty(n, np.int64)
+    if n:
+        _fast.nearest_pruned(x, _centre_table(centres), codes)
     return torch.from_numpy(codes)
 
 

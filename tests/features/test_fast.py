@@ -203,3 +203,85 @@ def test_region_histograms_equal_the_torch_ones_bit_for_bit():
     assert all(torch.equal(f, r) for f, r in zip(fast, ref))
     assert torch.equal(_fast.region_histograms((a,), pts, boxes, (50,), GRID_COLS, GRID_ROWS)[0],
                        region_histograms(a, pts, boxes, 50))
+
+
+def _float64_nearest(x, c):
+    """The float64 nearest centre, first index on ties, distances summed in coordinate order (as
+    the kernels do)."""
+    xd, cd = x.double().numpy(), c.double().numpy()
+    acc = np.zeros((xd.shape[0], cd.shape[0]))
+    for q in range(xd.shape[1]):
+        acc = acc + (xd[:, None, q] - cd[None, :, q]) ** 2
+    return acc.argmin(1)
+
+
+def _adversarial(k, d, seed):
+    """Points in image-like order (a random walk) and in random order, at centres, at exact and
+    near midpoints of two centres, zero vectors; duplicated centres, centres on a small integer
+    lattice (exact float64 ties), a zero centre and opposite pairs around it."""
+    g = torch.Generator().manual_seed(seed)
+    c = torch.randint(-3, 4, (k, d), generator=g).float()
+    c[: k // 4] = torch.randn(k // 4, d, generator=g)
+    if k >= 6:
+        c[-1], c[-2] = c[0], c[3]                                # duplicates of lower-index centres
+        c[1] = 0.0
+        c[2] = -c[5]                                             # opposite pair: 0 is equidistant
+    walk = torch.cumsum(0.05 * torch.randn(1500, d, generator=g), 0)
+    i = torch.randint(0, k, (600,), generator=g)
+    j = torch.randint(0, k, (600,), generator=g)
+    mid = 0.5 * (c[i] + c[j])                                    # exact midpoints on the lattice
+    near = mid + 1e-7 * torch.randn(600, d, generator=g)
+    x = torch.cat([walk, torch.randn(800, d, generator=g) * 3, c, mid, near, torch.zeros(20, d),
+                   torch.randint(-3, 4, (500, d), generator=g).float() * 0.5])
+    return c, x, x[torch.randperm(x.shape[0], generator=g)]
+
+
+@pytest.mark.parametrize("k,d", [(1, 3), (2, 2), (5, 1), (64, 3), (128, 3), (256, 8), (100, 16), (300, 36)])
+def test_nearest_pruned_equals_float64_nearest_and_the_product_path(k, d):
+    # the neighbour search (start at the previous row's centre, triangle-inequality pruning) against
+    # the float64 nearest centre and the float32 product path, on exact ties, duplicates, midpoints,
+    # zero vectors and rows in random order (a bad start for every row)
+    from aom_torch.features.quantize import _nearest_centre_fast
+
+    c, x, shuffled = _adversarial(k, d, k * 100 + d)
+    table = _fast.centre_table(c)
+    for pts in (x, shuffled):
+        codes = np.empty(pts.shape[0], np.int64)
+        _fast.nearest_pruned(pts, table, codes)
+        ref = _float64_nearest(pts, c)
+        assert np.array_equal(codes, ref)
+        if k > 1:
+            assert np.array_equal(_nearest_centre_fast(pts, c, 2048, True).numpy(), ref)
+
+
+def test_nearest_centre_coherent_uses_the_pruned_search_only_where_it_pays(monkeypatch):
+    from aom_torch.features import quantize
+
+    calls = []
+    real = quantize._nearest_centre_pruned
+    monkeypatch.setattr(quantize, "_nearest_centre_pruned", lambda x, c: calls.append(c.shape) or real(x, c))
+    for k, d in ((128, 3), (256, 8), (1000, 36)):
+        c, x, _ = _adversarial(k, d, k + d)
+        ref = quantize.nearest_centre(x, c)
+        assert torch.equal(quantize.nearest_centre(x, c, coherent=True), ref)
+        assert torch.equal(ref, torch.from_numpy(_float64_nearest(x, c)))
+    assert calls == [(256, 8)]
+    # float64 rows, no tie refinement: the other paths
+    c, x, _ = _adversarial(256, 8, 1)
+    assert torch.equal(quantize.nearest_centre(x.double(), c.double(), coherent=True), quantize.nearest_centre(x.double(), c.double()))
+    quantize.nearest_centre(x, c, refine_ties=False, coherent=True)
+    assert calls == [(256, 8)]
+
+
+def test_centre_table_is_kept_per_codebook_by_value():
+    from aom_torch.features import quantize
+
+    c = torch.randn(64, 8)
+    t = quantize._centre_table(c)
+    assert quantize._centre_table(c.clone()) is t
+    c2 = c.clone()
+    c2[3, 2] += 1.0
+    t2 = quantize._centre_table(c2)
+    assert t2 is not t and np.array_equal(t2[0], c2.double().numpy())
+    order, cdist = t2[1], t2[2]
+    assert (order[:, 0] == np.arange(64)).all() and (np.diff(cdist, axis=1) >= 0).all()
