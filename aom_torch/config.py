@@ -265,8 +265,8 @@ class MappingConfig:
     """Frames a background refit may take before the frame loop waits for it: a refit started at frame t goes into the map before frame t + 1 + this many (deterministic; 0 = before the next frame; the model keeps its previous fit meanwhile)."""
     prefetch_attributes: bool = True
     """Compute the next frame's attribute descriptors, codes and box features in a worker thread while this frame is segmented and mapped (the mask-pooled part waits for the masks; the same probabilities as without; false = all in the frame loop)."""
-    prefetch_segmentation: bool = False
-    """Segment the next frame's detections in a worker thread of its own while this frame is mapped (the graph cuts hold no GIL where numba is installed; the same masks and map as without: the segmenter is a function of the frame and its detections). Off by default: on 2 cores the frame loop is CPU-bound and the other stages then wait as long as the segmentation did (dining room, 4.7 detections a frame: 124-132 against 132-139 ms a frame, within the noise; docs/mapping/README.md); with more cores it overlaps segmentation with lifting and mapping."""
+    prefetch_segmentation: bool = True
+    """Segment the next frame's detections in a worker thread of its own while this frame is mapped (the graph cuts hold no GIL where numba is installed; the same masks and map as without: the segmenter is a function of the frame and its detections; false = in the frame loop). On 2 cores (interleaved runs, noisy host) the dining room's frame loop took 118-152 against 128-143 ms a frame (medians 126 and 137), the demo's 66-89 against 73-91 (80 and 87); docs/mapping/README.md."""
     refit_stats_voxel: float = 0.0
     """Edge of a coarser grid on which refits judge their model voxels: the k-NN outlier statistics and the multi-view box vote run once per cell and hold for the model voxels inside it (metres; faster, but 0.01 lowered the precision of the demo's table; 0 = judge every model voxel, reconstruction.voxel_size)."""
     floor_clearance: float = 0.015

@@ -62,6 +62,9 @@ def main(argv=None) -> int:
     ap.add_argument("--torch-free", action="store_true",
                     help="also run --backend onnxruntime in a torch-free virtual environment (scripts/make_robot_env.py)")
     ap.add_argument("--no-torch-baseline", action="store_true", help="skip this checkout's torch backend")
+    ap.add_argument("--variant", action="append", default=[], metavar="LABEL=YAML",
+                    help="also run this checkout with a configuration file (repeatable), e.g. "
+                         "'prefetch=/tmp/prefetch.yaml'")
     args = ap.parse_args(argv)
     seq = Path(args.seq)
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,6 +75,9 @@ def main(argv=None) -> int:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), args.baseline],
                            check=True, capture_output=True)
             variants.append((f"baseline {args.baseline}", wt, [], sys.executable))
+            # numba caches its kernels per source path: compile the worktree's before the first timed run
+            subprocess.run([sys.executable, "-m", "aom_torch.core.jit"], cwd=tempfile.gettempdir(),
+                           env={**os.environ, "PYTHONPATH": str(wt)}, capture_output=True)
         if not args.no_torch_baseline:
             variants.append(("this checkout, torch", ROOT, [], sys.executable))
         from aom_torch.attributes.files import ONNX_FILE, default_model_dir
@@ -83,6 +89,11 @@ def main(argv=None) -> int:
                 variants.append(("this checkout, onnxruntime", ROOT, ["--config", str(cfg)], sys.executable))
             else:
                 print("note: no onnxruntime graph (run `aom export attributes`): backend skipped")
+        for v in args.variant:
+            label, sep, path = v.partition("=")
+            if not sep or not Path(path).is_file():
+                raise SystemExit(f"--variant {v!r}: expected LABEL=YAML with an existing file")
+            variants.append((f"this checkout, {label}", ROOT, ["--config", path], sys.executable))
         if args.torch_free:
             sys.path.insert(0, str(ROOT / "scripts"))
             from make_robot_env import make_robot_env
