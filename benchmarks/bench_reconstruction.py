@@ -1,11 +1,13 @@
 """Mean-method outlier removal against Open3D: same inliers? how fast?
 
 For each cloud and size, runs ``open3d ... remove_statistical_outlier(k, s)`` and
-``aom_torch.reconstruction.statistical_outlier_removal(points, k, s)`` interleaved, ``--repeats``
-times each (after one warm-up), and reports the median times, their ratio (ours / Open3D) and
-the agreement of the inlier sets; with numba installed also the CPU path of the refits,
+``aom_torch.reconstruction.statistical_outlier_removal(points, k, s, backend="torch")`` (the
+tensor k-NN: the form that runs on CUDA and exports to ONNX) interleaved, ``--repeats`` times each
+(after one warm-up), and reports the median times, their ratio (ours / Open3D) and the agreement
+of the inlier sets; with numba installed also the CPU path of the refits,
 ``remove_statistical_outliers(..., backend="grid")`` on float64 points (the compiled grid k-NN,
-column ``grid``). Clouds:
+column ``grid``; ``statistical_outlier_removal``'s default ``backend="auto"`` runs it for CPU
+tensors). Clouds:
 
 * ``object``: an assembled multi-view object cloud as in Fig. 2.4 — a 30 cm sphere's surface
   with 2 mm noise, 95% of the points, and 5% sparse background points in a 2 m cube;
@@ -86,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
             t = t.to(args.device)
 
             def ours():
-                r = statistical_outlier_removal(t, args.k, args.std)
+                r = statistical_outlier_removal(t, args.k, args.std, backend="torch")
                 if t.is_cuda:
                     torch.cuda.synchronize()
                 return r

@@ -210,7 +210,7 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
                                 weights: Optional[Tensor] = None, *, method: Method = "mean",
                                 convention: Convention = "open3d", two_sided: bool = False,
                                 bins: Optional[int] = None, cell_size: Optional[float] = None,
-                                backend: str = "torch") -> Tensor:
+                                backend: str = "auto") -> Tensor:
     """Indices ``(M,)`` of the inliers of ``points`` ``(N, 3)``, ascending (like Open3D).
 
     With the defaults (``method="mean"``, ``convention="open3d"``) this keeps exactly what
@@ -224,7 +224,9 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         weights: ``(N,)`` per-point weights of the statistics (Alg. 5.3).
         method, convention, two_sided, bins: see :func:`select_inliers`.
         cell_size: first grid cell of the k-NN (speed only).
-        backend: ``"torch"`` (the tensor k-NN of :mod:`.knn`, CPU or CUDA), ``"open3d"``
+        backend: ``"auto"`` (the default: ``"grid"`` for CPU points where numba is available and
+            the call is not traced for export and needs no gradient, else ``"torch"``),
+            ``"torch"`` (the tensor k-NN of :mod:`.knn`, CPU or CUDA; the traced / ONNX form), ``"open3d"``
             (Open3D's ``core.nns`` k-NN search for the distances, CPU) or ``"scipy"`` (SciPy's
             ``cKDTree``, CPU; unlike Open3D's search it releases the GIL, so it overlaps with
             other Python threads) or ``"grid"`` (:mod:`.knn_grid`, numba: SciPy's distances,
@@ -241,18 +243,32 @@ def statistical_outlier_removal(points: Tensor, k: int = 30, std_ratio: float = 
         return torch.zeros(0, dtype=torch.int64, device=points.device)
     if weights is not None:
         _weights(points[:, 0], weights)
+    if backend == "auto":
+        backend = _auto_backend(points)
     if backend == "open3d" and points.device.type == "cpu":
         m = _mean_open3d(points, k, convention == "open3d")
     elif backend in ("scipy", "grid") and points.device.type == "cpu":
         m = _mean_cpu(points, k, convention == "open3d", backend)
     elif backend not in ("torch", "open3d", "scipy", "grid"):
-        raise InputError(f"k-NN backend must be 'torch', 'open3d', 'scipy' or 'grid', got {backend!r}")
+        raise InputError(f"k-NN backend must be 'auto', 'torch', 'open3d', 'scipy' or 'grid', got {backend!r}")
     else:
         flat, _, _ = _flatten(points, None)
         cell = None if cell_size is None else torch.tensor(float(cell_size), dtype=torch.float64)
         m = _mean_flat(flat, k, convention == "open3d", cell)
     return select_inliers(m, std_ratio, weights, method=method, convention=convention,
                           two_sided=two_sided, bins=bins)
+
+
+def _auto_backend(points: Tensor) -> str:
+    """``"grid"`` (the compiled grid k-NN: SciPy's distances, 4x faster than Open3D's search on
+    100k points, docs/reconstruction/README.md) for CPU points outside tracing and autograd where
+    numba is available, else ``"torch"``."""
+    from aom_torch.reconstruction import knn_grid
+
+    if (points.device.type == "cpu" and knn_grid.AVAILABLE and not points.requires_grad
+            and not torch.jit.is_tracing() and not torch.jit.is_scripting()):
+        return "grid"
+    return "torch"
 
 
 def _mean_open3d(points: Tensor, k: int, include_self: bool) -> Tensor:

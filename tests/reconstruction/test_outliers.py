@@ -37,13 +37,14 @@ def _scene(rng, n):
     return np.concatenate([obj, rng.uniform(-1, 1, size=(n - m, 3))])
 
 
+@pytest.mark.parametrize("backend", ["auto", "torch"])
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_mean_method_keeps_exactly_open3ds_inliers(dtype):
+def test_mean_method_keeps_exactly_open3ds_inliers(dtype, backend):
     rng = np.random.default_rng(0)
     for n, k, s in ((60, 30, 1.0), (900, 10, 0.5), (5000, 30, 1.0), (20000, 20, 2.0), (3000, 1, 1.0), (400, 500, 1.0)):
         pts = _scene(rng, n).astype(dtype)
         ref = open3d_inliers(pts, k, s)
-        ours = statistical_outlier_removal(torch.from_numpy(pts), k, s).numpy()
+        ours = statistical_outlier_removal(torch.from_numpy(pts), k, s, backend=backend).numpy()
         np.testing.assert_array_equal(ours, ref, err_msg=f"n={n} k={k} s={s}")
 
 
@@ -165,7 +166,8 @@ def test_module_equals_function():
 def test_cuda_keeps_the_same_points():
     rng = np.random.default_rng(8)
     pts = torch.from_numpy(_scene(rng, 20000))
-    assert torch.equal(statistical_outlier_removal(pts.cuda(), 30, 1.0).cpu(), statistical_outlier_removal(pts, 30, 1.0))
+    assert torch.equal(statistical_outlier_removal(pts.cuda(), 30, 1.0).cpu(),
+                       statistical_outlier_removal(pts, 30, 1.0, backend="torch"))
 
 
 @pytest.mark.parametrize("method", ["mean", "mode"])
@@ -196,3 +198,16 @@ def test_scipy_backend_keeps_open3ds_and_pcls_inliers(convention):
             np.testing.assert_array_equal(grid.numpy(), ref, err_msg=f"grid n={n} k={k} s={s}")
     with pytest.raises(InputError, match="'torch', 'open3d', 'scipy' or 'grid'"):
         statistical_outlier_removal(torch.from_numpy(pts), 5, 1.0, backend="flann")
+
+
+def test_auto_backend_is_the_grid_on_cpu_and_the_tensor_k_nn_under_autograd():
+    from aom_torch.reconstruction import knn_grid
+    from aom_torch.reconstruction.outliers import _auto_backend
+
+    pts = torch.rand(100, 3)
+    assert _auto_backend(pts) == ("grid" if knn_grid.AVAILABLE else "torch")
+    assert _auto_backend(pts.requires_grad_()) == "torch"
+    rng = np.random.default_rng(3)
+    p = torch.from_numpy(_scene(rng, 3000))
+    assert torch.equal(statistical_outlier_removal(p, 20, 1.0, method="mode"),
+                       statistical_outlier_removal(p, 20, 1.0, method="mode", backend="torch"))
