@@ -458,9 +458,10 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
                      segmenter=None, seg_executor=None, mapping=None) -> Iterator[tuple]:
     """``(frame, detections, prepared, stairs, masks)`` with one frame of look-ahead: when frame t is
     handed out, frame t+1 has been read and its attribute
-    :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare` and stairway detection
-    (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) submitted to ``executor``, and its
-    segmentation to ``seg_executor``, so the worker threads run them while frame t is mapped. A
+    :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare` submitted to ``executor``, its
+    segmentation and stairway detection (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) to
+    ``seg_executor`` (to ``executor`` without one), so the worker threads run them while frame t
+    is mapped. A
     future is None where its executor is None (the frame loop computes that part itself), and the
     segmentation's also where the loop will not map the frame's detections (no pose, no detection,
     too little valid depth or a black image: the checks of the loop that depend on the frame
@@ -471,10 +472,14 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
         dets = [] if not posed else [
             d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and scorer is not None and dets else None
-        stairs = executor.submit(hook.detect, frame) if executor is not None and hook is not None and posed else None
         masks = None
         if seg_executor is not None and dets and _mappable(frame, mapping):
             masks = seg_executor.submit(segmenter.segment, frame, dets)
+        # the stair detection goes to the segmentation thread where there is one: the box stage
+        # alone keeps the prefetch thread as busy (demo, 3 interleaved runs: 79.7 -> 68.4 ms a
+        # frame, medians; 320x240 and the dining room within the noise)
+        stair_ex = seg_executor if seg_executor is not None else executor
+        stairs = stair_ex.submit(hook.detect, frame) if stair_ex is not None and hook is not None and posed else None
         if waiting is not None:
             yield waiting
         waiting = (frame, dets, fut, stairs, masks)
