@@ -30,7 +30,7 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether the compiled max-flow is used (numba installed and not disabled by ``AOM_NUMBA=0``)."""
 
-_KERNELS = ("_build", "_add_t", "_solve", "_segments")
+_KERNELS = ("_build", "_add_t", "_push_back", "_push_front", "_solve", "_segments")
 
 _TERMINAL = 4
 _ORPHAN = 5
@@ -78,9 +78,30 @@ def _add_t(extra, tr, w):
             tr[base + x] += extra[y, x]
 
 
+def _push_back(buf, tail, size, v):
+    """Append ``v`` to the circular buffer ``buf`` (``size`` slots); returns the new tail."""
+    buf[tail] = v
+    tail += 1
+    return 0 if tail == size else tail
+
+
+def _push_front(buf, head, size, v):
+    """Prepend ``v`` to the circular buffer ``buf`` (``size`` slots); returns the new head."""
+    head -= 1
+    if head < 0:
+        head = size - 1
+    buf[head] = v
+    return head
+
+
 def _solve(rcap, tr, w):
     """Maximum flow from the source to the sink over the padded lattice (``rcap`` and ``tr`` are
-    updated to the residual graph); returns the per-node tree: 1 source, 2 sink, 0 free."""
+    updated to the residual graph); returns the per-node tree: 1 source, 2 sink, 0 free.
+
+    Per node: ``parent`` the direction of its parent (0-3), 4 a terminal, 5 an orphan, -1 free;
+    ``sink`` its tree; ``ts`` / ``dist`` the time stamp and distance to the terminal of BK's
+    heuristics. An edge from the source tree's node ``p`` to ``q`` in direction ``d`` has the
+    residual ``rcap[p, d]``; the sink tree grows along the edges into it (``rcap[q, d ^ 1]``)."""
     n = tr.size
     w2 = w + 2
     off = np.array([1, -1, w2, -w2], dtype=np.int64)
@@ -89,27 +110,20 @@ def _solve(rcap, tr, w):
     ts = np.zeros(n, dtype=np.int32)
     dist = np.zeros(n, dtype=np.int32)
     inq = np.zeros(n, dtype=np.bool_)
-    queue = np.empty(n + 1, dtype=np.int32)  # circular FIFO of active nodes (each at most once)
+    qn = n + 1
+    queue = np.empty(qn, dtype=np.int32)  # circular FIFO of active nodes (each at most once)
     qh = 0
     qt = 0
-    qn = n + 1
-    orph = np.empty(n + 1, dtype=np.int32)  # circular deque of orphans
+    orph = np.empty(qn, dtype=np.int32)   # circular deque of orphans (each at most once)
     oh = 0
     ot = 0
     for p in range(n):
-        if tr[p] > 0:
+        if tr[p] != 0:
             parent[p] = 4
+            sink[p] = tr[p] < 0
             dist[p] = 1
             inq[p] = True
-            queue[qt] = p
-            qt += 1
-        elif tr[p] < 0:
-            parent[p] = 4
-            sink[p] = True
-            dist[p] = 1
-            inq[p] = True
-            queue[qt] = p
-            qt += 1
+            qt = _push_back(queue, qt, qn, p)
     time = 0
     current = -1
     while True:
@@ -130,62 +144,41 @@ def _solve(rcap, tr, w):
                     break
             if i < 0:
                 break
-        # growth
+        # growth of i's tree
+        si = sink[i]
         ap = -1  # the meeting edge: from ap (source side) in direction ad to aq (sink side)
         ad = 0
-        if not sink[i]:
-            for d in range(4):
-                if rcap[i, d] > 0:
-                    q = i + off[d]
-                    if parent[q] == -1:
-                        sink[q] = False
-                        parent[q] = d ^ 1
-                        ts[q] = ts[i]
-                        dist[q] = dist[i] + 1
-                        if not inq[q]:
-                            inq[q] = True
-                            queue[qt] = q
-                            qt += 1
-                            if qt == qn:
-                                qt = 0
-                    elif sink[q]:
-                        ap = i
-                        ad = d
-                        break
-                    elif ts[q] <= ts[i] and dist[q] > dist[i]:
-                        parent[q] = d ^ 1
-                        ts[q] = ts[i]
-                        dist[q] = dist[i] + 1
-        else:
-            for d in range(4):
-                q = i + off[d]
-                if rcap[q, d ^ 1] > 0:
-                    if parent[q] == -1:
-                        sink[q] = True
-                        parent[q] = d ^ 1
-                        ts[q] = ts[i]
-                        dist[q] = dist[i] + 1
-                        if not inq[q]:
-                            inq[q] = True
-                            queue[qt] = q
-                            qt += 1
-                            if qt == qn:
-                                qt = 0
-                    elif not sink[q]:
+        for d in range(4):
+            q = i + off[d]
+            c = rcap[q, d ^ 1] if si else rcap[i, d]
+            if c > 0:
+                if parent[q] == -1:
+                    sink[q] = si
+                    parent[q] = d ^ 1
+                    ts[q] = ts[i]
+                    dist[q] = dist[i] + 1
+                    if not inq[q]:
+                        inq[q] = True
+                        qt = _push_back(queue, qt, qn, q)
+                elif sink[q] != si:
+                    if si:
                         ap = q
                         ad = d ^ 1
-                        break
-                    elif ts[q] <= ts[i] and dist[q] > dist[i]:
-                        parent[q] = d ^ 1
-                        ts[q] = ts[i]
-                        dist[q] = dist[i] + 1
+                    else:
+                        ap = i
+                        ad = d
+                    break
+                elif ts[q] <= ts[i] and dist[q] > dist[i]:
+                    parent[q] = d ^ 1
+                    ts[q] = ts[i]
+                    dist[q] = dist[i] + 1
         time += 1
         if ap < 0:
             current = -1
             continue
         current = i
         aq = ap + off[ad]
-        # bottleneck
+        # bottleneck: the meeting edge, the source side up to its root, the sink side down to its
         b = rcap[ap, ad]
         k = ap
         while parent[k] != 4:
@@ -206,7 +199,7 @@ def _solve(rcap, tr, w):
             k = k + off[pd]
         if -tr[k] < b:
             b = -tr[k]
-        # augmentation
+        # augmentation; nodes whose edge to their parent (or terminal) saturates become orphans
         rcap[aq, ad ^ 1] += b
         rcap[ap, ad] -= b
         k = ap
@@ -217,18 +210,12 @@ def _solve(rcap, tr, w):
             rcap[j, pd ^ 1] -= b
             if rcap[j, pd ^ 1] == 0:
                 parent[k] = 5
-                oh -= 1
-                if oh < 0:
-                    oh = qn - 1
-                orph[oh] = k
+                oh = _push_front(orph, oh, qn, k)
             k = j
         tr[k] -= b
         if tr[k] == 0:
             parent[k] = 5
-            oh -= 1
-            if oh < 0:
-                oh = qn - 1
-            orph[oh] = k
+            oh = _push_front(orph, oh, qn, k)
         k = aq
         while parent[k] != 4:
             pd = parent[k]
@@ -237,18 +224,12 @@ def _solve(rcap, tr, w):
             rcap[k, pd] -= b
             if rcap[k, pd] == 0:
                 parent[k] = 5
-                oh -= 1
-                if oh < 0:
-                    oh = qn - 1
-                orph[oh] = k
+                oh = _push_front(orph, oh, qn, k)
             k = j
         tr[k] += b
         if tr[k] == 0:
             parent[k] = 5
-            oh -= 1
-            if oh < 0:
-                oh = qn - 1
-            orph[oh] = k
+            oh = _push_front(orph, oh, qn, k)
         # adoption
         time += 1
         while oh != ot:
@@ -257,7 +238,7 @@ def _solve(rcap, tr, w):
             if oh == qn:
                 oh = 0
             s = sink[o]
-            dmin = np.int64(1) << 60
+            dmin = 1 << 30
             best = -1
             for d in range(4):
                 j = o + off[d]
@@ -297,23 +278,19 @@ def _solve(rcap, tr, w):
                 ts[o] = time
                 dist[o] = dmin + 1
             else:
+                # o becomes free: its tree's neighbours with a residual edge to it become active,
+                # its children orphans
                 for d in range(4):
                     j = o + off[d]
                     a = parent[j]
                     if a != -1 and sink[j] == s:
-                        c = rcap[j, d ^ 1] if not s else rcap[o, d]
+                        c = rcap[o, d] if s else rcap[j, d ^ 1]
                         if c > 0 and not inq[j]:
                             inq[j] = True
-                            queue[qt] = j
-                            qt += 1
-                            if qt == qn:
-                                qt = 0
+                            qt = _push_back(queue, qt, qn, j)
                         if a != 4 and a != 5 and j + off[a] == o:
                             parent[j] = 5
-                            orph[ot] = j
-                            ot += 1
-                            if ot == qn:
-                                ot = 0
+                            ot = _push_back(orph, ot, qn, j)
                 parent[o] = -1
     tree = np.zeros(n, dtype=np.int8)
     for p in range(n):

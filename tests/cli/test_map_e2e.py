@@ -60,32 +60,19 @@ def test_aom_demo_runs_end_to_end_on_a_small_scene(tmp_path, capsys):
     assert ranked and set(ranked) <= {o["id"] for o in data["objects"]}
 
 
-def test_prefetched_attributes_give_the_same_map_as_the_plain_loop(seq, tmp_path):
-    """``mapping.prefetch_attributes`` computes the next frame's descriptors in a worker thread:
-    the map (boxes, points, OADs) must be the one the plain frame loop builds, byte for byte."""
+@pytest.mark.parametrize("option", ["prefetch_attributes", "prefetch_segmentation"])
+def test_prefetching_threads_give_the_same_map_as_the_plain_loop(seq, tmp_path, option):
+    """``mapping.prefetch_attributes`` computes the next frame's descriptors in a worker thread,
+    ``mapping.prefetch_segmentation`` its masks and stair detection in another: the map (boxes,
+    points, OADs) must be the one the plain frame loop builds, byte for byte."""
     maps = {}
     for flag in ("true", "false"):
         cfg = tmp_path / f"{flag}.yaml"
-        cfg.write_text(f"mapping:\n  modeling_period: 3\n  prefetch_attributes: {flag}\n")
-        out = tmp_path / flag
-        assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
-        maps[flag] = json.loads((out / "map.json").read_text())
-        assert any(o.get("attributes") for o in maps[flag]["objects"]), "no object got attributes"
-        maps[flag + "_points"] = [(out / o["points"]).read_bytes() for o in maps[flag]["objects"]]
-    assert maps["true"] == maps["false"] and maps["true_points"] == maps["false_points"]
-
-
-def test_prefetched_segmentation_gives_the_same_map_as_the_plain_loop(seq, tmp_path):
-    """``mapping.prefetch_segmentation`` segments the next frame in a worker thread of its own:
-    the map (boxes, points, OADs) must be the one the plain frame loop builds, byte for byte."""
-    maps = {}
-    for flag in ("true", "false"):
-        cfg = tmp_path / f"{flag}.yaml"
-        cfg.write_text(f"mapping:\n  modeling_period: 3\n  prefetch_segmentation: {flag}\n")
+        cfg.write_text(f"mapping:\n  modeling_period: 3\n  {option}: {flag}\n")
         out = tmp_path / flag
         assert main(["map", str(seq), "--out", str(out), "--config", str(cfg), "--quiet"]) == 0
         maps[flag] = (out / "map.json").read_bytes()
         objects = json.loads(maps[flag])["objects"]
-        assert objects, "the map is empty"
+        assert any(o.get("attributes") for o in objects), "no object got attributes"
         maps[flag + "_points"] = [(out / o["points"]).read_bytes() for o in objects]
     assert maps["true"] == maps["false"] and maps["true_points"] == maps["false_points"]
