@@ -295,6 +295,8 @@ class MappingConfig:
     """Segments besides a view's main (nearest large) one are kept only within this many times the box's metric size (longer side x depth / focal) of its depth."""
     view_through_spill: float = 1.0
     """Seen through or past the object: a view's main segment that runs on into the box's band over more than this times its own pixels, and lies more than view_depth_spread box sizes behind a segment in front of it that does not run on (the label of a glass bottle and the wall seen through its glass), is background and dropped with the other such segments (0 = off)."""
+    view_main_extent: float = 0.0
+    """A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off; docs/mapping/view_cleaning.md)."""
     view_claim: float = 0.5
     """A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off)."""
     view_border_strip: float = 0.25
@@ -347,6 +349,9 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_box_spill", self.view_box_spill)
         _non_negative(f"{prefix}.view_depth_spread", self.view_depth_spread)
         _non_negative(f"{prefix}.view_through_spill", self.view_through_spill)
+        _non_negative(f"{prefix}.view_main_extent", self.view_main_extent)
+        if self.view_main_extent > 1:
+            raise ConfigError(f"{prefix}.view_main_extent must be in [0, 1], got {self.view_main_extent}")
         _positive(f"{prefix}.modeling_period", self.modeling_period)
         _non_negative(f"{prefix}.refit_growth", self.refit_growth)
         if not self.refit_growth < float("inf"):

@@ -55,6 +55,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+_CONFIG = None
+"""``--config``: a YAML file of settings for every stage (None: the defaults)."""
 
 
 def _views(seq_dir: Path, methods, depth_smoothing=None):
@@ -73,7 +75,7 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
     from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter, view_depth
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
-    cfg = load_config(None)
+    cfg = load_config(_CONFIG)
     if depth_smoothing is not None:
         cfg = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_depth_smoothing=float(depth_smoothing)))
     seq = TumSequence(seq_dir)
@@ -194,7 +196,7 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
     objs = {o["id"]: o for o in gt["objects"]}
     rows = []
     curves = {"mode": [], "mean": [], "clean mode": [], "clean mean": [], "5.3w mode": [], "5.3w mean": []}
-    cfg53 = load_config(None)
+    cfg53 = load_config(_CONFIG)
     cfg53 = dataclasses.replace(cfg53, reconstruction=dataclasses.replace(
         cfg53.reconstruction, outlier_std=s_online, outlier_k=k_online, outlier_method="mode"))
     for oid, per in sorted(views.items()):
@@ -380,7 +382,7 @@ def run_map(seq_dir: Path):
     from aom_torch.mapping.pipeline import StageTimer, build_map, format_map_table, load_scorer, make_segmenter
 
     gt = json.loads((seq_dir / "groundtruth.json").read_text())
-    cfg = load_config(None)
+    cfg = load_config(_CONFIG)
     seq = TumSequence(seq_dir)
     k = seq[0].intrinsics
     index = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, k.width, k.height)
@@ -417,9 +419,12 @@ def main(argv=None) -> int:
                          "(default: mapping.view_depth_smoothing)")
     ap.add_argument("--map", action="store_true", help="also build the map of the sequence (part 2)")
     ap.add_argument("--seq", help="use this simulated sequence instead of rendering one")
+    ap.add_argument("--config", help="YAML configuration (any subset of configs/default.yaml) for the views and refits")
     ap.add_argument("--json", help="write the figures to this file")
     ap.add_argument("--png", default=str(ROOT / "docs" / "reconstruction" / "fig_2_6_pr_vs_s.png"))
     args = ap.parse_args(argv)
+    global _CONFIG
+    _CONFIG = args.config
     from aom_torch.sim import generate_sequence
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -46,6 +46,9 @@ VARIANTS: dict[str, dict] = {
     "rule 5 off (through 0)": dict(view_through_spill=0.0),
     "floor rule off": dict(view_floor_clearance=0.0),
     "depth step x2": {"view_depth_jump": None, "view_depth_jump_z2": None},   # doubled below
+    "rule 2 extent 0.3": {},
+    "rule 2 extent 0.5": {},
+    "rule 2 extent 0.7": {},
 }
 
 
@@ -94,7 +97,9 @@ def main(argv=None) -> int:
             masks = seg.segment(frame, dets)
             for name, c in cfgs.items():
                 pipeline.view_pixels = (functools.partial(view_pixels, keep_fraction=0.05)
-                                        if "keep_fraction" in name else view_pixels)
+                                        if "keep_fraction" in name else
+                                        functools.partial(view_pixels, extent=float(name.split()[-1]))
+                                        if "extent" in name else view_pixels)
                 cache = pipeline.frame_segments(frame, masks, c)
                 for k, (d, mask) in enumerate(zip(dets, masks)):
                     oid = owners.get((d.class_name, tuple(clamp_box(d.box, w, h))))

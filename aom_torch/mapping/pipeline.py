@@ -281,7 +281,8 @@ def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequ
     return view_pixels(frame.depth, mask, others, m.view_depth_jump, m.view_depth_jump_z2,
                        claim=m.view_claim, exclude=cache.exclude, box=det.box,
                        focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
-                       depth_spread=m.view_depth_spread, cache=cache, through=m.view_through_spill)
+                       depth_spread=m.view_depth_spread, cache=cache, through=m.view_through_spill,
+                       extent=m.view_main_extent)
 
 
 def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[SegmentCache]:

@@ -38,7 +38,7 @@ not 0); the SciPy code runs otherwise (the same labels)."""
 
 _MAX_CELLS = 2_000_000
 
-_KERNELS = ("_mask_window", "_segment_sums", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
+_KERNELS = ("_mask_window", "_segment_sums", "_segment_extents", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
 
 
 def _compile() -> None:
@@ -101,6 +101,47 @@ def _segment_sums(labels, depth, num):
                 sizes[lab] += 1
                 zsum[lab] += np.float64(depth[y, x])
     return sizes, zsum
+
+
+def _segment_extents(labels, num):
+    """Area (rows x columns) of the bounding rectangle of each label ``0..num-1`` of ``labels``
+    (-1: none; 0 for a label without pixels), float64."""
+    y0 = np.full(num, 1 << 30, np.int64)
+    y1 = np.full(num, -1, np.int64)
+    x0 = np.full(num, 1 << 30, np.int64)
+    x1 = np.full(num, -1, np.int64)
+    h, w = labels.shape
+    for y in range(h):
+        for x in range(w):
+            lab = labels[y, x]
+            if lab >= 0:
+                y0[lab] = min(y0[lab], y)
+                y1[lab] = max(y1[lab], y)
+                x0[lab] = min(x0[lab], x)
+                x1[lab] = max(x1[lab], x)
+    out = np.zeros(num)
+    for i in range(num):
+        if y1[i] >= 0:
+            out[i] = np.float64(y1[i] - y0[i] + 1) * np.float64(x1[i] - x0[i] + 1)
+    return out
+
+
+def segment_extents(labels: np.ndarray, num: int) -> np.ndarray:
+    """:func:`_segment_extents` (compiled where numba is available, else numpy; the same values)."""
+    if AVAILABLE:
+        _compile()
+        return _segment_extents(np.ascontiguousarray(labels), int(num))
+    ys, xs = np.nonzero(labels >= 0)
+    ll = labels[ys, xs]
+    y0 = np.full(num, 1 << 30, np.int64)
+    y1 = np.full(num, -1, np.int64)
+    x0 = np.full(num, 1 << 30, np.int64)
+    x1 = np.full(num, -1, np.int64)
+    np.minimum.at(y0, ll, ys)
+    np.maximum.at(y1, ll, ys)
+    np.minimum.at(x0, ll, xs)
+    np.maximum.at(x1, ll, xs)
+    return np.where(y1 >= 0, (y1 - y0 + 1).astype(np.float64) * (x1 - x0 + 1), 0.0)
 
 
 def _root(parent, p):
@@ -449,7 +490,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
                 keep_fraction: float = 0.25, claim: float = 0.5, exclude: Optional[np.ndarray] = None,
                 box: Optional[Sequence[int]] = None, focal: float = 0.0, margin: float = 0.1,
                 spill: float = 0.3, depth_spread: float = 1.0, cache: Optional[SegmentCache] = None,
-                through: float = 1.0) -> np.ndarray:
+                through: float = 1.0, extent: float = 0.0) -> np.ndarray:
     """The pixels of a detection's mask that belong to its object: its main depth segment(s).
 
     The mask (less ``exclude``, the floor) is split into :func:`depth_segments`, and segments that
@@ -462,7 +503,9 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     2. *The object is in front of what is seen around and through it*: the main segment is the
        nearest (mean depth) of those with at least ``keep_fraction`` of the largest one's pixels
        (a table's box is half floor and wall seen between its legs, a chair's box half the wall
-       behind it).
+       behind it) and, with ``extent`` > 0, a bounding rectangle of at least ``extent`` x the
+       largest of theirs (*the object spans its box*: a piece of an undetected occluder in front
+       of a chair fills a corner of the chair's box, the chair its height).
     3. *Background runs on beyond the box* (``box``, ``margin``, ``spill``): a segment behind the
        main one whose surface runs on, without a depth step, into the band of ``margin`` x the
        box's longer side around the box, over more than ``spill`` x its own pixels, is background
@@ -498,6 +541,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         through: rule 5 (0: off).
         cache: a :class:`SegmentCache` of this frame (same depth, thresholds and ``exclude``), to
             segment each mask of a frame once when all its detections are cleaned.
+        extent: rule 2's share of the largest bounding rectangle (0: off).
     Returns:
         ``(H, W)`` bool: kept pixels (a subset of ``mask`` with valid depth); all False when every
         segment is claimed.
@@ -553,8 +597,12 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         zsum = np.bincount(lab, weights=depth_w[inside], minlength=num)
     zmean = zsum / np.maximum(sizes, 1)
 
+    ext = segment_extents(labels, num) if extent > 0 else None      # rule 2: the segments' rectangles
+
     def nearest_large(alive: np.ndarray) -> int:                   # rule 2
         big = alive & (sizes >= keep_fraction * sizes[alive].max())
+        if ext is not None:
+            big &= ext >= extent * ext[big].max()
         return int(np.flatnonzero(big)[np.argmin(zmean[big])])
 
     main = nearest_large(alive)

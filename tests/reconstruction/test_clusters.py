@@ -153,3 +153,47 @@ def test_claimed_equals_the_per_segment_loop(seed):
     for contested in (rng.random(num) < 0.5, np.ones(num, bool), np.zeros(num, bool)):
         got = _claimed(labels, olabels, contested, osizes, sizes)
         assert got.dtype == bool and np.array_equal(got, _claimed_by_loop(labels, olabels, contested, osizes, sizes))
+
+
+def test_view_pixels_with_extent_takes_the_segment_that_spans_the_box_not_a_piece_in_front():
+    """A chair (a tall block at 3.4 m spanning its box) behind the corner of an undetected
+    occluder at 2.7 m (a third of the chair's pixels, a corner of the box): rule 2's nearest large
+    segment is the occluder; with ``extent`` it is the chair, whose rectangle is the largest."""
+    from aom_torch.reconstruction.clusters import view_pixels
+
+    depth = np.full((120, 100), 6.0)                      # far wall
+    depth[10:110, 30:70] = 3.4                            # the chair: 100 x 40 = 4000 px
+    depth[10:50, 45:100] = 2.7                            # the occluder's corner (over the chair's top right)
+    mask = np.zeros((120, 100), bool)
+    mask[10:110, 30:75] = True                            # the HCS mask: chair + the occluder's piece
+    box = (28, 8, 75, 112)
+    occluder = int(((depth == 2.7) & mask).sum())
+    chair = int(((depth == 3.4) & mask).sum())
+    assert occluder >= 0.25 * chair                       # "large": rule 2 picks the nearer one
+    plain = view_pixels(depth, mask, box=box, focal=525.0)
+    assert (depth[plain] == 2.7).all()
+    keep = view_pixels(depth, mask, box=box, focal=525.0, extent=0.5)
+    assert keep.sum() == chair and (depth[keep] == 3.4).all()
+
+
+def test_segment_extents_equal_the_numpy_rectangles():
+    from aom_torch.reconstruction import clusters
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        num = int(rng.integers(1, 12))
+        labels = rng.integers(-1, num + 2, size=(int(rng.integers(1, 40)), int(rng.integers(1, 40)))).astype(np.int64)
+        labels[labels >= num] = -1                        # some labels without pixels
+        want = np.zeros(num)
+        for i in range(num):
+            ys, xs = np.nonzero(labels == i)
+            if len(ys):
+                want[i] = (ys.max() - ys.min() + 1) * (xs.max() - xs.min() + 1)
+        np.testing.assert_array_equal(clusters.segment_extents(labels, num), want)
+        if clusters.AVAILABLE:                            # the numpy path too
+            saved = clusters.AVAILABLE
+            try:
+                clusters.AVAILABLE = False
+                np.testing.assert_array_equal(clusters.segment_extents(labels, num), want)
+            finally:
+                clusters.AVAILABLE = saved
