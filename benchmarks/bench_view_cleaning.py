@@ -13,7 +13,8 @@ These are per-view pixel figures, not Table 2.2's 1 cm voxels of the fused model
 which rule drops what. Variants (``mapping`` settings, docs/mapping/view_cleaning.md): rule 1
 ``view_claim``, rule 3 ``view_box_spill`` / ``view_box_margin``, rule 4 ``view_depth_spread``,
 rule 5 ``view_through_spill``, the floor ``view_floor_clearance``, the depth step
-``view_depth_jump*``; rules 2 / 4's size threshold (``keep_fraction`` of ``view_pixels``, 0.25).
+``view_depth_jump*``; rules 2 / 4's size threshold (``keep_fraction`` of ``view_pixels``, 0.25);
+rule 2's extent (``view_main_extent``).
 
 Usage::
 
@@ -46,9 +47,9 @@ VARIANTS: dict[str, dict] = {
     "rule 5 off (through 0)": dict(view_through_spill=0.0),
     "floor rule off": dict(view_floor_clearance=0.0),
     "depth step x2": {"view_depth_jump": None, "view_depth_jump_z2": None},   # doubled below
-    "rule 2 extent 0.3": {},
-    "rule 2 extent 0.5": {},
-    "rule 2 extent 0.7": {},
+    "rule 2 extent 0.3": dict(view_main_extent=0.3),
+    "rule 2 extent 0.5": dict(view_main_extent=0.5),
+    "rule 2 extent 0.7": dict(view_main_extent=0.7),
 }
 
 
@@ -97,9 +98,7 @@ def main(argv=None) -> int:
             masks = seg.segment(frame, dets)
             for name, c in cfgs.items():
                 pipeline.view_pixels = (functools.partial(view_pixels, keep_fraction=0.05)
-                                        if "keep_fraction" in name else
-                                        functools.partial(view_pixels, extent=float(name.split()[-1]))
-                                        if "extent" in name else view_pixels)
+                                        if "keep_fraction" in name else view_pixels)
                 cache = pipeline.frame_segments(frame, masks, c)
                 for k, (d, mask) in enumerate(zip(dets, masks)):
                     oid = owners.get((d.class_name, tuple(clamp_box(d.box, w, h))))
