@@ -132,3 +132,23 @@ def test_lattice_cut_reaches_the_brute_force_minimum_and_equals_grid_cut(seed):
 def test_lattice_cut_rejects_bad_terms_with_a_clear_message(args, message):
     with pytest.raises(InputError, match=message):
         lattice_cut(*args)
+
+
+def test_without_numba_the_cut_is_pymaxflows(monkeypatch):
+    """``AOM_NUMBA=0`` (or no numba): ``lattice_cut`` builds PyMaxflow's graph, and its state
+    recuts through PyMaxflow; the same segments as the compiled max-flow."""
+    from aom_torch.segmentation import bk
+    from aom_torch.segmentation.graphcut import lattice_recut
+
+    rng = np.random.default_rng(12)
+    h, w = 14, 17
+    tl = rng.normal(0, 3, (h, w))
+    nl = rng.random(h * (w - 1) + (h - 1) * w) * 2
+    want = bk.lattice_cut(tl, nl) if bk.AVAILABLE else None
+    monkeypatch.setattr(bk, "AVAILABLE", False)
+    fg, state = lattice_cut(tl, nl, keep_graph=True)
+    assert not isinstance(state, bk.LatticeState) and 0 < fg.sum() < fg.size
+    if want is not None:
+        np.testing.assert_array_equal(fg, want)
+    extra = rng.normal(0, 3, (h, w))
+    np.testing.assert_array_equal(lattice_recut(state, extra), lattice_cut(tl + extra, nl))
