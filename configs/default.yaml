@@ -182,7 +182,7 @@ mapping:
   view_depth_spread: 1.0
   # Seen through or past the object: a view's main segment that runs on into the box's band over more than this times its own pixels, and lies more than view_depth_spread box sizes behind a segment in front of it that does not run on (the label of a glass bottle and the wall seen through its glass), is background and dropped with the other such segments (0 = off).
   view_through_spill: 1.0
-  # A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off; docs/mapping/view_cleaning.md).
+  # A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off, the default: 0.5 gave better views on the tuning sequences but 0.2-2.8 points less precise Table 2.2 models; docs/mapping/view_cleaning.md).
   view_main_extent: 0.0
   # A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off).
   view_claim: 0.5
