@@ -457,13 +457,14 @@ def _prefetches(cfg: Config, scorer, stairs: bool = False) -> bool:
 
 def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, hook, executor,
                      segmenter=None, seg_executor=None, mapping=None) -> Iterator[tuple]:
-    """``(frame, detections, prepared, stairs, masks)`` with one frame of look-ahead: when frame t is
+    """``(frame, detections, prepared, stairs, masks, unmappable)`` with one frame of look-ahead
+    (``unmappable``: :func:`_unmappable` of a frame with detections, else None): when frame t is
     handed out, frame t+1 has been read and its attribute
     :meth:`~aom_torch.attributes.scorer.AttributeScorer.prepare` submitted to ``executor``, its
     segmentation and stairway detection (:meth:`~aom_torch.stairs.mapping.StairwayHook.detect`) to
     ``seg_executor`` (to ``executor`` without one), so the worker threads run them while frame t
-    is mapped. A
-    future is None where its executor is None (the frame loop computes that part itself), and the
+    is mapped. A future is None where its executor is None (the frame loop computes that part
+    itself), and the
     segmentation's also where the loop will not map the frame's detections (no pose, no detection,
     too little valid depth or a black image: the checks of the loop that depend on the frame
     only)."""
@@ -474,7 +475,8 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
             d for d in detections_for(frame) if d.class_name in classes and d.class_name != "stairway"]
         fut = executor.submit(scorer.prepare, frame, dets) if executor is not None and scorer is not None and dets else None
         masks = None
-        if seg_executor is not None and dets and _mappable(frame, mapping):
+        reason = _unmappable(frame, mapping) if dets and mapping is not None else None
+        if seg_executor is not None and dets and reason is None:
             masks = seg_executor.submit(segmenter.segment, frame, dets)
         # the stair detection goes to the segmentation thread where there is one: the box stage
         # alone keeps the prefetch thread as busy (demo, 3 interleaved runs: 79.7 -> 68.4 ms a
@@ -483,7 +485,7 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
         stairs = stair_ex.submit(hook.detect, frame) if stair_ex is not None and hook is not None and posed else None
         if waiting is not None:
             yield waiting
-        waiting = (frame, dets, fut, stairs, masks)
+        waiting = (frame, dets, fut, stairs, masks, reason)
     if waiting is not None:
         yield waiting
 
@@ -505,12 +507,15 @@ def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, 
                 ex.shutdown(wait=True, cancel_futures=True)
 
 
-def _mappable(frame: Frame, m) -> bool:
-    """The frame loop's checks of a frame's own data before it maps its detections:
-    ``mapping.min_valid_depth`` and ``mapping.min_rgb_std``."""
+def _unmappable(frame: Frame, m) -> Optional[str]:
+    """Why the frame loop maps none of a frame's detections, from the frame's own data: ``"no_depth"``
+    (less valid depth than ``mapping.min_valid_depth``), ``"bad_rgb"`` (a black or saturated image,
+    ``mapping.min_rgb_std``), or None."""
     if m.min_valid_depth > 0 and np.count_nonzero(frame.depth) < m.min_valid_depth * frame.depth.size:
-        return False
-    return not (m.min_rgb_std > 0 and float(frame.rgb[::4, ::4].std()) < m.min_rgb_std)
+        return "no_depth"
+    if m.min_rgb_std > 0 and float(frame.rgb[::4, ::4].std()) < m.min_rgb_std:
+        return "bad_rgb"
+    return None
 
 
 def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
@@ -527,7 +532,7 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
         scorer_prefetch = scorer
     source = _with_detections(iter_readable(frames, stats, strict), detections_for, classes, scorer_prefetch, hook,
                               executor, segmenter, seg_executor, m)
-    for frame, dets, prepared, stair_det, seg_masks in tqdm(source, total=total, desc="mapping", unit="frame",
+    for frame, dets, prepared, stair_det, seg_masks, reason in tqdm(source, total=total, desc="mapping", unit="frame",
                                                  disable=not progress, leave=False):
         if flog is not None:
             flog.tick(frame)
@@ -553,11 +558,8 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
                 commit()
         if not dets:
             continue
-        if m.min_valid_depth > 0 and np.count_nonzero(frame.depth) < m.min_valid_depth * frame.depth.size:
-            stats.no_depth += 1
-            continue
-        if m.min_rgb_std > 0 and float(frame.rgb[::4, ::4].std()) < m.min_rgb_std:
-            stats.bad_rgb += 1
+        if reason is not None:
+            setattr(stats, reason, getattr(stats, reason) + 1)
             continue
         stats.detections += len(dets)
         t = time.perf_counter()
