@@ -27,11 +27,12 @@ import math
 import numpy as np
 
 from aom_torch.core import jit
+from aom_torch.core.kernels import pairwise_leaf
 
 AVAILABLE = jit.AVAILABLE
 """Whether the compiled kernels are used (numba installed and not disabled by ``AOM_NUMBA=0``)."""
 
-_KERNELS = ("_pairwise_leaf", "_pairwise32", "_mean_where", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts",
+_KERNELS = ("pairwise_leaf", "_pairwise32", "_mean_where", "_mean32", "_std32", "_byte_at_rank", "_median_of_counts",
             "_value_median_u8", "_pixel_row", "_cell_index", "_count_codes", "_mask_code_histograms", "_shape_points",
             "_shape_centre", "_percentile_95_5")
 
@@ -50,42 +51,13 @@ def _compile() -> None:
     jit.compile_kernels(globals(), _KERNELS)
 
 
-def _pairwise_leaf(a, lo, n):
-    """numpy's pairwise float32 sum of ``a[lo:lo + n]`` for ``n <= 128``: under 8 values one after
-    the other from -0.0, else in 8 interleaved partial sums and the rest one after the other."""
-    if n < 8:
-        res = np.float32(-0.0)
-        for i in range(lo, lo + n):
-            res += a[i]
-        return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    m = n - n % 8
-    i = lo + 8
-    while i < lo + m:
-        r0 += a[i]
-        r1 += a[i + 1]
-        r2 += a[i + 2]
-        r3 += a[i + 3]
-        r4 += a[i + 4]
-        r5 += a[i + 5]
-        r6 += a[i + 6]
-        r7 += a[i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < lo + n:
-        res += a[i]
-        i += 1
-    return res
-
-
 def _pairwise32(a, lo, n):
     """numpy's pairwise float32 sum of ``a[lo:lo + n]`` (``pairwise_sum`` of its ``add`` loop): blocks
-    of up to 128 values by :func:`_pairwise_leaf`, larger ones as the sum of their two halves (split
-    at a multiple of 8). The recursion runs on an explicit stack (numba's disk cache does not
-    load recursive functions)."""
+    of up to 128 values by :func:`~aom_torch.core.kernels.pairwise_leaf`, larger ones as the sum of
+    their two halves (split at a multiple of 8). The recursion runs on an explicit stack (numba's
+    disk cache does not load recursive functions)."""
     if n <= 128:
-        return _pairwise_leaf(a, lo, n)
+        return pairwise_leaf(a, lo, n, np.float32(-0.0))
     slo = np.empty(64, np.int64)
     sn = np.empty(64, np.int64)
     left_done = np.zeros(64, np.bool_)
@@ -101,7 +73,7 @@ def _pairwise32(a, lo, n):
             top += 1
             slo[top], sn[top] = slo[top - 1], h
             continue
-        v = _pairwise_leaf(a, slo[top], m)
+        v = pairwise_leaf(a, slo[top], m, np.float32(-0.0))
         while True:                       # hand the sum up until a right half is still to do
             if top == 0:
                 return v

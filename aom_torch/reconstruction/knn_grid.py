@@ -27,6 +27,7 @@ import numpy as np
 
 from aom_torch.core import jit
 from aom_torch.core.errors import InputError
+from aom_torch.core.kernels import pairwise_leaf
 
 AVAILABLE = jit.AVAILABLE
 """Whether :func:`knn_distances` can run (numba installed, ``AOM_NUMBA`` not 0)."""
@@ -45,7 +46,7 @@ point). A surface inside a large box of sparse points needs many empty cells: th
 with 5 % sparse points in a 2 m cube of the reconstruction benchmark needs 28 a point at k = 30
 (8 sent it to cKDTree, 1.2x Open3D's time; 32: 0.44x)."""
 
-_KERNELS = ("_cell_of", "_build", "_query_one", "_pairwise_sum", "_emit", "_query_cells", "_query_rows",
+_KERNELS = ("_cell_of", "_build", "_query_one", "pairwise_leaf", "_emit", "_query_cells", "_query_rows",
             "_sample_kth")
 
 
@@ -144,43 +145,13 @@ def _query_one(px, py, pz, a0, b0, c0, sp, start, dims, lo, h, k, best, rmax):
         r += 1
 
 
-def _pairwise_sum(a, s, n):
-    """``a[s:s + n].sum()`` for ``n <= 128`` as numpy adds a contiguous row: eight running sums
-    when ``n >= 8``, combined pairwise, then the remainder in order (the same float64 result)."""
-    if n < 8:
-        res = 0.0
-        for i in range(s, s + n):
-            res += a[i]
-        return res
-    r0, r1, r2, r3 = a[s], a[s + 1], a[s + 2], a[s + 3]
-    r4, r5, r6, r7 = a[s + 4], a[s + 5], a[s + 6], a[s + 7]
-    m = n - n % 8
-    i = 8
-    while i < m:
-        j = s + i
-        r0 += a[j]
-        r1 += a[j + 1]
-        r2 += a[j + 2]
-        r3 += a[j + 3]
-        r4 += a[j + 4]
-        r5 += a[j + 5]
-        r6 += a[j + 6]
-        r7 += a[j + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[s + i]
-        i += 1
-    return res
-
-
 def _emit(best, k, skip, means, i, out_mean, out):
     """Query ``i``'s result from its ``k`` squared distances ``best``: their square roots into the
     row ``out[i]``, or (``means``) the mean of those past the first ``skip`` into ``out_mean[i]``."""
     if means:
         for s in range(k):
             best[s] = math.sqrt(best[s])
-        out_mean[i] = _pairwise_sum(best, skip, k - skip) / (k - skip)
+        out_mean[i] = pairwise_leaf(best, skip, k - skip, 0.0) / (k - skip)
     else:
         for s in range(k):
             out[i, s] = math.sqrt(best[s])
@@ -196,7 +167,7 @@ def _query_cells(sp, order, start, dims, lo, h, k, skip, means, cc0, cc1, out_me
     :data:`_MAX_RINGS` (a sparse point far from the surfaces that set the cell size) is left to the
     caller (:func:`_far_rows`): its index goes into ``deferred``, and the count of those is returned. ``means`` False:
     the ``k`` distances into ``out (N, k)``; True: their mean over the columns ``skip:`` into
-    ``out_mean (N,)`` (:func:`_pairwise_sum`)."""
+    ``out_mean (N,)`` (:func:`~aom_torch.core.kernels.pairwise_leaf`)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     cap = 64
     bx = np.empty(cap, np.float64)
