@@ -61,6 +61,22 @@ def _fma32_intrinsic():
     return fma32
 
 
+def both_paths(fn, *modules):
+    """``(fn(), fn())``: first with the compiled kernels, then with those of ``modules`` switched off
+    (their ``AVAILABLE`` flag, restored afterwards), i.e. the numpy code they replace; for checking
+    that the two agree (the tests do it for every kernel module)."""
+    fast = fn()
+    saved = [m.AVAILABLE for m in modules]
+    try:
+        for m in modules:
+            m.AVAILABLE = False
+        slow = fn()
+    finally:
+        for m, v in zip(modules, saved):
+            m.AVAILABLE = v
+    return fast, slow
+
+
 def warm_up() -> float:
     """Compile (or load from the disk cache) every kernel of the package on a tiny workload, so that
     the first frame does not pay for it; returns the seconds it took (``python -m aom_torch.core.jit``,

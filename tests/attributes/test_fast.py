@@ -7,17 +7,9 @@ import pytest
 
 from aom_torch.attributes import _fast
 from aom_torch.attributes import mask_features as M
+from aom_torch.core.jit import both_paths
 
 pytestmark = pytest.mark.skipif(not _fast.AVAILABLE, reason="numba not installed (pip install aom-torch[fast])")
-
-
-def _both(monkeypatch, fn):
-    """``fn()`` with the compiled kernels, then with them switched off."""
-    fast = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", False)
-    slow = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", True)
-    return fast, slow
 
 
 def _assert_same(fast, slow):
@@ -82,13 +74,13 @@ def test_arctan2_is_exact_where_the_kernel_bins_without_it():
 
 
 @pytest.mark.parametrize("shape", [(48, 64), (7, 5), (120, 90)])
-def test_pixel_statistics_of_uint8_images_equal_the_numpy_code(monkeypatch, shape):
+def test_pixel_statistics_of_uint8_images_equal_the_numpy_code(shape):
     rng = np.random.default_rng(shape[0])
     for trial in range(6):
         img = _colour_image(rng, *shape)
         masks, boxes = _masks_and_boxes(rng, *shape, 7)
         for kw in ({}, {"material": False}, {"appearance": False}):
-            fast, slow = _both(monkeypatch, lambda: M.pixel_statistics(img, masks, boxes, **kw))
+            fast, slow = both_paths(lambda: M.pixel_statistics(img, masks, boxes, **kw), _fast)
             _assert_same(fast, slow)
             assert fast[0][:, :10].sum() > 0 or not kw.get("appearance", True)
 
@@ -98,14 +90,14 @@ def test_pixel_statistics_of_flat_black_and_white_images_and_a_strided_image(mon
     for value in (0, 255, 128):
         img = np.full((20, 30, 3), value, np.uint8)
         masks, boxes = _masks_and_boxes(rng, 20, 30, 6)
-        _assert_same(*_both(monkeypatch, lambda: M.pixel_statistics(img, masks, boxes)))
+        _assert_same(*both_paths(lambda: M.pixel_statistics(img, masks, boxes), _fast))
     big = _colour_image(rng, 40, 80)
     img = big[:, ::2]                                                              # not contiguous
     masks, boxes = _masks_and_boxes(rng, 40, 40, 6)
-    _assert_same(*_both(monkeypatch, lambda: M.pixel_statistics(img, masks, boxes)))
+    _assert_same(*both_paths(lambda: M.pixel_statistics(img, masks, boxes), _fast))
 
 
-def test_pixel_statistics_keep_the_numpy_code_for_float_images_and_misshapen_masks(monkeypatch):
+def test_pixel_statistics_keep_the_numpy_code_for_float_images_and_misshapen_masks():
     rng = np.random.default_rng(6)
     img = _colour_image(rng, 30, 40)
     masks, boxes = _masks_and_boxes(rng, 30, 40, 4)
@@ -125,21 +117,21 @@ def _depth(rng, h, w):
 
 
 @pytest.mark.parametrize("pose", [None, "tilted"])
-def test_shape_statistics_equal_the_numpy_code(monkeypatch, pose):
+def test_shape_statistics_equal_the_numpy_code(pose):
     rng = np.random.default_rng(7)
     c, s = np.cos(0.4), np.sin(0.4)
     T = None if pose is None else np.array([[1, 0, 0, 0.3], [0, c, -s, 0.1], [0, s, c, 1.2], [0, 0, 0, 1.0]])
     for h, w in ((60, 80), (9, 7), (200, 150)):
         d = _depth(rng, h, w)
         masks, boxes = _masks_and_boxes(rng, h, w, 7)
-        fast, slow = _both(monkeypatch, lambda: M.shape_statistics(d, masks, boxes, (50.0, 52.0, w / 2, h / 2), T))
+        fast, slow = both_paths(lambda: M.shape_statistics(d, masks, boxes, (50.0, 52.0, w / 2, h / 2), T), _fast)
         _assert_same([fast], [slow])
         assert fast[:, 0].sum() > 0                                                 # some masks have depth
     d = np.zeros((20, 20), np.float32)
     d[3, 4:20] = 2.0                                                                # 16 points on a line
     masks = [np.ones((20, 20), bool), None]
-    _assert_same(*_both(monkeypatch, lambda: [M.shape_statistics(d, masks, [[0, 0, 20, 20], [4, 3, 13, 4]],
-                                                                 (50.0, 50.0, 10.0, 10.0), T)]))
+    _assert_same(*both_paths(lambda: [M.shape_statistics(d, masks, [[0, 0, 20, 20], [4, 3, 13, 4]],
+                                                         (50.0, 50.0, 10.0, 10.0), T)], _fast))
 
 
 def test_shape_statistics_of_more_points_than_the_cap_and_of_a_non_contiguous_depth(monkeypatch):
@@ -148,9 +140,9 @@ def test_shape_statistics_of_more_points_than_the_cap_and_of_a_non_contiguous_de
     masks = [rng.random((240, 320)) < 0.9, None]
     boxes = [[0, 0, 320, 240], [10, 20, 300, 200]]
     k = (300.0, 300.0, 160.0, 120.0)
-    _assert_same(*_both(monkeypatch, lambda: [M.shape_statistics(d, masks, boxes, k, np.eye(4))]))
+    _assert_same(*both_paths(lambda: [M.shape_statistics(d, masks, boxes, k, np.eye(4))], _fast))
     dt = np.asfortranarray(d)
-    _assert_same(*_both(monkeypatch, lambda: [M.shape_statistics(dt, masks, boxes, k, np.eye(4))]))
+    _assert_same(*both_paths(lambda: [M.shape_statistics(dt, masks, boxes, k, np.eye(4))], _fast))
 
 
 def test_mask_stage_reading_the_uint8_frame_equals_the_float_image_and_the_tensor_histograms():
@@ -200,6 +192,6 @@ def test_mask_code_histograms_equal_numpys_membership_and_histograms(monkeypatch
         sizes = (7, 9, 5)
         codes = [rng.integers(0, k, len(xy)) for k, xy in zip(sizes, (pxy, pxy, hxy))]
         with np.errstate(invalid="ignore"):
-            fast, slow = _both(monkeypatch, lambda: M.mask_code_histograms(pxy, hxy, codes, boxes, masks, sizes, h, w))
+            fast, slow = both_paths(lambda: M.mask_code_histograms(pxy, hxy, codes, boxes, masks, sizes, h, w), _fast)
         assert fast.dtype == slow.dtype == np.float32
         np.testing.assert_array_equal(fast, slow)

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from aom_torch.attributes.testing import random_image
+from aom_torch.core.jit import both_paths
 from aom_torch.features import _fast
 from aom_torch.features._checks import as_boxes, as_image
 
@@ -20,27 +21,18 @@ pytestmark = pytest.mark.skipif(not _fast.AVAILABLE, reason="numba not installed
 BOXES = [[40, 180, 190, 410], [300, 250, 630, 420], [200, 300, 420, 440], [380, 60, 540, 160], [250, 120, 275, 190]]
 
 
-def _both(monkeypatch, fn):
-    """``fn()`` with the compiled kernels, then with them switched off."""
-    fast = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", False)
-    slow = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", True)
-    return fast, slow
-
-
 def _frame(h=480, w=640, seed=3):
     return as_image(random_image(h, w, seed))
 
 
 @pytest.mark.parametrize("gray", [False, True])
-def test_hog_pyramid_in_boxes_equals_the_torch_path(monkeypatch, gray):
+def test_hog_pyramid_in_boxes_equals_the_torch_path(gray):
     from aom_torch.features.hog import hog_pyramid
 
     rgb = _frame()
     img = rgb[:, :1].contiguous() if gray else rgb
     b = as_boxes(BOXES, 640, 480)
-    fast, slow = _both(monkeypatch, lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], 9, b))
+    fast, slow = both_paths(lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], 9, b), _fast)
     assert len(fast) == len(slow) == 2
     for f, s in zip(fast, slow):
         assert f.descriptors.shape == s.descriptors.shape and f.descriptors.shape[0] > 1000
@@ -50,12 +42,12 @@ def test_hog_pyramid_in_boxes_equals_the_torch_path(monkeypatch, gray):
 
 
 @pytest.mark.parametrize("orientations", [5, 7, 11])
-def test_hog_pyramid_with_other_orientation_counts(monkeypatch, orientations):
+def test_hog_pyramid_with_other_orientation_counts(orientations):
     from aom_torch.features.hog import hog_pyramid
 
     img = _frame(120, 160, 3)
     b = as_boxes([[5, 5, 100, 90], [60, 30, 159, 119]], 160, 120)
-    fast, slow = _both(monkeypatch, lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], orientations, b))
+    fast, slow = both_paths(lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], orientations, b), _fast)
     for f, s in zip(fast, slow):
         assert f.descriptors.shape == s.descriptors.shape and f.descriptors.shape[1] == 4 * orientations
         assert (f.descriptors - s.descriptors).abs().max() < 1e-6
@@ -67,19 +59,19 @@ def test_hog_window_at_the_image_border_and_tiny_windows(monkeypatch):
     img = _frame(61, 83, 5)
     for boxes in ([[0, 0, 83, 61]], [[0, 0, 9, 9]], [[70, 50, 83, 61]], [[0, 30, 83, 31]]):
         b = as_boxes(boxes, 83, 61)
-        fast, slow = _both(monkeypatch, lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], 9, b))
+        fast, slow = both_paths(lambda: hog_pyramid(img, 8, 4, [1.0, 2 ** -0.5], 9, b), _fast)
         assert [tuple(f.descriptors.shape) for f in fast] == [tuple(s.descriptors.shape) for s in slow]
         for f, s in zip(fast, slow):
             if f.descriptors.numel():
                 assert (f.descriptors - s.descriptors).abs().max() < 1e-6
 
 
-def test_resampled_window_is_bit_identical(monkeypatch):
+def test_resampled_window_is_bit_identical():
     from aom_torch.features.hog import _resize_window
 
     img = _frame(120, 160, 7)
     for bounds in ((0, 84, 0, 113), (10, 50, 30, 90), (70, 84, 100, 113)):
-        fast, slow = _both(monkeypatch, lambda: _resize_window(img, 2 ** -0.5, *bounds))
+        fast, slow = both_paths(lambda: _resize_window(img, 2 ** -0.5, *bounds), _fast)
         assert fast.shape == slow.shape and torch.equal(fast, slow)
 
 
@@ -108,7 +100,7 @@ def test_texton_samples_equal_the_torch_path(monkeypatch):
 
     rgb = _frame()
     b = as_boxes(BOXES, 640, 480)
-    fast, slow = _both(monkeypatch, lambda: frame_samples(rgb, b, FeatureSettings()))
+    fast, slow = both_paths(lambda: frame_samples(rgb, b, FeatureSettings()), _fast)
     assert torch.equal(fast.lab, slow.lab) and torch.equal(fast.pixel_xy, slow.pixel_xy)
     assert torch.allclose(fast.texton, slow.texton, rtol=1e-6, atol=1e-7)
     assert torch.equal(fast.hog_xy, slow.hog_xy)
@@ -116,13 +108,13 @@ def test_texton_samples_equal_the_torch_path(monkeypatch):
 
 
 @pytest.mark.parametrize("n,d,k", [(5000, 3, 128), (3000, 8, 256), (2500, 36, 1000), (7, 2, 2), (4097, 5, 3)])
-def test_nearest_centre_codes_equal_float64_brute_force(monkeypatch, n, d, k):
+def test_nearest_centre_codes_equal_float64_brute_force(n, d, k):
     from aom_torch.features.quantize import nearest_centre
 
     g = torch.Generator().manual_seed(n + d + k)
     c = torch.rand(k, d, generator=g)
     x = torch.cat([torch.rand(n - min(n, k), d, generator=g), c[:min(n, k)]])     # points on centres too
-    fast, slow = _both(monkeypatch, lambda: nearest_centre(x, c))
+    fast, slow = both_paths(lambda: nearest_centre(x, c), _fast)
     brute = torch.cdist(x.double(), c.double()).argmin(1)
     assert torch.equal(fast, brute) and torch.equal(slow, brute)
 
@@ -170,7 +162,7 @@ def test_warm_up_compiles_the_kernels_of_both_modules():
     assert hasattr(_fast._hog_window, "signatures") and _fast._hog_window.signatures     # compiled, not Python
 
 
-def test_features_equal_the_torch_path_on_random_sizes_and_boxes(monkeypatch):
+def test_features_equal_the_torch_path_on_random_sizes_and_boxes():
     """Whole feature vectors (codes and histograms) on images of 16-140 x 16-180 pixels with 1-4 boxes,
     partly outside the image: the kernels give what the torch code gives."""
     from aom_torch.attributes.testing import random_model
@@ -184,7 +176,7 @@ def test_features_equal_the_torch_path_on_random_sizes_and_boxes(monkeypatch):
         for _ in range(int(rng.integers(1, 5))):
             x0, y0 = rng.uniform(-10, w - 2), rng.uniform(-10, h - 2)
             boxes.append([x0, y0, x0 + rng.uniform(12, w), y0 + rng.uniform(12, h)])
-        fast, slow = _both(monkeypatch, lambda: f.extract(img, boxes))
+        fast, slow = both_paths(lambda: f.extract(img, boxes), _fast)
         assert fast.shape == slow.shape
         assert (fast - slow).abs().max() <= 1e-6
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from aom_torch.core.geometry import invert_rigid, look_at
+from aom_torch.core.jit import both_paths
 from aom_torch.mapping import _fast
 from aom_torch.mapping.objects import ViewGeometry, box_consistency
 
@@ -25,21 +26,13 @@ def _views(rng, n, centre):
     return views
 
 
-def _both(monkeypatch, pts, views, margin):
-    fast = box_consistency(pts, views, margin)
-    monkeypatch.setattr(_fast, "AVAILABLE", False)
-    slow = box_consistency(pts, views, margin)
-    monkeypatch.setattr(_fast, "AVAILABLE", True)
-    return fast, slow
-
-
 @pytest.mark.parametrize("n,nviews,margin", [(5000, 60, 0.05), (3001, 7, 0.0), (1, 3, 0.2), (0, 4, 0.05), (100, 0, 0.05)])
-def test_box_votes_equal_the_numpy_code(monkeypatch, n, nviews, margin):
+def test_box_votes_equal_the_numpy_code(n, nviews, margin):
     rng = np.random.default_rng(n + nviews)
     centre = np.array([1.0, -2.0, 0.5])
     pts = centre + rng.normal(0, 0.6, (n, 3))
     views = _views(rng, nviews, centre)
-    (seen, inside), (seen0, inside0) = _both(monkeypatch, pts, views, margin)
+    (seen, inside), (seen0, inside0) = both_paths(lambda: box_consistency(pts, views, margin), _fast)
     assert seen.dtype == seen0.dtype == np.int32 and seen.shape == (n,)
     assert np.array_equal(seen, seen0) and np.array_equal(inside, inside0)
     if n > 1000 and nviews > 5:
@@ -47,9 +40,9 @@ def test_box_votes_equal_the_numpy_code(monkeypatch, n, nviews, margin):
         assert 0 < seen.mean() < nviews and inside.sum() < seen.sum()
 
 
-def test_points_behind_and_at_the_camera_are_not_seen(monkeypatch):
+def test_points_behind_and_at_the_camera_are_not_seen():
     v = ViewGeometry(np.eye(4), np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
     pts = np.array([[0.0, 0, 1], [0.3, 0, 1], [0, 0, -1], [0, 0, 0.0], [0, 0, 0.1], [0.001, 0, 0.10001]])
-    (seen, inside), ref = _both(monkeypatch, pts, [v, v], 0.05)
+    (seen, inside), ref = both_paths(lambda: box_consistency(pts, [v, v], 0.05), _fast)
     assert seen.tolist() == [2, 2, 0, 0, 0, 2] and inside.tolist() == [2, 0, 0, 0, 0, 2]
     assert np.array_equal(seen, ref[0]) and np.array_equal(inside, ref[1])

@@ -5,20 +5,10 @@ same pixels per segment, and the same kept pixels and points."""
 import numpy as np
 import pytest
 
+from aom_torch.core.jit import both_paths
 from aom_torch.reconstruction import clusters, voxel
 
 pytestmark = pytest.mark.skipif(not clusters.AVAILABLE, reason="numba not installed (pip install aom-torch[fast])")
-
-
-def _both(monkeypatch, fn):
-    """``fn()`` with the compiled kernels, then with them switched off."""
-    fast = fn()
-    monkeypatch.setattr(clusters, "AVAILABLE", False)
-    monkeypatch.setattr(voxel, "AVAILABLE", False)
-    slow = fn()
-    monkeypatch.setattr(clusters, "AVAILABLE", True)
-    monkeypatch.setattr(voxel, "AVAILABLE", True)
-    return fast, slow
 
 
 def _scene(h, w, seed, dtype=np.float32):
@@ -45,7 +35,7 @@ def _mask(h, w, seed, fill=0.6):
 
 
 def _same_segments(monkeypatch, depth, mask, jump=0.01, jump_z2=0.01):
-    (fl, fn, fs), (sl, sn, ss) = _both(monkeypatch, lambda: clusters._segments(depth, mask, jump, jump_z2))
+    (fl, fn, fs), (sl, sn, ss) = both_paths(lambda: clusters._segments(depth, mask, jump, jump_z2), clusters, voxel)
     assert fn == sn and fl.dtype == sl.dtype == np.int32 and np.array_equal(fl, sl)
     assert ss is None and np.array_equal(fs, np.bincount(sl[sl >= 0], minlength=sn))
     return fn
@@ -86,7 +76,7 @@ def test_depth_segments_edge_cases(monkeypatch):
     _same_segments(monkeypatch, depth, full, 0.05, 0.0)
 
 
-def test_segment_cache_sizes_match_the_labels(monkeypatch):
+def test_segment_cache_sizes_match_the_labels():
     depth, mask = _scene(60, 80, 4), _mask(60, 80, 4)
     exclude = np.zeros((60, 80), bool)
     exclude[40:] = True
@@ -96,12 +86,12 @@ def test_segment_cache_sizes_match_the_labels(monkeypatch):
         labels, num = cache.get(mask)
         return labels, num, cache.sizes(mask)
 
-    (fl, fn, fs), (sl, sn, ss) = _both(monkeypatch, run)
+    (fl, fn, fs), (sl, sn, ss) = both_paths(run, clusters, voxel)
     assert fn == sn and np.array_equal(fl, sl) and np.array_equal(fs, ss) and fs.dtype == ss.dtype
 
 
 def _same_component(monkeypatch, pts, *args):
-    fast, slow = _both(monkeypatch, lambda: clusters.main_component(pts, *args))
+    fast, slow = both_paths(lambda: clusters.main_component(pts, *args), clusters, voxel)
     assert fast.dtype == slow.dtype == bool and np.array_equal(fast, slow)
     return fast
 
@@ -134,7 +124,7 @@ def test_main_component_edge_cases(monkeypatch):
     bad = g.copy()
     bad[3, 1] = np.nan                                                               # SciPy's code decides
     with np.errstate(invalid="ignore"):
-        fast, slow = _both(monkeypatch, lambda: _try(clusters.main_component, bad))
+        fast, slow = both_paths(lambda: _try(clusters.main_component, bad), clusters, voxel)
     assert type(fast) is type(slow)
 
 
@@ -146,7 +136,7 @@ def _try(fn, *args):
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_view_pixels_keep_the_same_pixels(monkeypatch, seed):
+def test_view_pixels_keep_the_same_pixels(seed):
     h, w = 96, 128
     rng = np.random.default_rng(seed)
     depth = _scene(h, w, seed)
@@ -169,7 +159,7 @@ def test_view_pixels_keep_the_same_pixels(monkeypatch, seed):
             out.append(clusters.view_pixels(depth, m))
         return out
 
-    fast, slow = _both(monkeypatch, run)
+    fast, slow = both_paths(run, clusters, voxel)
     assert all(f.dtype == s.dtype and np.array_equal(f, s) for f, s in zip(fast, slow))
     assert any(f.any() for f in fast)
 
@@ -177,13 +167,13 @@ def test_view_pixels_keep_the_same_pixels(monkeypatch, seed):
 def test_window_of_a_mask(monkeypatch):
     for shape in ((40, 64), (33, 47)):
         m = np.zeros(shape, bool)
-        fast, slow = _both(monkeypatch, lambda: clusters._window(m, None, 0.1))
+        fast, slow = both_paths(lambda: clusters._window(m, None, 0.1), clusters, voxel)
         assert fast is None and slow is None
         for y0, y1, x0, x1 in ((0, 1, 0, 1), (3, 9, 7, 30), (shape[0] - 1, shape[0], shape[1] - 1, shape[1]), (0, shape[0], 0, shape[1])):
             m = np.zeros(shape, bool)
             m[y0:y1, x0:x1] = True
             m[y0, x1 - 1] = m[y1 - 1, x0] = True
-            fast, slow = _both(monkeypatch, lambda: clusters._window(m, (5, 5, 20, 20), 0.1))
+            fast, slow = both_paths(lambda: clusters._window(m, (5, 5, 20, 20), 0.1), clusters, voxel)
             assert fast == slow
-            fast, slow = _both(monkeypatch, lambda: clusters._window(m, None, 0.1))
+            fast, slow = both_paths(lambda: clusters._window(m, None, 0.1), clusters, voxel)
             assert fast == slow == (slice(y0, y1), slice(x0, x1))

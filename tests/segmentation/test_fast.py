@@ -12,8 +12,9 @@ import pytest
 
 from aom_torch.config import SegmentationConfig
 from aom_torch.core import geometry
+from aom_torch.core.jit import both_paths
 from aom_torch.core.types import CameraIntrinsics, Detection, Frame
-from aom_torch.segmentation import _fast, graphcut, refine
+from aom_torch.segmentation import _fast, refine
 from aom_torch.segmentation.cpu_terms import BoxTerms
 from aom_torch.segmentation.mrf import MRFSegmenter
 from aom_torch.segmentation.osh import ObjectScaleHistograms
@@ -26,15 +27,6 @@ WEIGHTS = dict(alpha=500.0, beta=0.5, gamma=2000.0, kappa=250.0, hsv_scale=255.0
 #: colours with ties between the largest channels, greys (no chroma), black and white
 PALETTE = np.array([[0, 0, 0], [255, 255, 255], [128, 128, 128], [200, 200, 10], [10, 200, 200], [200, 10, 200],
                     [255, 0, 0], [0, 255, 0], [0, 0, 255], [7, 7, 8], [250, 251, 250], [90, 30, 90]], np.uint8)
-
-
-def _both(monkeypatch, fn):
-    """``fn()`` with the compiled kernels, then with them switched off."""
-    fast = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", False)
-    slow = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", True)
-    return fast, slow
 
 
 def _same(a, b):
@@ -80,7 +72,7 @@ BOXES = [(0, 0, 64, 48), (10, 5, 40, 30), (63, 47, 64, 48), (0, 20, 1, 30), (5, 
 
 @pytest.mark.parametrize("method", ["hcs", "hc", "hs", "gcs"])
 @pytest.mark.parametrize("bad_depth", [False, True])
-def test_box_terms_equal_the_numpy_terms(monkeypatch, method, bad_depth):
+def test_box_terms_equal_the_numpy_terms(method, bad_depth):
     rng = np.random.default_rng(1)
     t3, t2 = _tables(rng)
     bt = BoxTerms(method, t3, t2, 3.0, **WEIGHTS)
@@ -88,20 +80,20 @@ def test_box_terms_equal_the_numpy_terms(monkeypatch, method, bad_depth):
     for x0, y0, x1, y1 in BOXES:
         for ci in (-1, 0, 1):
             box = (x0, y0, x1, y1)
-            fast, slow = _both(monkeypatch, lambda: bt.terms(rgb[y0:y1, x0:x1], depth[y0:y1, x0:x1], box, ci, K,
-                                                             (64, 48)))
+            fast, slow = both_paths(lambda: bt.terms(rgb[y0:y1, x0:x1], depth[y0:y1, x0:x1], box, ci, K,
+                                                     (64, 48)), _fast)
             _same(fast, slow)
 
 
 @pytest.mark.parametrize("weights", [dict(gamma=0.0), dict(beta=0.0), dict(gamma=0.0, beta=0.0),
                                      dict(colour_floor=0.0, xyz_floor=0.0), dict(hsv_scale=1.0, kappa=0.0)])
-def test_terms_with_a_term_switched_off_or_no_floors(monkeypatch, weights):
+def test_terms_with_a_term_switched_off_or_no_floors(weights):
     rng = np.random.default_rng(2)
     t3, t2 = _tables(rng)
     bt = BoxTerms("hcs", t3, t2, 3.0, **{**WEIGHTS, **weights})
     rgb, depth = _image(rng)
-    fast, slow = _both(monkeypatch, lambda: bt.terms(rgb[4:40, 3:50], depth[4:40, 3:50], (3, 4, 50, 40), 1, K,
-                                                     (64, 48)))
+    fast, slow = both_paths(lambda: bt.terms(rgb[4:40, 3:50], depth[4:40, 3:50], (3, 4, 50, 40), 1, K,
+                                             (64, 48)), _fast)
     _same(fast, slow)
 
 
@@ -111,29 +103,29 @@ def test_terms_of_contiguous_and_float64_crops(monkeypatch):
     bt = BoxTerms("hcs", t3, t2, 3.0, **WEIGHTS)
     rgb, depth = _image(rng, 20, 30)
     for d in (depth, depth.astype(np.float64), np.asfortranarray(depth)):
-        fast, slow = _both(monkeypatch, lambda: bt.terms(np.ascontiguousarray(rgb), d, (0, 0, 30, 20), 0, K,
-                                                         (640, 480)))
+        fast, slow = both_paths(lambda: bt.terms(np.ascontiguousarray(rgb), d, (0, 0, 30, 20), 0, K,
+                                                 (640, 480)), _fast)
         _same(fast, slow)
     # the two pieces on their own, valid given or left to them
     dz = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(0.0))
     for valid in (None, dz > 0):
-        _same(*_both(monkeypatch, lambda: bt.osh_tlinks(dz, valid, 1, (640, 480))))
-        _same(*_both(monkeypatch, lambda: bt.nlinks(rgb, dz, valid, 7, 9, K)))
+        _same(*both_paths(lambda: bt.osh_tlinks(dz, valid, 1, (640, 480)), _fast))
+        _same(*both_paths(lambda: bt.nlinks(rgb, dz, valid, 7, 9, K), _fast))
 
 
 @pytest.mark.parametrize("levels,depth_bins", [(8, 4), (1, 4), (256, 3), (8, 0), (5, 1)])
-def test_appearance_codes_equal_the_numpy_codes(monkeypatch, levels, depth_bins):
+def test_appearance_codes_equal_the_numpy_codes(levels, depth_bins):
     rng = np.random.default_rng(4)
     rgb, depth = _image(rng)
     for x0, y0, x1, y1 in BOXES:
         crop, d = rgb[y0:y1, x0:x1], depth[y0:y1, x0:x1]
         for rng_ in (None, (1.0, 2.5), (0.0, 0.0), (3.0, 1.0)):
-            _same(*_both(monkeypatch, lambda: refine.appearance_codes(crop, d, levels, depth_bins, rng_)[0]))
-            f, s = _both(monkeypatch, lambda: refine.appearance_codes(crop, d, levels, depth_bins, rng_)[1:])
+            _same(*both_paths(lambda: refine.appearance_codes(crop, d, levels, depth_bins, rng_)[0], _fast))
+            f, s = both_paths(lambda: refine.appearance_codes(crop, d, levels, depth_bins, rng_)[1:], _fast)
             assert f == s
     for d in (np.zeros((5, 6), np.float32), np.full((5, 6), np.nan, np.float32), np.full((5, 6), -2, np.float32),
               np.full((5, 6), np.inf, np.float32)):
-        f, s = _both(monkeypatch, lambda: refine.appearance_codes(rgb[:5, :6], d, levels, depth_bins))
+        f, s = both_paths(lambda: refine.appearance_codes(rgb[:5, :6], d, levels, depth_bins), _fast)
         _same(f[0], s[0])
         assert f[1:] == s[1:]
 
@@ -145,8 +137,8 @@ def test_ring_histogram_counts_the_codes_of_the_ring_pixels(monkeypatch):
         for margin in (0, 1, 3, 7, 100):
             for step in (1, 2, 3, 5):
                 for levels, bins in ((8, 4), (4, 0)):
-                    f, s = _both(monkeypatch, lambda: refine.ring_histogram(rgb, depth, box, margin, step, levels,
-                                                                            bins, (0.5, 4.0)))
+                    f, s = both_paths(lambda: refine.ring_histogram(rgb, depth, box, margin, step, levels,
+                                                                    bins, (0.5, 4.0)), _fast)
                     _same(f, s)
                     codes, _, n = refine.appearance_codes(refine.ring_pixels(rgb, box, margin, step),
                                                           refine.ring_pixels(depth, box, margin, step), levels, bins,
@@ -154,7 +146,7 @@ def test_ring_histogram_counts_the_codes_of_the_ring_pixels(monkeypatch):
                     _same(f, np.bincount(codes.reshape(-1), minlength=n))
 
 
-def test_refinement_tlinks_with_the_ring_histogram_equal_those_with_the_ring_codes(monkeypatch):
+def test_refinement_tlinks_with_the_ring_histogram_equal_those_with_the_ring_codes():
     rng = np.random.default_rng(6)
     rgb, depth = _image(rng)
     box = (10, 8, 50, 40)
@@ -164,25 +156,15 @@ def test_refinement_tlinks_with_the_ring_histogram_equal_those_with_the_ring_cod
                                          8, 4, drange)
     counts = refine.ring_histogram(rgb, depth, box, 20, 2, 8, 4, drange)
     for f in (fg, np.zeros_like(fg), np.ones_like(fg)):
-        want = _both(monkeypatch, lambda: refine.appearance_tlinks(codes, n, f, ring, 600.0, 4.0))
-        got = _both(monkeypatch, lambda: refine.appearance_tlinks(codes, n, f, None, 600.0, 4.0, ring_counts=counts))
+        want = both_paths(lambda: refine.appearance_tlinks(codes, n, f, ring, 600.0, 4.0), _fast)
+        got = both_paths(lambda: refine.appearance_tlinks(codes, n, f, None, 600.0, 4.0, ring_counts=counts), _fast)
         for x in want[1:] + got:
             if want[0] is None:
                 assert x is None
             else:
                 _same(x, want[0])
     assert refine.appearance_tlinks(codes, n, np.zeros_like(fg), None, 600.0, 4.0) is None  # no ring: no background
-    _same(*_both(monkeypatch, lambda: refine.appearance_unary(codes, n, fg, ring, 600.0, 4.0)))
-
-
-@pytest.mark.parametrize("h,w", [(1, 1), (1, 7), (6, 1), (2, 2), (37, 53)])
-def test_lattice_edges_equal_the_numpy_edges(monkeypatch, h, w):
-    fast, slow = _both(monkeypatch, lambda: graphcut._lattice_edges_u32.__wrapped__(h, w))
-    _same(fast, slow)
-    i, j = graphcut.lattice_edges(h, w)
-    np.testing.assert_array_equal(fast[0], i)
-    np.testing.assert_array_equal(fast[1], j)
-    assert not fast[0].flags.writeable
+    _same(*both_paths(lambda: refine.appearance_unary(codes, n, fg, ring, 600.0, 4.0), _fast))
 
 
 def test_object_points_equal_the_numpy_points(monkeypatch):
@@ -213,7 +195,7 @@ def test_object_points_equal_the_numpy_points(monkeypatch):
 
 @pytest.mark.parametrize("method", ["hcs", "hs", "gcs"])
 @pytest.mark.parametrize("refine_iterations", [0, 1, 2])
-def test_segmenter_gives_the_results_of_the_numpy_code(monkeypatch, scene_maker, tiny_osh, method,
+def test_segmenter_gives_the_results_of_the_numpy_code(scene_maker, tiny_osh, method,
                                                        refine_iterations):
     rng = np.random.default_rng(8)
     seg = MRFSegmenter(tiny_osh, SegmentationConfig(refine_iterations=refine_iterations, refine_min_pixels=0),
@@ -224,7 +206,7 @@ def test_segmenter_gives_the_results_of_the_numpy_code(monkeypatch, scene_maker,
                 Detection("chair", (0, 0, 1, 1)), Detection("chair", (0, 0, 160, 120))]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # no OSH for sofas: the Gaussian prior, with a warning
-            fast, slow = _both(monkeypatch, lambda: seg.segment_frame(s.frame, dets))
+            fast, slow = both_paths(lambda: seg.segment_frame(s.frame, dets), _fast)
         assert [r.status for r in fast] == [r.status for r in slow]
         for a, b in zip(fast, slow):
             assert a.box == b.box
@@ -251,5 +233,5 @@ def test_the_depth_checks_of_the_kernels():
 def test_warm_up_compiles_the_kernels_of_the_segmenters_path():
     _fast.warm_up()
     assert vars(_fast).get("_jit_compiled")
-    for name in ("_hue_cone", "_nlinks", "_osh_tlinks", "_codes", "_label_counts", "_ring_counts", "_lattice_edges"):
+    for name in ("_hue_cone", "_nlinks", "_osh_tlinks", "_codes", "_label_counts", "_ring_counts"):
         assert getattr(_fast, name).signatures, name  # compiled, not Python

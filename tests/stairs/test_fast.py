@@ -7,19 +7,11 @@ import numpy as np
 import pytest
 
 from aom_torch.config import Config
+from aom_torch.core.jit import both_paths
 from aom_torch.core.types import CameraIntrinsics, Frame
 from aom_torch.stairs import _fast, cloud, detector
 
 pytestmark = pytest.mark.skipif(not _fast.AVAILABLE, reason="numba not installed or AOM_NUMBA=0")
-
-
-def _both(monkeypatch, fn):
-    """``fn()`` with the compiled kernels, then with them switched off."""
-    fast = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", False)
-    slow = fn()
-    monkeypatch.setattr(_fast, "AVAILABLE", True)
-    return fast, slow
 
 
 def _equal(a, b):
@@ -48,16 +40,16 @@ def _depth(h, w, seed, holes=0.05, nan=False):
 @pytest.mark.parametrize("shape,seed", [((480, 640), 0), ((120, 160), 1), ((7, 9), 2), ((2, 3), 3), ((3, 50), 4)])
 @pytest.mark.parametrize("change", [{}, {"fill_holes": 0}, {"boundary_margin": 0}, {"fill_holes": 1, "boundary_margin": 4},
                                     {"gradient_excess": 0.0}, {"gradient_excess": 1.3, "excess_window": 5}])
-def test_depth_edges_equal_the_opencv_path(monkeypatch, shape, seed, change):
+def test_depth_edges_equal_the_opencv_path(shape, seed, change):
     cfg = dataclasses.replace(Config().stairs, **change)
     d = _depth(*shape, seed)
-    _equal(*_both(monkeypatch, lambda: detector.depth_edges(d, cfg)))
+    _equal(*both_paths(lambda: detector.depth_edges(d, cfg), _fast))
 
 
 @pytest.mark.parametrize("fill", [0.0, 1.0])
-def test_depth_edges_without_valid_or_without_invalid_depth(monkeypatch, fill):
+def test_depth_edges_without_valid_or_without_invalid_depth(fill):
     d = np.full((60, 80), fill, np.float32)
-    fast, slow = _both(monkeypatch, lambda: detector.depth_edges(d, Config().stairs))
+    fast, slow = both_paths(lambda: detector.depth_edges(d, Config().stairs), _fast)
     _equal(fast, slow)
     assert fast[1].all() == (fill > 0)
 
@@ -69,9 +61,9 @@ def test_depth_edges_take_nan_for_invalid_depth():
     _equal(detector.depth_edges(d, Config().stairs), detector.depth_edges(np.nan_to_num(d, nan=0.0), Config().stairs))
 
 
-def test_depth_edges_of_a_stair_frame(monkeypatch, cfg, front_view):
+def test_depth_edges_of_a_stair_frame(cfg, front_view):
     for depth in front_view[1:]:
-        _equal(*_both(monkeypatch, lambda: detector.depth_edges(depth, cfg.stairs)))
+        _equal(*both_paths(lambda: detector.depth_edges(depth, cfg.stairs), _fast))
 
 
 def _lines(rng, n, w, h):
@@ -84,31 +76,31 @@ def _lines(rng, n, w, h):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_line_jumps_equal_the_numpy_path(monkeypatch, seed):
+def test_line_jumps_equal_the_numpy_path(seed):
     rng = np.random.default_rng(seed)
     d = _depth(120, 160, seed, holes=0.02)
     _, _, inv = detector.depth_edges(d, Config().stairs)
     seg = _lines(rng, 60, 160, 120)
-    fast, slow = _both(monkeypatch, lambda: detector.line_jumps(inv, seg))
+    fast, slow = both_paths(lambda: detector.line_jumps(inv, seg), _fast)
     assert fast.dtype == slow.dtype and np.array_equal(fast, slow)
     assert (fast > 0).any()
     for near, samples in ((1, 5), (3, 1)):
-        f, s = _both(monkeypatch, lambda: detector.line_jumps(inv, seg, samples, near))
+        f, s = both_paths(lambda: detector.line_jumps(inv, seg, samples, near), _fast)
         assert np.array_equal(f, s)
-    assert _both(monkeypatch, lambda: detector.line_jumps(inv, np.zeros((0, 4))))[0].shape == (0,)
-    assert np.array_equal(*_both(monkeypatch, lambda: detector.line_jumps(np.zeros_like(inv), seg)))
+    assert both_paths(lambda: detector.line_jumps(inv, np.zeros((0, 4))), _fast)[0].shape == (0,)
+    assert np.array_equal(*both_paths(lambda: detector.line_jumps(np.zeros_like(inv), seg), _fast))
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("radius,tol", [(3, 0.02), (1, 0.0), (0, 0.02), (6, 0.5)])
-def test_line_edge_points_equal_the_numpy_path(monkeypatch, seed, radius, tol):
+def test_line_edge_points_equal_the_numpy_path(seed, radius, tol):
     rng = np.random.default_rng(seed)
     d = _depth(120, 160, seed, holes=0.1)
     edges, valid, _ = detector.depth_edges(d, Config().stairs)
     edges[rng.random(edges.shape) < 0.05] = 255
     seg = _lines(rng, 12, 160, 120)
     for window in (None, (20.0, 90.0)):
-        fast, slow = _both(monkeypatch, lambda: detector.line_edge_points(edges, d, valid, seg, 1, radius, window, tol, 4.0))
+        fast, slow = both_paths(lambda: detector.line_edge_points(edges, d, valid, seg, 1, radius, window, tol, 4.0), _fast)
         _equal(fast, slow)
         assert len(fast[0]) > 0
 
@@ -116,7 +108,7 @@ def test_line_edge_points_equal_the_numpy_path(monkeypatch, seed, radius, tol):
 def test_detections_equal_the_numpy_path(monkeypatch, cfg, front_view):
     T, _, noisy = front_view
     frame = Frame(np.zeros(noisy.shape + (3,), np.uint8), noisy, CameraIntrinsics.kinect_default(), T, 0.0, 0)
-    fast, slow = _both(monkeypatch, lambda: detector.StairDetector(cfg)(frame))
+    fast, slow = both_paths(lambda: detector.StairDetector(cfg)(frame), _fast)
     assert fast.accepted and slow.accepted
     for k in ("points", "pixels", "line_index", "lines", "selected", "normal"):
         assert np.array_equal(getattr(fast, k), getattr(slow, k)), k
@@ -153,5 +145,5 @@ def test_statistical_outliers_with_non_finite_points_take_open3d(monkeypatch):
     pytest.importorskip("open3d")
     p = np.random.default_rng(1).random((60, 3))
     p[3] = np.nan
-    fast, slow = _both(monkeypatch, lambda: cloud.statistical_outliers(p, 5, 1.0))
+    fast, slow = both_paths(lambda: cloud.statistical_outliers(p, 5, 1.0), _fast)
     assert np.array_equal(fast, slow)
