@@ -3,9 +3,9 @@
 What :class:`~.cpu_terms.BoxTerms`, :mod:`.refine` and ``MRFSegmenter`` compute with a few dozen
 small numpy operations per box, here in one pass per stage: the HSV cone of the colour term, the
 n-links (``D_XYZ + D_color + kappa``), the OSH t-links, the refinement's appearance codes and
-their label histograms (the ring outside the box counted in place, without gathering it) and the
-node pairs of the lattice (the object's camera-frame points come from
-:func:`aom_torch.core.geometry.backproject`'s kernel). Each does the float32 / float64
+their label histograms (the ring outside the box counted in place, without gathering it); the
+cut itself is :mod:`.bk`'s, the object's camera-frame points come from
+:func:`aom_torch.core.geometry.backproject`'s kernel. Each does the float32 / float64
 operations of the numpy code in the same order (no fast-math), so the results are bit for bit
 those of the numpy code, which stays the reference and runs where :data:`AVAILABLE` is False;
 ``cos`` / ``sin`` of the hue stay numpy's (their float32 kernels differ from libm's in the last
@@ -23,7 +23,7 @@ AVAILABLE = jit.AVAILABLE
 
 _KERNELS = ("_max", "_min", "_needs_sanitising", "_planes", "_hue_cone", "_cone", "_xyz", "_colour_w", "_xyz_w",
             "_edges", "_nlinks", "_osh_tlinks", "_depth_range", "_codes", "_code_of", "_label_counts",
-            "_ring_counts", "_ring_part", "_lattice_edges")
+            "_ring_counts", "_ring_part")
 
 
 def _compile() -> None:
@@ -272,27 +272,10 @@ def _ring_counts(rgb, depth, x0, y0, x1, y1, margin, step, levels, bins, lo, sca
     _ring_part(rgb, depth, y0, y1, x1, a1, step, levels, bins, lo, scale, top, counts)
 
 
-# ------------------------------------------------------------------ graph and points
-
-
-def _lattice_edges(h, w, i, j):
-    """Node pairs of ``graphcut._lattice_edges_u32`` into ``i``, ``j`` (uint32)."""
-    nr = h * (w - 1)
-    ir, jr = i[:nr].reshape(h, w - 1), j[:nr].reshape(h, w - 1)
-    for r in range(h):
-        for c in range(w - 1):
-            ir[r, c] = r * w + c
-            jr[r, c] = r * w + c + 1
-    il, jl = i[nr:], j[nr:]
-    for v in range((h - 1) * w):
-        il[v] = v
-        jl[v] = v + w
-
-
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernels for the array layouts of the segmenter's
-    own calls: HCS with the refinement on two boxes of a small synthetic frame (the terms only
-    where PyMaxflow is missing). Called by :func:`aom_torch.core.jit.warm_up`."""
+    own calls: HCS with the refinement on two boxes of a small synthetic frame. Called by
+    :func:`aom_torch.core.jit.warm_up`."""
     import warnings
 
     from aom_torch.config import SegmentationConfig
@@ -310,11 +293,4 @@ def warm_up() -> None:
     dets = [Detection("chair", (2, 3, 60, 50)), Detection("chair", (30, 10, 78, 62))]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        try:
-            seg.segment_frame(frame, dets)
-        except ImportError:  # no PyMaxflow: no cut, but the terms and the points
-            for d in dets:
-                seg.box_terms_of(frame, d.box, 0)
-            mask = np.zeros((64, 80), dtype=bool)
-            mask[5:40, 6:50] = True
-            seg._finish(frame, dets[0], dets[0].box, mask, "ok")
+        seg.segment_frame(frame, dets)   # the cut by segmentation.bk (numba is there): no PyMaxflow needed

@@ -29,7 +29,7 @@ from functools import lru_cache
 import numpy as np
 
 from aom_torch.core.errors import InputError
-from aom_torch.segmentation import _fast, bk
+from aom_torch.segmentation import bk
 
 
 def _maxflow():
@@ -72,7 +72,8 @@ def lattice_edges(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=16)
 def _lattice_edges_u32(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`lattice_edges` as the contiguous uint32 vectors PyMaxflow's edge loop reads (read-only).
+    """:func:`lattice_edges` as the contiguous uint32 vectors PyMaxflow's edge loop reads (read-only;
+    the PyMaxflow path, which runs where numba, and so :mod:`.bk`, is missing).
 
     Built straight in uint32 (boxes rarely repeat a size, so the cache seldom hits): the right
     edges start at every node but the last column's and end one further, the lower edges start
@@ -80,12 +81,6 @@ def _lattice_edges_u32(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     """
     nr = h * (w - 1)
     i = np.empty(nr + (h - 1) * w, dtype=np.uint32)
-    if _fast.AVAILABLE:  # one pass writing both
-        _fast._compile()
-        j = np.empty_like(i)
-        _fast._lattice_edges(h, w, i, j)
-        i.flags.writeable = j.flags.writeable = False
-        return i, j
     if nr:
         i[:nr].reshape(h, w - 1)[...] = np.arange(h * w, dtype=np.uint32).reshape(h, w)[:, :-1]
     i[nr:] = np.arange((h - 1) * w, dtype=np.uint32)
