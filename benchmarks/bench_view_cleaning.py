@@ -46,7 +46,7 @@ VARIANTS: dict[str, dict] = {
     "rule 4 off (spread 100)": dict(view_depth_spread=100.0),
     "rule 5 off (through 0)": dict(view_through_spill=0.0),
     "floor rule off": dict(view_floor_clearance=0.0),
-    "depth step x2": {"view_depth_jump": None, "view_depth_jump_z2": None},   # doubled below
+    "depth step x2": dict(view_depth_jump=0.02, view_depth_jump_z2=0.02),   # the defaults 0.01 and 0.01
     "rule 2 extent 0.3": dict(view_main_extent=0.3),
     "rule 2 extent 0.5": dict(view_main_extent=0.5),
     "rule 2 extent 0.7": dict(view_main_extent=0.7),
@@ -79,13 +79,8 @@ def main(argv=None) -> int:
     idx = DetectionIndex.from_file(seq_dir / "detections.jsonl", seq.timestamps, w, h)
     seg = pipeline.make_segmenter("hcs", cfg)
     by_time = {round(float(f["timestamp"]), 6): f for f in gt["frames"]}
-    m = cfg.mapping
-    cfgs = {}
-    for name, change in VARIANTS.items():
-        change = dict(change)
-        if "view_depth_jump" in change:
-            change = dict(view_depth_jump=2 * m.view_depth_jump, view_depth_jump_z2=2 * m.view_depth_jump_z2)
-        cfgs[name] = dataclasses.replace(cfg, mapping=dataclasses.replace(m, **change))
+    cfgs = {name: dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, **change))
+            for name, change in VARIANTS.items()}
     counts: dict[tuple[str, str], np.ndarray] = {}   # (class, variant) -> own kept, own in HCS, all kept
     try:
         for i in tqdm(range(0, len(seq), args.step), desc="frames", unit="frame"):
