@@ -7,8 +7,10 @@ histograms (exact counts, so bit for bit).
 They compute what the torch code computes, operation for operation in the same float32 /
 float64 arithmetic and order (no fast-math: no reassociation; fused multiply-adds only where
 the CPU convolution uses them), so they give the torch path's values: bit for bit for the
-resampling, the codes and the MR8 convolutions, within the last bit where torch's float32
-``sqrt`` and its vectorised sums round differently (HOG block norms, MR8 edge and bar maxima).
+resampling and the codes, within the last bit where torch's float32 ``sqrt`` and its vectorised
+sums round differently (HOG block norms, MR8 edge and bar maxima). The MR8 convolutions match
+torch bit for bit where its CPU ``conv2d`` accumulates in tap order (AVX-512 hosts) and within a
+few ulp where its kernels sum in another order (AVX2 hosts).
 The ONNX graph, CUDA, float64 and any machine without numba keep running the torch code. What
 they save is the per-operation overhead and the memory passes of a few hundred small tensor
 ops per HOG window, the zero-padded taps of the joint MR8 convolution and the filtering of
@@ -467,7 +469,8 @@ def _mr8_at(x, r0, r1, c0, c1, kernels, taps, scales, iso2, rows, cols, out):
     ``kernels (S + 1, 3, T)``: each scale's ``g, g', g''`` (first ``taps[s]`` entries), the last the
     isotropic scale; ``scales (S,)`` the sigmas. Reflect padding, a vertical then a horizontal
     1-D pass per basis response, terms accumulated by fused multiply-adds in tap order: what
-    ``F.conv2d`` computes on the CPU, bit for bit; then the steering formulas in float32.
+    ``F.conv2d`` computes on AVX-512 CPUs, bit for bit (a few ulp off on AVX2, where torch's
+    kernels sum in another order); then the steering formulas in float32.
     """
     h, w = x.shape
     ns = scales.shape[0]

@@ -85,15 +85,18 @@ def test_bad_input_raises_with_the_expected_shape_in_the_message():
 
 
 @pytest.mark.parametrize("dtype,shape", [(torch.float32, (2, 1, 70, 90)), (torch.float64, (1, 1, 40, 50))])
-def test_joint_basis_gives_the_per_scale_responses_bit_for_bit(dtype, shape, monkeypatch):
+def test_joint_basis_gives_the_per_scale_responses(dtype, shape, monkeypatch):
     # one vertical and one depthwise horizontal convolution for all scales (zero-padded kernels)
-    # must give exactly the values of two convolutions per scale
+    # must give the values of two convolutions per scale: bit for bit where torch's CPU conv2d
+    # accumulates in tap order (AVX-512 hosts), within a few ulp where it does not (AVX2 hosts)
     import aom_torch.features.texton as texton
 
     x = torch.rand(*shape, generator=torch.Generator().manual_seed(3), dtype=dtype)
     joint = texton.mr8_responses(x, (0.5, 1.0, 2.0), 5.0)
     monkeypatch.setattr(texton, "_joint_basis", lambda *a, **k: None)
-    assert torch.equal(joint, texton.mr8_responses(x, (0.5, 1.0, 2.0), 5.0))
+    per_scale = texton.mr8_responses(x, (0.5, 1.0, 2.0), 5.0)
+    assert joint.shape == per_scale.shape
+    assert (joint - per_scale).abs().max() <= 8 * torch.finfo(dtype).eps * per_scale.abs().max()
 
 
 def test_joint_basis_declines_images_too_small_for_reflect_padding():
