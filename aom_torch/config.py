@@ -259,6 +259,14 @@ class MappingConfig:
     """Only the latest this many views vote."""
     view_consistency_margin: float = 0.05
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
+    view_mask_vote: float = 0.0
+    """A refit keeps a model point only if at least this fraction of the latest views (view_consistency_max_views) that *see* it (it projects into the view's box onto a pixel whose sensor depth is its own, within view_mask_vote_tol + view_mask_vote_tol_z2 z^2) hold that pixel in their cleaned mask (aom_torch.mapping.objects.mask_votes): the multi-view choice of each view's depth segments, against a wall, floor or neighbour that the cleaning gave the object in a minority of views. Each view then keeps its box's depth and mask crop (5 bytes a pixel, the latest views only). 0 = off."""
+    view_mask_vote_min_views: int = 2
+    """Points seen by fewer views are not judged by the mask vote."""
+    view_mask_vote_tol: float = 0.02
+    """Depth tolerance of 'seen' in the mask vote, metres (plus view_mask_vote_tol_z2 z^2)."""
+    view_mask_vote_tol_z2: float = 0.01
+    """Depth tolerance growing with the squared depth (the sensor's noise), 1/m."""
     refit_in_background: bool = True
     """Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop)."""
     refit_install_delay: int = 4
@@ -333,6 +341,11 @@ class MappingConfig:
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)
         _positive(f"{prefix}.view_consistency_max_views", self.view_consistency_max_views)
         _non_negative(f"{prefix}.view_consistency_margin", self.view_consistency_margin)
+        if not 0.0 <= self.view_mask_vote <= 1.0:
+            raise ConfigError(f"{prefix}.view_mask_vote: must be in [0, 1], got {self.view_mask_vote}")
+        _positive(f"{prefix}.view_mask_vote_min_views", self.view_mask_vote_min_views)
+        _non_negative(f"{prefix}.view_mask_vote_tol", self.view_mask_vote_tol)
+        _non_negative(f"{prefix}.view_mask_vote_tol_z2", self.view_mask_vote_tol_z2)
         _non_negative(f"{prefix}.refit_stats_voxel", self.refit_stats_voxel)
         if not self.refit_stats_voxel < float("inf"):
             raise ConfigError(f"{prefix}.refit_stats_voxel: must be a finite edge in metres (0 = off), "

@@ -70,7 +70,7 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
     from aom_torch.core.geometry import backproject, invert_rigid, transform_points
     from aom_torch.io.detections import DetectionIndex
     from aom_torch.io.images import read_depth
-    from aom_torch.mapping.objects import ViewGeometry
+    from aom_torch.mapping.objects import ViewCrop, ViewGeometry
     from aom_torch.io.tum import TumSequence
     from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter, view_depth
 
@@ -111,8 +111,10 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
         Kc = frame.intrinsics
         for i, d in enumerate(dets):
             oid = owners[(d.class_name, d.box)]
+            # with what the view saw in its box (sensor depth, cleaned mask) for the mask vote
+            crop = ViewCrop.from_view(frame.depth, masks["hcsclean"][i], d.box) if "hcsclean" in masks else None
             views.setdefault(oid, {}).setdefault("geometry", []).append(
-                ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box)))
+                ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box), crop))
             for m, ms in masks.items():
                 depth = view_depth(frame, ms[i], cfg) if m == "hcsclean" else frame.depth
                 pc, _ = backproject(depth, frame.intrinsics.K, ms[i])
@@ -178,14 +180,15 @@ def _online(lifted, geometry, cfg) -> np.ndarray:
 
 def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=None,
               s_table: float = 1.0, max_views: int = 30, s_22: float = 1.0, s_53: float = 1.0, k_53: int = 30,
-              s_online: float = 1.0, k_online: int = 30, online: bool = True, depth_smoothing=None):
+              s_online: float = 1.0, k_online: int = 30, online: bool = True, depth_smoothing=None,
+              mask_vote: float = 0.5, mask_vote_min: int = 2):
     import torch
     from scipy.spatial import cKDTree
 
     from aom_torch.config import MappingConfig
     from aom_torch.io.ply import read_ply
     from aom_torch.config import load_config
-    from aom_torch.mapping.objects import box_consistency
+    from aom_torch.mapping.objects import box_consistency, mask_votes
     from aom_torch.mapping.pipeline import border_strip
     from aom_torch.reconstruction.clusters import main_component
     from aom_torch.reconstruction.knn import mean_knn_distance
@@ -239,6 +242,12 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
             ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
             return pts[ok & (pts[:, 2] > mcfg.floor_clearance)]
 
+        def voted(pts):
+            # the multi-view mask vote on top: a point seen by >= mask_vote_min views of the object
+            # stays where at least mask_vote of them hold it in their cleaned masks
+            seen, inside = mask_votes(pts, per["geometry"])
+            return pts[(seen < mask_vote_min) | (inside >= mask_vote * seen)]
+
         rec["HCS+Mode+Views"] = _pr(views(model("hcs", "mode", s_table)), surface, observed, tol)
         # and with the mapper's per-view cleaning of the masks before (mapping.view_*: depth segments)
         rec["HCS+Clean+Mode+Views"] = _pr(views(model("hcsclean", "mode", s_table)), surface, observed, tol)
@@ -264,6 +273,14 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         for outlier in ("Mode", "Mean"):
             rec[f"HCS+Clean+{outlier}(Alg 5.3 weighted, K={k_53}, s={s_53:g})+Views"] = _pr(
                 views(model53(outlier.lower(), s_53)), surface, observed, tol)
+        if mask_vote > 0:
+            vm = f"+Masks({mask_vote:g})"
+            rec["HCS+Clean+Views" + vm] = _pr(voted(views(model("hcsclean", None, s_table))), surface, observed, tol)
+            for outlier in ("Mode", "Mean"):
+                rec[f"HCS+Clean+{outlier}(Alg 5.3 weighted, K={k_53}, s={s_53:g})+Views" + vm] = _pr(
+                    voted(views(model53(outlier.lower(), s_53))), surface, observed, tol)
+                rec[f"HCS+Clean+{outlier}(Alg 2.2, K=30, s={s_22:g})+Views" + vm] = _pr(
+                    voted(views(model("hcsclean", outlier.lower(), s_22))), surface, observed, tol)
         if online:
             # the mapper's own refits over the views, lifted as lift_observation lifts them
             lifted = []
@@ -286,17 +303,21 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         rows.append(rec)
     new = [f"HCS+Clean+{o}(Alg {v})+Views" for v in (f"2.2, K=30, s={s_22:g}", f"5.3 weighted, K={k_53}, s={s_53:g}")
            + ((f"5.3 online, K={k_online}, s={s_online:g}",) if online else ()) for o in ("Mode", "Mean")]
+    if mask_vote > 0:
+        new = [f"HCS+Clean+Views+Masks({mask_vote:g})"] + [
+            f"HCS+Clean+{o}(Alg {v})+Views+Masks({mask_vote:g})"
+            for v in (f"2.2, K=30, s={s_22:g}", f"5.3 weighted, K={k_53}, s={s_53:g}") for o in ("Mode", "Mean")] + new
     methods = new + ["HCS+Clean+Mode+Views", "HCS+Clean+Mean+Views", "HCS+Clean+Views", "HCS+Clean", "HCS+Mode+Views", "HCS+Mode", "HCS+Mean", "HCS only", "DetOnly"]
     classes = sorted({r["class"] for r in rows})
     print(f"\nTable 2.2 analog: precision/recall (%) of 3D object segmentation, 1 cm voxels, tolerance "
           f"{100 * tol:.0f} cm, outlier removal K=30, s={s_table:g} unless the row says; "
           f"{len(rows)} objects with >= {min_views} views; observed surface from the "
           f"{'noise-free' if rows and all(r['observed_from'] == 'clean' for r in rows) else 'sensor'} depth")
-    head = f"{'method':<52}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
+    head = f"{'method':<66}" + "".join(f"{c:>16}" for c in classes) + f"{'overall':>16}"
     print(head)
     summary = {}
     for m in methods:
-        line = f"{m:<52}"
+        line = f"{m:<66}"
         for c in classes:
             v = np.array([r[m] for r in rows if r["class"] == c])
             line += f"{100 * v[:, 0].mean():>9.1f}/{100 * v[:, 1].mean():<5.1f}"
@@ -351,7 +372,11 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
                 for s, (p, r) in zip(s_values, mean):
                     ax.annotate(f"{s:g}", (r, p), fontsize=7, xytext=(3, -9 if ls == "--" else 3),
                                 textcoords="offset points")
-        for name, marker in (("HCS+Clean+Views", "k^"), ("HCS+Clean", "kv")):
+        for name, marker in (("HCS+Clean+Views", "k^"), ("HCS+Clean", "kv"),
+                             (f"HCS+Clean+Views+Masks({mask_vote:g})", "g^"),
+                             (f"HCS+Clean+Mode(Alg 5.3 weighted, K={k_53}, s={s_53:g})+Views+Masks({mask_vote:g})", "gD")):
+            if name not in summary:
+                continue
             d = summary[name]
             ax.plot([d[1] / 100], [d[0] / 100], marker, label=name + " (no outlier removal)")
         for name in summary:
@@ -417,6 +442,10 @@ def main(argv=None) -> int:
     ap.add_argument("--depth-smoothing", type=float, default=None,
                     help="radius (pixels at 640x480) of the cleaned views' depth smoothing; 0 = raw depth "
                          "(default: mapping.view_depth_smoothing)")
+    ap.add_argument("--mask-vote", type=float, default=0.5,
+                    help="the +Masks rows: keep a point seen by >= --mask-vote-min of the object's views where at least "
+                         "this fraction of them hold it in their cleaned masks (mapping.objects.mask_votes); 0 = no such rows")
+    ap.add_argument("--mask-vote-min", type=int, default=2, help="views that must see a point before the mask vote applies")
     ap.add_argument("--map", action="store_true", help="also build the map of the sequence (part 2)")
     ap.add_argument("--seq", help="use this simulated sequence instead of rendering one")
     ap.add_argument("--config", help="YAML configuration (any subset of configs/default.yaml) for the views and refits")
@@ -435,14 +464,15 @@ def main(argv=None) -> int:
         summary, rows = table_2_2(seq_dir, args.tol, s_values, out_png=args.png, max_views=args.max_views,
                                   s_22=args.s_22, s_53=args.s_53, k_53=args.k_53, s_online=args.s_online,
                                   k_online=args.k_online, online=not args.no_online,
-                                  depth_smoothing=args.depth_smoothing)
+                                  depth_smoothing=args.depth_smoothing, mask_vote=args.mask_vote,
+                                  mask_vote_min=args.mask_vote_min)
         if args.map:
             run_map(seq_dir)
         if args.json:
             Path(args.json).write_text(json.dumps({
                 "settings": {"scene": args.scene, "seed": args.seed, "frames": args.frames, "size": [args.width, args.height],
                              "seq": args.seq, "tol": args.tol, "max_views": args.max_views, "s_table": 1.0, "k_table": 30,
-                             "s_22": args.s_22, "k_22": 30, "s_53": args.s_53, "k_53": args.k_53,
+                             "s_22": args.s_22, "k_22": 30, "mask_vote": args.mask_vote, "mask_vote_min": args.mask_vote_min, "s_53": args.s_53, "k_53": args.k_53,
                              "s_online": args.s_online, "k_online": args.k_online, "s_curve": s_values,
                              "depth_smoothing": args.depth_smoothing},
                 "table_2_2": summary, "objects": rows}, indent=1, default=float))

@@ -146,6 +146,14 @@ mapping:
   view_consistency_max_views: 60
   # Boxes are grown by this fraction of their size (detector jitter) for the vote.
   view_consistency_margin: 0.05
+  # A refit keeps a model point only if at least this fraction of the latest views (view_consistency_max_views) that *see* it (it projects into the view's box onto a pixel whose sensor depth is its own, within view_mask_vote_tol + view_mask_vote_tol_z2 z^2) hold that pixel in their cleaned mask (aom_torch.mapping.objects.mask_votes): the multi-view choice of each view's depth segments, against a wall, floor or neighbour that the cleaning gave the object in a minority of views. Each view then keeps its box's depth and mask crop (5 bytes a pixel, the latest views only). 0 = off.
+  view_mask_vote: 0.0
+  # Points seen by fewer views are not judged by the mask vote.
+  view_mask_vote_min_views: 2
+  # Depth tolerance of 'seen' in the mask vote, metres (plus view_mask_vote_tol_z2 z^2).
+  view_mask_vote_tol: 0.02
+  # Depth tolerance growing with the squared depth (the sensor's noise), 1/m.
+  view_mask_vote_tol_z2: 0.01
   # Run the refits (Alg. 5.3) of `aom map` in a worker thread while the next frame is segmented; their results go into the map, in order, before that frame's observations (deterministic; false = refit in the frame loop).
   refit_in_background: true
   # Frames a background refit may take before the frame loop waits for it: a refit started at frame t goes into the map before frame t + 1 + this many (deterministic; 0 = before the next frame; the model keeps its previous fit meanwhile).

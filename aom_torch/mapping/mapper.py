@@ -19,7 +19,7 @@ from aom_torch.attributes.oad import ObjectAttributeDescriptor
 from aom_torch.config import Config
 from aom_torch.core.classes import size_implausibility
 from aom_torch.mapping.objects import (AttributedObjectMap, Box3D, ObjectModel, Observation, ViewGeometry, box_consistency,
-                                       box_coverage)
+                                       box_coverage, mask_votes)
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
 
 COVERAGE_EXEMPT = ("bottle",)
@@ -148,6 +148,14 @@ class ReconstructionFitter:
             ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
             if owner is not None:
                 ok = ok[owner]
+            if ok.any():
+                pts, w = pts[ok], w[ok]
+        if (m.view_mask_vote > 0 and len(pts) and snap.num_views >= m.view_mask_vote_min_views
+                and any(v.crop is not None for v in snap.views)):
+            # the multi-view mask vote: of the views that see a point, enough hold it in their masks
+            # (each model voxel on its own: the box vote may have thinned the cells already)
+            seen, inside = mask_votes(pts, snap.views, None, m.view_mask_vote_tol, m.view_mask_vote_tol_z2)
+            ok = (seen < m.view_mask_vote_min_views) | (inside >= m.view_mask_vote * seen)
             if ok.any():
                 pts, w = pts[ok], w[ok]
         if m.floor_clearance > 0 and len(pts) and not snap.parametric:

@@ -158,14 +158,44 @@ class Observation:
 
 
 @dataclass
+class ViewCrop:
+    """What one view showed inside its detection box: the sensor depth (metres, 0 = invalid) and
+    the object's cleaned mask there, both ``(h, w)``, the crop's top-left pixel ``(x0, y0)``."""
+
+    x0: int
+    y0: int
+    depth: np.ndarray
+    mask: np.ndarray
+
+    @classmethod
+    def from_view(cls, depth: np.ndarray, mask: np.ndarray, box) -> "ViewCrop":
+        """The crop of a full-image ``depth`` and ``mask`` to ``box`` ``(x0, y0, x1, y1)`` (clipped
+        to the image; copies, so the frame's arrays can go).
+
+        >>> c = ViewCrop.from_view(np.ones((4, 6)), np.eye(4, 6, dtype=bool), (1, 1, 3, 9))
+        >>> (c.x0, c.y0, c.depth.shape, c.mask.tolist())
+        (1, 1, (3, 2), [[True, False], [False, True], [False, False]])
+        """
+        d, m = np.asarray(depth), np.asarray(mask, dtype=bool)
+        if d.shape != m.shape or d.ndim != 2:
+            raise InputError(f"view crop: depth {d.shape} and mask {m.shape} must be the same (H, W)")
+        h, w = d.shape
+        x0, y0 = min(max(int(math.floor(box[0])), 0), w), min(max(int(math.floor(box[1])), 0), h)
+        x1, y1 = max(min(int(math.ceil(box[2])), w), x0), max(min(int(math.ceil(box[3])), h), y0)
+        return cls(x0, y0, d[y0:y1, x0:x1].astype(np.float32), m[y0:y1, x0:x1].copy())
+
+
+@dataclass
 class ViewGeometry:
-    """The camera of one observation: world-to-camera transform, intrinsics, image size, box."""
+    """The camera of one observation: world-to-camera transform, intrinsics, image size, box;
+    ``crop``: what it saw in the box, for the mask vote (``mapping.view_mask_vote``; else None)."""
 
     T_cam_world: np.ndarray
     K: np.ndarray
     width: int
     height: int
     box2d: tuple[int, int, int, int]
+    crop: Optional[ViewCrop] = None
 
 
 def box_coverage(points: np.ndarray, views: Sequence[ViewGeometry], min_depth: float = 0.1,
@@ -265,6 +295,59 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
 
 
 _BLOCK = 32768
+
+
+def mask_votes(points: np.ndarray, views: Sequence[ViewGeometry], crops: Optional[Sequence[Optional[ViewCrop]]] = None,
+               tol: float = 0.02, tol_z2: float = 0.01, min_depth: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Per point: in how many views it is *seen* inside the view's crop (it projects to a pixel
+    whose sensor depth lies within ``tol + tol_z2 z^2`` of its own depth ``z``: the view sees that
+    surface, not something in front of it or through it), and in how many of those that pixel is
+    in the view's cleaned mask.
+
+    The multi-view choice of a view's depth segments: a surface that the cleaning gave to the
+    object in a minority of the views that see it (the floor between a table's legs, the wall behind
+    a chair, a neighbour's part) is not the object's. ``crops``: one per view (default: each view's
+    own ``crop``); views without one (``None``) are skipped.
+    The pixel of a point is the nearest pixel centre of its projection (``backproject``'s
+    convention: pixel ``(u, v)`` at ``x = (u - cx) z / fx``).
+
+    >>> v = ViewGeometry(np.eye(4), np.array([[100., 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
+    >>> depth, mask = np.full((100, 100), 1.0), np.zeros((100, 100), bool)
+    >>> mask[50, 50] = True
+    >>> c = ViewCrop.from_view(depth, mask, v.box2d)
+    >>> seen, inside = mask_votes(np.array([[0., 0, 1], [0.01, 0, 1], [0, 0, 0.5], [0, 0, 3]]), [v], [c])
+    >>> seen.tolist(), inside.tolist()     # in the mask; seen, not in it; in front of the surface; behind it
+    ([1, 1, 0, 0], [1, 0, 0, 0])
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    seen = np.zeros(len(pts), dtype=np.int32)
+    inside = np.zeros(len(pts), dtype=np.int32)
+    if crops is None:
+        crops = [v.crop for v in views]
+    if len(views) != len(crops):
+        raise InputError(f"mask_votes: {len(views)} views but {len(crops)} crops")
+    for v, c in zip(views, crops):
+        if c is None or c.depth.size == 0:
+            continue
+        T = np.asarray(v.T_cam_world, dtype=np.float64)
+        h, w = c.depth.shape
+        for s in range(0, len(pts), _BLOCK):
+            cam = pts[s:s + _BLOCK] @ T[:3, :3].T + T[:3, 3]
+            z = cam[:, 2]
+            front = z > min_depth
+            zs = np.where(front, z, 1.0)
+            u = np.floor(cam[:, 0] * v.K[0, 0] / zs + v.K[0, 2] + 0.5) - c.x0
+            r = np.floor(cam[:, 1] * v.K[1, 1] / zs + v.K[1, 2] + 0.5) - c.y0
+            idx = np.flatnonzero(front & (u >= 0) & (u < w) & (r >= 0) & (r < h))
+            if not len(idx):
+                continue
+            ui, ri = u[idx].astype(np.intp), r[idx].astype(np.intp)
+            d = c.depth[ri, ui]
+            zz = z[idx]
+            ok = (d > 0) & (np.abs(d - zz) <= tol + tol_z2 * zz * zz)
+            seen[s + idx[ok]] += 1
+            inside[s + idx[ok & c.mask[ri, ui]]] += 1
+    return seen, inside
 
 
 @dataclass

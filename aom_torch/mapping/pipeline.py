@@ -19,7 +19,7 @@ from aom_torch.core.geometry import backproject, invert_rigid, transform_points
 from aom_torch.core.memory import release_free_memory, rss_mb
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
-from aom_torch.mapping.objects import Observation, ViewGeometry
+from aom_torch.mapping.objects import Observation, ViewCrop, ViewGeometry
 from aom_torch.reconstruction.clusters import SegmentCache, main_component, view_pixels
 from aom_torch.reconstruction.depth_smoothing import scaled_radius, smooth_view_depth
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
@@ -223,7 +223,9 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
         if m.view_voxel > 0:
             pts, weights, _ = voxel_downsample_weighted(pts, m.view_voxel, np.ones(len(pts)), origin=np.zeros(3))
     K = frame.intrinsics
-    view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box))
+    # the box's depth and cleaned mask for the refits' mask vote (mapping.view_mask_vote)
+    crop = ViewCrop.from_view(frame.depth, mask, det.box) if cfg is not None and cfg.mapping.view_mask_vote > 0 else None
+    view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box), crop)
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
 

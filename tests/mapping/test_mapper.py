@@ -373,3 +373,61 @@ def test_view_coverage_outside_0_1_is_refused():
 
     with pytest.raises(ConfigError, match="view_coverage"):
         config_from_dict({"mapping": {"view_coverage": 1.5}}).validate()
+
+
+def _panel_and_wall_views(vote: float):
+    """A 0.9 x 0.5 m screen (the object) 0.85 m before a wall, seen by 5 cameras; view 0's mask also
+    holds a strip of the wall above it (a wrong depth segment). Depth by z-buffer."""
+    from aom_torch.config import Config
+    from aom_torch.core.geometry import backproject, invert_rigid, look_at, transform_points
+    from aom_torch.mapping.objects import ViewCrop, ViewGeometry
+
+    g = np.mgrid[-0.45:0.45:0.004, 0.2:0.7:0.004].reshape(2, -1).T
+    panel = np.c_[g[:, 0], np.full(len(g), -0.25), g[:, 1]]
+    g = np.mgrid[-3.0:3.0:0.006, 0:2.0:0.006].reshape(2, -1).T
+    wall = np.c_[g[:, 0], np.full(len(g), 0.6), g[:, 1]]
+    pts = np.concatenate([panel, wall])
+    is_panel = np.arange(len(pts)) < len(panel)
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    cfg = Config()
+    cfg.mapping.modeling_period = 5
+    cfg.mapping.view_consistency = 0.0
+    cfg.mapping.view_mask_vote = vote
+    cfg.mapping.floor_clearance = 0.0
+    cfg.reconstruction.outlier_std = 50.0        # the strip is sparser than the screen: no k-NN removal here
+    m = Mapper(cfg)
+    for i, a in enumerate(np.linspace(-0.5, 0.5, 5)):
+        T = look_at(np.array([2.5 * np.sin(a), -2.5 * np.cos(a), 0.8]), np.array([0.0, 0.0, 0.45]))
+        Tcw = invert_rigid(T)
+        c = pts @ Tcw[:3, :3].T + Tcw[:3, 3]
+        u = np.floor(300 * c[:, 0] / c[:, 2] + 160.5).astype(int)
+        v = np.floor(300 * c[:, 1] / c[:, 2] + 120.5).astype(int)
+        ok = (u >= 0) & (u < 320) & (v >= 0) & (v < 240)
+        depth = np.full((240, 320), np.inf)
+        np.minimum.at(depth, (v[ok], u[ok]), c[ok, 2])
+        front = np.full((240, 320), -1)
+        hit = ok & (c[:, 2] <= depth[np.clip(v, 0, 239), np.clip(u, 0, 319)] + 1e-9)
+        front[v[hit], u[hit]] = np.flatnonzero(hit)
+        depth[~np.isfinite(depth)] = 0.0
+        pu, pv = u[is_panel & ok], v[is_panel & ok]
+        box = (int(pu.min()) - 40, int(pv.min()) - 30, int(pu.max()) + 40, int(pv.max()) + 5)   # loose boxes
+        mask = (front >= 0) & is_panel[np.maximum(front, 0)]
+        if i == 0:                               # the wall above the screen in view 0's mask
+            mask[box[1]:box[1] + 20, box[0]:box[2]] |= front[box[1]:box[1] + 20, box[0]:box[2]] >= len(panel)
+        pc, _ = backproject(depth, K, mask)
+        view = ViewGeometry(Tcw, K, 320, 240, box, ViewCrop.from_view(depth, mask, box))
+        m.add(Observation("tvmonitor", float(i), i, box, transform_points(T, pc), view=view))
+    (obj,) = m.amap.objects
+    assert obj.modeled
+    return obj
+
+
+def test_mask_vote_drops_a_wall_strip_that_one_view_of_five_gave_the_object():
+    kept = _panel_and_wall_views(0.0)
+    voted = _panel_and_wall_views(0.5)
+    wall_kept, wall_voted = (np.sum(o.model.points[:, 1] > 0.3) for o in (kept, voted))
+    screen_kept, screen_voted = (np.sum(o.model.points[:, 1] < -0.2) for o in (kept, voted))
+    assert wall_kept > 1000, "the wall strip was meant to be in the model without the vote"
+    # what stays of it: the part seen by no other view inside its box (not judged) or by one (1 of 2)
+    assert wall_voted < 0.35 * wall_kept
+    assert screen_voted >= 0.99 * screen_kept and voted.model.box.size[0] > 0.85

@@ -130,3 +130,48 @@ def test_box_from_points_equals_numpys_min_and_max():
     bad[7, 1] = np.nan
     with pytest.raises(InputError):
         Box3D.from_points(bad)
+
+
+def _plane_view(tx: float):
+    """A camera at (tx, 0, 0) looking along +z at the wall z = 2 (sensor depth 2 everywhere)."""
+    from aom_torch.mapping.objects import ViewGeometry
+
+    K = np.array([[100.0, 0, 50], [0, 100, 40], [0, 0, 1]])
+    T = np.eye(4)
+    T[0, 3] = -tx                                  # world -> camera
+    return ViewGeometry(T, K, 100, 80, (10, 10, 90, 70)), np.full((80, 100), 2.0, np.float32)
+
+
+def test_mask_votes_count_the_views_that_see_a_point_and_hold_it_in_their_masks():
+    from aom_torch.mapping.objects import ViewCrop, mask_votes
+
+    rng = np.random.default_rng(0)
+    views, crops = [], []
+    for tx, split in ((0.0, 50), (0.3, 30), (-0.3, 70)):
+        v, depth = _plane_view(tx)
+        mask = np.zeros_like(depth, dtype=bool)
+        mask[:, :split] = True                     # each view's mask: the image left of its column
+        depth[:, 95:] = 0                          # no depth at the right edge
+        views.append(v)
+        crops.append(ViewCrop.from_view(depth, mask, v.box2d))
+    # points on the wall, in front of it (seen by no view: the sensor sees the wall behind) and behind
+    pts = np.concatenate([np.c_[rng.uniform(-0.8, 0.8, (300, 2)), np.full(300, 2.0)],
+                          np.c_[rng.uniform(-0.8, 0.8, (50, 2)), np.full(50, 1.5)],
+                          np.c_[rng.uniform(-0.8, 0.8, (50, 2)), np.full(50, 2.5)]])
+    seen, inside = mask_votes(pts, views, crops, tol=0.02, tol_z2=0.0)
+    # reference: each point and view by hand
+    ref_seen, ref_in = np.zeros(len(pts), int), np.zeros(len(pts), int)
+    for v, (tx, split) in zip(views, ((0.0, 50), (0.3, 30), (-0.3, 70))):
+        for i, (x, y, z) in enumerate(pts):
+            u, r = int(np.floor(100 * (x - tx) / z + 50.5)), int(np.floor(100 * y / z + 40.5))
+            if 10 <= u < 90 and 10 <= r < 70 and u < 95 and abs(z - 2.0) <= 0.02:
+                ref_seen[i] += 1
+                ref_in[i] += u < split
+    assert seen.tolist() == ref_seen.tolist() and inside.tolist() == ref_in.tolist()
+    assert seen[:300].max() == 3 and seen[300:].max() == 0 and 0 < inside[:300].sum() < seen[:300].sum()
+    # a view without a crop counts for nothing; mismatched lists are refused by name
+    assert np.array_equal(mask_votes(pts, views + [views[0]], crops + [None])[0], mask_votes(pts, views, crops)[0])
+    with pytest.raises(InputError, match="mask_votes: 3 views but 2 crops"):
+        mask_votes(pts, views, crops[:2])
+    with pytest.raises(InputError, match=r"view crop: depth \(80, 100\) and mask \(80, 99\)"):
+        ViewCrop.from_view(np.ones((80, 100)), np.ones((80, 99), bool), (0, 0, 5, 5))
