@@ -25,7 +25,11 @@ views lifted as ``lift_observation`` lifts them, a refit every ``mapping.modelin
 views growing by ``mapping.refit_growth``, the last at the end, the box vote and floor
 clearance inside each refit) over the object's views in order. The defaults of these
 thresholds were chosen on other sequences (default scene seeds 21 and 22, kitchen seed 11;
-docs/mapping/view_cleaning.md); the rows of the text keep K = 30, s = 1.
+docs/mapping/view_cleaning.md). The rows ending in "+Masks(f)" (``--mask-vote`` f) add the
+multi-view mask vote (``mapping.objects.mask_votes``): a point seen by at least ``--mask-vote-min``
+of the object's views (projected into the box onto a pixel of its own depth) stays only where at
+least f of them hold it in their cleaned masks (f = 0.5 chosen on the same sequences). The rows
+of the text keep K = 30, s = 1.
 
 Fig. 2.6 analog: precision and recall of HCS+Mode and HCS+Mean for a range of thresholds
 ``s`` (left), and of the cleaned views with the box vote, offline Alg. 2.2 and Alg. 5.3
@@ -378,7 +382,8 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
             if name not in summary:
                 continue
             d = summary[name]
-            ax.plot([d[1] / 100], [d[0] / 100], marker, label=name + " (no outlier removal)")
+            label = name.replace(f"Alg 5.3 weighted, K={k_53}, s={s_53:g}", "5.3w").replace("HCS+Clean+", "Clean+")
+            ax.plot([d[1] / 100], [d[0] / 100], marker, label=label + ("" if "Mode" in name else " (no outlier removal)"))
         for name in summary:
             if "online" in name:
                 d = summary[name]
