@@ -259,8 +259,10 @@ class MappingConfig:
     """Only the latest this many views vote."""
     view_consistency_margin: float = 0.05
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
-    view_mask_vote: float = 0.0
-    """A refit keeps a model point only if at least this fraction of the latest views (view_consistency_max_views) that *see* it (it projects into the view's box onto a pixel whose sensor depth is its own, within view_mask_vote_tol + view_mask_vote_tol_z2 z^2) hold that pixel in their cleaned mask (aom_torch.mapping.objects.mask_votes): the multi-view choice of each view's depth segments, against a wall, floor or neighbour that the cleaning gave the object in a minority of views. Each view then keeps its box's depth and mask crop (5 bytes a pixel, the latest views only). 0 = off."""
+    view_mask_vote: float = 0.5
+    """A refit keeps a model point only if at least this fraction of the latest views (view_consistency_max_views) that *see* it (it projects into the view's box onto a pixel whose sensor depth is its own, within view_mask_vote_tol + view_mask_vote_tol_z2 z^2) hold that pixel in their cleaned mask (aom_torch.mapping.objects.mask_votes): the multi-view choice of each view's depth segments, against a wall, floor or neighbour that the cleaning gave the object in a minority of views. Each view then keeps its box's depth and mask crop (5 bytes a sample, every view_mask_vote_step-th pixel; the latest views only). 0 = off."""
+    view_mask_vote_step: int = 2
+    """The views' crops for the mask vote keep every this-th pixel of the box in both directions (2: a quarter of the memory)."""
     view_mask_vote_min_views: int = 2
     """Points seen by fewer views are not judged by the mask vote."""
     view_mask_vote_tol: float = 0.02
@@ -344,6 +346,7 @@ class MappingConfig:
         if not 0.0 <= self.view_mask_vote <= 1.0:
             raise ConfigError(f"{prefix}.view_mask_vote: must be in [0, 1], got {self.view_mask_vote}")
         _positive(f"{prefix}.view_mask_vote_min_views", self.view_mask_vote_min_views)
+        _positive(f"{prefix}.view_mask_vote_step", self.view_mask_vote_step)
         _non_negative(f"{prefix}.view_mask_vote_tol", self.view_mask_vote_tol)
         _non_negative(f"{prefix}.view_mask_vote_tol_z2", self.view_mask_vote_tol_z2)
         _non_negative(f"{prefix}.refit_stats_voxel", self.refit_stats_voxel)

@@ -6,6 +6,7 @@ in about fifteen passes over the points per view. The kernel does each point and
 step, in blocks of points that stay in cache while every view is visited. The projection
 ``R p + t`` is summed x, y, z in that order (numpy's ``matmul`` may round it differently in the
 last bit); the divisions, offsets and comparisons are numpy's, in the same order.
+:func:`mask_votes` is likewise the loop of :func:`aom_torch.mapping.objects.mask_votes`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether :func:`box_votes` can run (numba installed, ``AOM_NUMBA`` not 0)."""
 
-_KERNELS = ("_box_votes",)
+_KERNELS = ("_box_votes", "_mask_votes")
 _BLOCK = 2048
 
 
@@ -75,4 +76,48 @@ def box_votes(pts: np.ndarray, cams: np.ndarray, min_depth: float) -> tuple[np.n
     if len(pts) and len(cams):
         _box_votes(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cams, dtype=np.float64),
                    float(min_depth), _BLOCK, seen, inside)
+    return seen, inside
+
+
+def _mask_votes(pts, cams, crops, depth, mask, tol, tol_z2, min_depth, seen, inside):
+    n = pts.shape[0]
+    for v in range(cams.shape[0]):
+        c = cams[v]
+        r00, r01, r02 = c[0], c[1], c[2]
+        r10, r11, r12 = c[3], c[4], c[5]
+        r20, r21, r22 = c[6], c[7], c[8]
+        t0, t1, t2 = c[9], c[10], c[11]
+        fx, cx, fy, cy = c[12], c[13], c[14], c[15]
+        start, h, w, x0, y0, step = crops[v, 0], crops[v, 1], crops[v, 2], crops[v, 3], crops[v, 4], crops[v, 5]
+        for i in range(n):
+            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+            z = px * r20 + py * r21 + pz * r22 + t2
+            if not z > min_depth:
+                continue
+            x = px * r00 + py * r01 + pz * r02 + t0
+            y = px * r10 + py * r11 + pz * r12 + t1
+            u = np.floor(x * fx / z + cx + 0.5) - x0
+            r = np.floor(y * fy / z + cy + 0.5) - y0
+            if u < 0 or u >= w * step or r < 0 or r >= h * step:
+                continue
+            k = start + (np.int64(r) // step) * w + np.int64(u) // step
+            d = np.float64(depth[k])
+            if d > 0 and abs(d - z) <= tol + tol_z2 * z * z:
+                seen[i] += 1
+                if mask[k]:
+                    inside[i] += 1
+
+
+def mask_votes(pts: np.ndarray, cams: np.ndarray, crops: np.ndarray, depth: np.ndarray, mask: np.ndarray,
+               tol: float, tol_z2: float, min_depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(seen, inside)`` ``(N,)`` int32 of ``pts`` ``(N, 3)`` float64 for the cameras ``cams``
+    ``(V, 16)`` (the rows of ``R``, ``t``, ``fx, cx, fy, cy``) and their crops ``crops`` ``(V, 6)``
+    int64 (start in the flat ``depth`` float32 / ``mask`` uint8 arrays, height, width, x0, y0, step)."""
+    jit.compile_kernels(globals(), _KERNELS, error_model="numpy")
+    seen = np.zeros(len(pts), dtype=np.int32)
+    inside = np.zeros(len(pts), dtype=np.int32)
+    if len(pts) and len(cams):
+        _mask_votes(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cams, dtype=np.float64),
+                    np.ascontiguousarray(crops, dtype=np.int64), depth, mask, float(tol), float(tol_z2),
+                    float(min_depth), seen, inside)
     return seen, inside

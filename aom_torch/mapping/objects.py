@@ -160,29 +160,37 @@ class Observation:
 @dataclass
 class ViewCrop:
     """What one view showed inside its detection box: the sensor depth (metres, 0 = invalid) and
-    the object's cleaned mask there, both ``(h, w)``, the crop's top-left pixel ``(x0, y0)``."""
+    the object's cleaned mask there, both ``(h, w)``, the crop's top-left pixel ``(x0, y0)``;
+    every ``step``-th pixel of the box in both directions (sample ``(i, j)`` is the pixel
+    ``(x0 + step j, y0 + step i)`` and stands for the ``step x step`` pixels from there)."""
 
     x0: int
     y0: int
     depth: np.ndarray
     mask: np.ndarray
+    step: int = 1
 
     @classmethod
-    def from_view(cls, depth: np.ndarray, mask: np.ndarray, box) -> "ViewCrop":
+    def from_view(cls, depth: np.ndarray, mask: np.ndarray, box, step: int = 1) -> "ViewCrop":
         """The crop of a full-image ``depth`` and ``mask`` to ``box`` ``(x0, y0, x1, y1)`` (clipped
-        to the image; copies, so the frame's arrays can go).
+        to the image; copies, so the frame's arrays can go), every ``step``-th pixel.
 
         >>> c = ViewCrop.from_view(np.ones((4, 6)), np.eye(4, 6, dtype=bool), (1, 1, 3, 9))
         >>> (c.x0, c.y0, c.depth.shape, c.mask.tolist())
         (1, 1, (3, 2), [[True, False], [False, True], [False, False]])
+        >>> ViewCrop.from_view(np.ones((4, 6)), np.eye(4, 6, dtype=bool), (0, 0, 6, 4), step=2).mask.tolist()
+        [[True, False, False], [False, True, False]]
         """
+        step = int(step)
+        if step < 1:
+            raise InputError(f"view crop: step must be >= 1, got {step}")
         d, m = np.asarray(depth), np.asarray(mask, dtype=bool)
         if d.shape != m.shape or d.ndim != 2:
             raise InputError(f"view crop: depth {d.shape} and mask {m.shape} must be the same (H, W)")
         h, w = d.shape
         x0, y0 = min(max(int(math.floor(box[0])), 0), w), min(max(int(math.floor(box[1])), 0), h)
         x1, y1 = max(min(int(math.ceil(box[2])), w), x0), max(min(int(math.ceil(box[3])), h), y0)
-        return cls(x0, y0, d[y0:y1, x0:x1].astype(np.float32), m[y0:y1, x0:x1].copy())
+        return cls(x0, y0, d[y0:y1:step, x0:x1:step].astype(np.float32), m[y0:y1:step, x0:x1:step].copy(), step)
 
 
 @dataclass
@@ -326,6 +334,22 @@ def mask_votes(points: np.ndarray, views: Sequence[ViewGeometry], crops: Optiona
         crops = [v.crop for v in views]
     if len(views) != len(crops):
         raise InputError(f"mask_votes: {len(views)} views but {len(crops)} crops")
+    if _fast.AVAILABLE:
+        # one compiled pass per view over the points (the projection may round differently in the
+        # last bit from numpy's matmul below)
+        used = [(v, c) for v, c in zip(views, crops) if c is not None and c.depth.size]
+        cams = np.empty((len(used), 16))
+        table = np.empty((len(used), 6), dtype=np.int64)
+        start = 0
+        for row, trow, (v, c) in zip(cams, table, used):
+            row[:9] = np.asarray(v.T_cam_world, dtype=np.float64)[:3, :3].reshape(-1)
+            row[9:12] = np.asarray(v.T_cam_world, dtype=np.float64)[:3, 3]
+            row[12:] = (v.K[0, 0], v.K[0, 2], v.K[1, 1], v.K[1, 2])
+            trow[:] = (start, c.depth.shape[0], c.depth.shape[1], c.x0, c.y0, c.step)
+            start += c.depth.size
+        depth = np.concatenate([c.depth.reshape(-1) for _, c in used]).astype(np.float32) if used else np.zeros(0, np.float32)
+        mask = np.concatenate([c.mask.reshape(-1) for _, c in used]).view(np.uint8) if used else np.zeros(0, np.uint8)
+        return _fast.mask_votes(pts, cams, table, depth, mask, tol, tol_z2, min_depth)
     for v, c in zip(views, crops):
         if c is None or c.depth.size == 0:
             continue
@@ -338,10 +362,10 @@ def mask_votes(points: np.ndarray, views: Sequence[ViewGeometry], crops: Optiona
             zs = np.where(front, z, 1.0)
             u = np.floor(cam[:, 0] * v.K[0, 0] / zs + v.K[0, 2] + 0.5) - c.x0
             r = np.floor(cam[:, 1] * v.K[1, 1] / zs + v.K[1, 2] + 0.5) - c.y0
-            idx = np.flatnonzero(front & (u >= 0) & (u < w) & (r >= 0) & (r < h))
+            idx = np.flatnonzero(front & (u >= 0) & (u < w * c.step) & (r >= 0) & (r < h * c.step))
             if not len(idx):
                 continue
-            ui, ri = u[idx].astype(np.intp), r[idx].astype(np.intp)
+            ui, ri = u[idx].astype(np.intp) // c.step, r[idx].astype(np.intp) // c.step
             d = c.depth[ri, ui]
             zz = z[idx]
             ok = (d > 0) & (np.abs(d - zz) <= tol + tol_z2 * zz * zz)

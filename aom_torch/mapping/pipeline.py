@@ -224,7 +224,8 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
             pts, weights, _ = voxel_downsample_weighted(pts, m.view_voxel, np.ones(len(pts)), origin=np.zeros(3))
     K = frame.intrinsics
     # the box's depth and cleaned mask for the refits' mask vote (mapping.view_mask_vote)
-    crop = ViewCrop.from_view(frame.depth, mask, det.box) if cfg is not None and cfg.mapping.view_mask_vote > 0 else None
+    crop = (ViewCrop.from_view(frame.depth, mask, det.box, cfg.mapping.view_mask_vote_step)
+            if cfg is not None and cfg.mapping.view_mask_vote > 0 else None)
     view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box), crop)
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)

@@ -46,3 +46,24 @@ def test_points_behind_and_at_the_camera_are_not_seen():
     (seen, inside), ref = both_paths(lambda: box_consistency(pts, [v, v], 0.05), _fast)
     assert seen.tolist() == [2, 2, 0, 0, 0, 2] and inside.tolist() == [2, 0, 0, 0, 0, 2]
     assert np.array_equal(seen, ref[0]) and np.array_equal(inside, ref[1])
+
+
+def test_mask_votes_equal_the_numpy_code():
+    from aom_torch.mapping.objects import ViewCrop, ViewGeometry, mask_votes
+
+    rng = np.random.default_rng(4)
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    views = []
+    for i in range(7):
+        T = np.eye(4)
+        T[:3, 3] = rng.uniform(-0.3, 0.3, 3)
+        box = tuple(int(b) for b in (rng.integers(0, 100), rng.integers(0, 80), rng.integers(150, 320), rng.integers(130, 240)))
+        depth = rng.uniform(1.5, 2.5, (240, 320)).astype(np.float32)
+        depth[rng.random((240, 320)) < 0.1] = 0
+        crop = None if i == 3 else ViewCrop.from_view(depth, rng.random((240, 320)) < 0.6, box, step=1 + i % 3)
+        views.append(ViewGeometry(T, K, 320, 240, box, crop))
+    # points on the views' depth (so many are seen) and random ones
+    pts = np.concatenate([rng.uniform([-1, -1, 1.5], [1, 1, 2.5], (3000, 3)), rng.uniform(-3, 3, (500, 3))])
+    (seen, inside), (seen0, inside0) = both_paths(lambda: mask_votes(pts, views, tol=0.2, tol_z2=0.05), _fast)
+    assert seen0.sum() > 500 and 0 < inside0.sum() < seen0.sum()
+    assert np.array_equal(seen, seen0) and np.array_equal(inside, inside0)
