@@ -18,8 +18,13 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether :func:`box_votes` can run (numba installed, ``AOM_NUMBA`` not 0)."""
 
-_KERNELS = ("_box_votes", "_mask_votes")
+_KERNELS = ("_camera", "_box_votes", "_mask_votes")
 _BLOCK = 2048
+
+
+def _camera(c):
+    """A camera row's ``R`` (row-major), ``t`` and ``fx, cx, fy, cy`` as scalars."""
+    return c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
 
 
 def _box_votes(pts, cams, min_depth, block, seen, inside):
@@ -39,11 +44,7 @@ def _box_votes(pts, cams, min_depth, block, seen, inside):
             bi[i] = 0
         for v in range(cams.shape[0]):
             c = cams[v]
-            r00, r01, r02 = c[0], c[1], c[2]
-            r10, r11, r12 = c[3], c[4], c[5]
-            r20, r21, r22 = c[6], c[7], c[8]
-            t0, t1, t2 = c[9], c[10], c[11]
-            fx, cx, fy, cy = c[12], c[13], c[14], c[15]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(c)
             width, height = c[16], c[17]
             x0, x1, y0, y1 = c[18], c[19], c[20], c[21]
             for i in range(m):
@@ -82,12 +83,7 @@ def box_votes(pts: np.ndarray, cams: np.ndarray, min_depth: float) -> tuple[np.n
 def _mask_votes(pts, cams, crops, depth, mask, tol, tol_z2, min_depth, seen, inside):
     n = pts.shape[0]
     for v in range(cams.shape[0]):
-        c = cams[v]
-        r00, r01, r02 = c[0], c[1], c[2]
-        r10, r11, r12 = c[3], c[4], c[5]
-        r20, r21, r22 = c[6], c[7], c[8]
-        t0, t1, t2 = c[9], c[10], c[11]
-        fx, cx, fy, cy = c[12], c[13], c[14], c[15]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(cams[v])
         start, h, w, x0, y0, step = crops[v, 0], crops[v, 1], crops[v, 2], crops[v, 3], crops[v, 4], crops[v, 5]
         for i in range(n):
             px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
