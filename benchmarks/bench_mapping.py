@@ -28,7 +28,8 @@ thresholds were chosen on other sequences (default scene seeds 21 and 22, kitche
 docs/mapping/view_cleaning.md). The rows ending in "+Masks(f)" (``--mask-vote`` f) add the
 multi-view mask vote (``mapping.objects.mask_votes``): a point seen by at least ``--mask-vote-min``
 of the object's views (projected into the box onto a pixel of its own depth) stays only where at
-least f of them hold it in their cleaned masks (f = 0.5 chosen on the same sequences). The rows
+least f of them hold it in their cleaned masks (f = 0.5 chosen on the same sequences; the views'
+crops here at full resolution, the mapper's every ``mapping.view_mask_vote_step``-th pixel). The rows
 of the text keep K = 30, s = 1.
 
 Fig. 2.6 analog: precision and recall of HCS+Mode and HCS+Mean for a range of thresholds

@@ -68,6 +68,10 @@ class ReconstructionFitter:
     detection box in that fraction of the views that see it (multi-view box consistency, not
     in the text): background caught in one view's mask (the floor behind a chair, the wall
     seen between its slats) falls outside the boxes of views from other directions.
+    With ``mapping.view_mask_vote`` > 0 a model point seen by enough of those views (it projects
+    onto a pixel of the view's box whose sensor depth is its own) must lie in the cleaned masks of
+    that fraction of them (:func:`~aom_torch.mapping.objects.mask_votes`, the views' ``crop``): a
+    wall, floor or neighbour that the per-view cleaning gave the object in a minority of views.
     With ``mapping.floor_clearance`` > 0, points that close to the floor plane are dropped.
     The model's voxel centroids keep their populations ``m_i``; queued views count with their
     point weights (a view voxel-downsampled on arrival carries how many raw points each voxel

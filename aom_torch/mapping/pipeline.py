@@ -202,7 +202,10 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     disparity steps.
     ``segments``: :func:`frame_segments` of the frame's masks, shared by the lifts of its detections
     (computed here when None). A box that is a thin strip along the image border
-    (:func:`border_strip`, ``view_border_strip``) is not lifted at all.
+    (:func:`border_strip`, ``view_border_strip``) is not lifted at all. With ``view_mask_vote`` > 0
+    the observation's view keeps the box's sensor depth and cleaned mask (a
+    :class:`~aom_torch.mapping.objects.ViewCrop`, every ``view_mask_vote_step``-th pixel) for the
+    refits' mask vote.
     """
     if cfg is not None:
         if border_strip(det.box, frame.intrinsics.width, frame.intrinsics.height, cfg.mapping.view_border_strip):
