@@ -347,7 +347,8 @@ def mask_votes(points: np.ndarray, views: Sequence[ViewGeometry], crops: Optiona
             row[12:] = (v.K[0, 0], v.K[0, 2], v.K[1, 1], v.K[1, 2])
             trow[:] = (start, c.depth.shape[0], c.depth.shape[1], c.x0, c.y0, c.step)
             start += c.depth.size
-        depth = np.concatenate([c.depth.reshape(-1) for _, c in used]).astype(np.float32) if used else np.zeros(0, np.float32)
+        depth = (np.concatenate([c.depth.reshape(-1) for _, c in used]).astype(np.float32, copy=False) if used
+                 else np.zeros(0, np.float32))
         mask = np.concatenate([c.mask.reshape(-1) for _, c in used]).view(np.uint8) if used else np.zeros(0, np.uint8)
         return _fast.mask_votes(pts, cams, table, depth, mask, tol, tol_z2, min_depth)
     for v, c in zip(views, crops):
