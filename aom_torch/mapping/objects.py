@@ -236,6 +236,18 @@ def box_coverage(points: np.ndarray, views: Sequence[ViewGeometry], min_depth: f
     return out
 
 
+def _camera_rows(views: Sequence[ViewGeometry], extra: int = 0) -> np.ndarray:
+    """One row per view: ``R`` (world to camera, row-major), ``t``, ``fx, cx, fy, cy``, then ``extra``
+    columns for the caller to fill (the compiled vote kernels' camera table)."""
+    cams = np.empty((len(views), 16 + extra))
+    for row, v in zip(cams, views):
+        T = np.asarray(v.T_cam_world, dtype=np.float64)
+        row[:9] = T[:3, :3].reshape(-1)
+        row[9:12] = T[:3, 3]
+        row[12:16] = (v.K[0, 0], v.K[0, 2], v.K[1, 1], v.K[1, 2])
+    return cams
+
+
 def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: float = 0.05,
                     min_depth: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
     """Per point: in how many ``views`` it lies in the image in front of the camera, and in how
@@ -249,15 +261,13 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     seen = np.zeros(len(pts), dtype=np.int32)
     inside = np.zeros(len(pts), dtype=np.int32)
-    # one row per view: R (world to camera, row-major), t, fx, cx, fy, cy, image width and height,
-    # and the box grown by margin, clipped to the image (the box test within the image)
-    cams = np.empty((len(views), 22))
+    # one row per view: the camera, then the image width and height and the box grown by margin,
+    # clipped to the image (the box test within the image)
+    cams = _camera_rows(views, 6)
     for row, v in zip(cams, views):
         x0, y0, x1, y1 = v.box2d
         mx, my = margin * (x1 - x0) + 2, margin * (y1 - y0) + 2
-        row[:9] = v.T_cam_world[:3, :3].reshape(-1)
-        row[9:12] = v.T_cam_world[:3, 3]
-        row[12:] = (v.K[0, 0], v.K[0, 2], v.K[1, 1], v.K[1, 2], float(v.width), float(v.height),
+        row[16:] = (float(v.width), float(v.height),
                     max(x0 - mx, 0.0), min(x1 + mx, float(v.width)), max(y0 - my, 0.0), min(y1 + my, float(v.height)))
     if _fast.AVAILABLE:
         # one compiled pass per block of points and view (the projection may round differently in
@@ -338,13 +348,10 @@ def mask_votes(points: np.ndarray, views: Sequence[ViewGeometry], crops: Optiona
         # one compiled pass per view over the points (the projection may round differently in the
         # last bit from numpy's matmul below)
         used = [(v, c) for v, c in zip(views, crops) if c is not None and c.depth.size]
-        cams = np.empty((len(used), 16))
+        cams = _camera_rows([v for v, _ in used])
         table = np.empty((len(used), 6), dtype=np.int64)
         start = 0
-        for row, trow, (v, c) in zip(cams, table, used):
-            row[:9] = np.asarray(v.T_cam_world, dtype=np.float64)[:3, :3].reshape(-1)
-            row[9:12] = np.asarray(v.T_cam_world, dtype=np.float64)[:3, 3]
-            row[12:] = (v.K[0, 0], v.K[0, 2], v.K[1, 1], v.K[1, 2])
+        for trow, (_, c) in zip(table, used):
             trow[:] = (start, c.depth.shape[0], c.depth.shape[1], c.x0, c.y0, c.step)
             start += c.depth.size
         depth = (np.concatenate([c.depth.reshape(-1) for _, c in used]).astype(np.float32, copy=False) if used
