@@ -6,6 +6,7 @@ Stages that later issues replace are passed in: the segmenter (chapter 2 MRF, or
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 import time
@@ -436,8 +437,9 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     gate = PoseGate(m.max_camera_speed, m.max_camera_turn_deg, m.pose_jump_reset)
     flog = FrameLog(frame_log, mapper) if frame_log is not None else None
     try:
-        _frame_loop(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
-                    flog, gate, hook, classes, store, pending, commit)
+        with _blas_threads(threads if workers else 0):
+            _frame_loop(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer,
+                        strict, flog, gate, hook, classes, store, pending, commit)
     except BaseException:
         mapper.close(apply=False)
         raise
@@ -452,6 +454,20 @@ def build_map(frames: Iterable[Frame], detections_for: Callable[[Frame], list[De
     if stats.faults():
         log.warning("%s (of %d frames)", stats.faults(), stats.frames + stats.bad_frames)
     return mapper, stats
+
+
+def _blas_threads(threads: int):
+    """A context that holds numpy's BLAS library (OpenBLAS) to ``threads`` threads while the frame
+    loop runs, where ``threads`` > 0 and threadpoolctl is installed (else it changes nothing).
+    With the loop's worker threads on every core, OpenBLAS's own team only spins beside them:
+    measured on the dining room on 2 cores, 99.5 -> 93 ms a frame and 190 -> 177 ms of CPU."""
+    if threads <= 0:
+        return contextlib.nullcontext()
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=int(threads), user_api="blas")
 
 
 def _prefetches(cfg: Config, scorer, stairs: bool = False) -> bool:
