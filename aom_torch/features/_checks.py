@@ -38,6 +38,13 @@ def check_shape(x: torch.Tensor, spec: str, name: str) -> None:
         raise InputError(f"{name}: expected shape ({', '.join(dims)}), got {tuple(x.shape)}")
 
 
+def _fast_planes() -> bool:
+    """Whether a uint8 array becomes float planes by the compiled kernel (numba, eager mode)."""
+    from aom_torch.features import _fast
+
+    return _fast.AVAILABLE and not torch.jit.is_tracing() and not torch.compiler.is_compiling()
+
+
 def as_image(image: ImageLike, name: str = "image", device: Union[str, torch.device, None] = None) -> torch.Tensor:
     """One RGB image as a ``(1, 3, H, W)`` float tensor in [0, 1].
 
@@ -54,6 +61,10 @@ def as_image(image: ImageLike, name: str = "image", device: Union[str, torch.dev
             raise InputError(f"{name}: expected an RGB array of shape (H, W, 3), got {image.shape}")
         if image.dtype not in (np.uint8, np.float32, np.float64, np.float16):
             raise InputError(f"{name}: expected uint8 or float pixels, got dtype {image.dtype}")
+        if image.dtype == np.uint8 and (device is None or torch.device(device).type == "cpu") and _fast_planes():
+            from aom_torch.features import _fast
+
+            return _fast.image_from_uint8(image)
         t = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None]
     elif isinstance(image, torch.Tensor):
         t = image

@@ -38,7 +38,7 @@ AVAILABLE = jit.AVAILABLE
 numba itself is imported on the first kernel call (it takes about 0.4 s to import)."""
 
 _KERNELS = ("_reflect", "_sum_squares", "_top2_columns", "_nearest_in_chunk", "_nearest_pruned", "_hog_window", "_blur_gather",
-            "_mr8_at", "_sample_cells", "_region_counts")
+            "_mr8_at", "_sample_cells", "_region_counts", "_pool2", "_u8_planes")
 
 
 def _compile() -> None:
@@ -632,3 +632,53 @@ def region_histograms(codes, points: torch.Tensor, boxes: torch.Tensor, num_code
         _region_counts(c.contiguous().numpy(), cells, rows * cols, h)
         out.append(torch.from_numpy(h))
     return out
+
+
+def _pool2(x, out):
+    """``out[c, y, x]``: the mean of ``x``'s 2x2 block at ``(2y, 2x)`` as CPU ``avg_pool2d`` sums it:
+    the four float32 values in row-major order, then divided by 4."""
+    nc, ho, wo = out.shape
+    for c in range(nc):
+        for y in range(ho):
+            a = x[c, 2 * y]
+            b = x[c, 2 * y + 1]
+            o = out[c, y]
+            for i in range(wo):
+                s = a[2 * i] + a[2 * i + 1]
+                s = s + b[2 * i]
+                s = s + b[2 * i + 1]
+                o[i] = s / np.float32(4.0)
+
+
+def avg_pool2(image: torch.Tensor) -> torch.Tensor:
+    """``F.avg_pool2d(image, 2)`` of a ``(1, C, H, W)`` float32 image, bit for bit, in one pass
+    (torch's generic pooling kernel takes about 2 ms on a 640x480 RGB image, this 0.1 ms)."""
+    _compile()
+    x = image[0].contiguous().numpy()
+    out = np.empty((x.shape[0], x.shape[1] // 2, x.shape[2] // 2), np.float32)
+    _pool2(x, out)
+    return torch.from_numpy(out)[None]
+
+
+def _u8_planes(img, lut, out):
+    """``out[c, y, x] = lut[img[y, x, c]]``: an ``(H, W, 3)`` uint8 image as float32 planes."""
+    h, w, nc = img.shape
+    for c in range(nc):
+        for y in range(h):
+            for x in range(w):
+                out[c, y, x] = lut[img[y, x, c]]
+
+
+@lru_cache(maxsize=1)
+def _u8_table() -> np.ndarray:
+    """The 256 values of torch's ``uint8 -> float32 / 255`` (so the planes are its values exactly)."""
+    return (torch.arange(256, dtype=torch.uint8).to(torch.float32) / 255.0).numpy()
+
+
+def image_from_uint8(image: np.ndarray) -> torch.Tensor:
+    """``(1, 3, H, W)`` float32 planes ``image / 255`` of an ``(H, W, 3)`` uint8 array: the values of
+    ``torch.from_numpy(image).permute(2, 0, 1)[None].float() / 255`` in one pass instead of two."""
+    _compile()
+    out = np.empty((image.shape[2], image.shape[0], image.shape[1]), np.float32)
+    _u8_planes(np.ascontiguousarray(image), _u8_table(), out)
+    return torch.from_numpy(out)[None]

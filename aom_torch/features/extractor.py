@@ -142,7 +142,7 @@ def _pixel_grid(rgb: torch.Tensor, stride: int) -> tuple[torch.Tensor, torch.Ten
     if stride == 2:
         if rgb.shape[-2] < 2 or rgb.shape[-1] < 2:
             raise ValueError(f"image: pixel_stride 2 needs at least 2x2 pixels, got {tuple(rgb.shape[-2:])}")
-        grid = F.avg_pool2d(rgb, 2)
+        grid = _fast.avg_pool2(rgb) if _fast.usable(rgb) else F.avg_pool2d(rgb, 2)
     else:
         grid = rgb
     xs = (torch.ones_like(grid[0, 0, 0, :]).cumsum(0) - 0.5) * stride

@@ -279,3 +279,24 @@ def test_centre_table_is_kept_per_codebook_by_value():
     assert t2 is not t and np.array_equal(t2[0], c2.double().numpy())
     order, cdist = t2[1], t2[2]
     assert (order[:, 0] == np.arange(64)).all() and (np.diff(cdist, axis=1) >= 0).all()
+
+
+@pytest.mark.parametrize("h,w", [(480, 640), (7, 9), (2, 2), (31, 64)])
+def test_avg_pool2_is_bit_identical_to_torch(h, w):
+    """The pixel grid's 2x2 pooling (odd sizes drop the last row / column, as avg_pool2d does)."""
+    import torch.nn.functional as F
+
+    g = torch.Generator().manual_seed(h * w)
+    x = torch.rand(1, 3, h, w, generator=g)
+    assert torch.equal(_fast.avg_pool2(x), F.avg_pool2d(x, 2))
+
+
+def test_uint8_planes_are_torch_division_by_255():
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    img[0, :3] = [[0, 255, 128], [1, 254, 127], [255, 0, 3]]
+    ref = torch.from_numpy(img).permute(2, 0, 1)[None].to(torch.float32, memory_format=torch.contiguous_format) / 255.0
+    got = _fast.image_from_uint8(img)
+    assert got.is_contiguous() and torch.equal(got, ref)
+    assert torch.equal(as_image(img), ref)                                 # as_image takes that path
+    assert torch.equal(as_image(img[:, ::-1]), ref.flip(-1))               # a strided view too
