@@ -499,7 +499,8 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
         masks = None
         reason = _unmappable(frame, mapping) if dets and mapping is not None else None
         if seg_executor is not None and dets and reason is None:
-            masks = seg_executor.submit(segmenter.segment, frame, dets)
+            parts = 2 if seg_executor is executor and getattr(segmenter, "per_detection", False) else 1
+            masks = _submit_segmentation(seg_executor, segmenter, frame, dets, parts)
         # the stair detection goes to the segmentation thread where there is one: the box stage
         # alone keeps the prefetch thread as busy (demo, 3 interleaved runs: 79.7 -> 68.4 ms a
         # frame, medians; 320x240 and the dining room within the noise)
@@ -512,21 +513,61 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
         yield waiting
 
 
+class _JoinedMasks:
+    """The masks of a frame's detections segmented in parts (:func:`_submit_segmentation`): a
+    future's ``result()`` that puts the parts' masks back in the detections' order."""
+
+    def __init__(self, futures: list, groups: list[list[int]], n: int) -> None:
+        self.futures, self.groups, self.n = futures, groups, n
+
+    def result(self) -> list:
+        out: list = [None] * self.n
+        for fut, group in zip(self.futures, self.groups):
+            for i, mask in zip(group, fut.result()):
+                out[i] = mask
+        return out
+
+
+def _submit_segmentation(executor, segmenter, frame: Frame, dets: list, parts: int):
+    """``segmenter.segment(frame, dets)`` submitted to ``executor``, split into up to ``parts``
+    tasks of about equal box area (largest boxes first, each to the lightest part) where the
+    segmenter segments every detection on its own (``per_detection``): the same masks, and a
+    pool of several workers shares a frame's cuts with the box stage and the stair detection."""
+    if parts <= 1 or len(dets) < 2:
+        return executor.submit(segmenter.segment, frame, dets)
+    areas = [max(0.0, d.box[2] - d.box[0]) * max(0.0, d.box[3] - d.box[1]) for d in dets]
+    groups: list[list[int]] = [[] for _ in range(min(parts, len(dets)))]
+    load = [0.0] * len(groups)
+    for i in sorted(range(len(dets)), key=lambda i: -areas[i]):
+        j = load.index(min(load))
+        groups[j].append(i)
+        load[j] += areas[i]
+    groups = [sorted(g) for g in groups if g]
+    futures = [executor.submit(segmenter.segment, frame, [dets[i] for i in g]) for g in groups]
+    return _JoinedMasks(futures, groups, len(dets))
+
+
 def _frame_loop(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scorer, progress, total,
                 stats: RunStats, timer: StageTimer, strict: bool, flog, gate: PoseGate, hook, classes, store,
                 pending: list, commit: Callable[[], None]) -> None:
     """The per-frame part of :func:`build_map`."""
     from concurrent.futures import ThreadPoolExecutor
 
-    executor = ThreadPoolExecutor(1, thread_name_prefix="aom-prefetch") if _prefetches(cfg, scorer, hook is not None) else None
-    seg_executor = ThreadPoolExecutor(1, thread_name_prefix="aom-segment") if cfg.mapping.prefetch_segmentation else None
+    prefetch, segment = _prefetches(cfg, scorer, hook is not None), cfg.mapping.prefetch_segmentation
+    if prefetch and segment:
+        # one pool of two workers for the next frame's box stage, cuts (in two parts) and stair
+        # detection: whichever worker is free takes the next task, instead of a thread for the
+        # box stage and one for the cuts that wait for each other
+        executor = seg_executor = ThreadPoolExecutor(2, thread_name_prefix="aom-worker")
+    else:
+        executor = ThreadPoolExecutor(1, thread_name_prefix="aom-prefetch") if prefetch else None
+        seg_executor = ThreadPoolExecutor(1, thread_name_prefix="aom-segment") if segment else None
     try:
         _frames(frames, detections_for, segmenter, cfg, mapper, scorer, progress, total, stats, timer, strict,
                 flog, gate, hook, classes, store, pending, commit, executor, seg_executor)
     finally:
-        for ex in (executor, seg_executor):
-            if ex is not None:
-                ex.shutdown(wait=True, cancel_futures=True)
+        for ex in {id(e): e for e in (executor, seg_executor) if e is not None}.values():
+            ex.shutdown(wait=True, cancel_futures=True)
 
 
 def _unmappable(frame: Frame, m) -> Optional[str]:

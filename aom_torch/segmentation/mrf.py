@@ -228,14 +228,17 @@ class MRFSegmenter:
 
     # ------------------------------------------------------------------ API
 
-    def segment_frame(self, frame: Frame, detections: Sequence[Detection]) -> list[Segmentation]:
-        """Segment every detection of a frame (on CUDA, one tensor call for the terms of all)."""
+    def segment_frame(self, frame: Frame, detections: Sequence[Detection], points: bool = True) -> list[Segmentation]:
+        """Segment every detection of a frame (on CUDA, one tensor call for the terms of all).
+
+        ``points=False``: the segmentations hold only their masks (``points``, ``world`` and
+        ``pixel_index`` empty), for callers such as :meth:`segment` that back-project nothing."""
         boxes = [self._clamp(frame, d) for d in detections]
         todo = [i for i, b in enumerate(boxes) if b is not None]
         results: list[Optional[Segmentation]] = [None] * len(detections)
         for i, d in enumerate(detections):
             if boxes[i] is None:
-                results[i] = self._empty(frame, d, None, "too_small")
+                results[i] = self._empty(frame, d, None, "too_small", points)
         t_pot = t_cut = 0.0
         if todo:
             kept: list[tuple[int, int, int, int]] = [boxes[i] for i in todo]  # type: ignore[misc]
@@ -262,7 +265,7 @@ class MRFSegmenter:
                     status = "no_osh"
                 elif not (frame.depth[y0:y1, x0:x1] > 0).any():
                     status = "no_depth"
-                results[i] = self._finish(frame, detections[i], kept[j], mask, status)
+                results[i] = self._finish(frame, detections[i], kept[j], mask, status, points)
         self.last_timing = {"potentials": t_pot, "cut": t_cut}
         return [r for r in results if r is not None]
 
@@ -360,14 +363,22 @@ class MRFSegmenter:
             applied = extra
         return fg
 
+    per_detection = True
+    """Every detection is segmented on its own (no term depends on the frame's other boxes), so
+    a frame's detections may be segmented in parts, in threads (:func:`aom_torch.mapping.pipeline.build_map`)."""
+
     def segment(self, frame: Frame, detections: Sequence[Detection]) -> list[np.ndarray]:
         """``Segmenter`` protocol: one ``(H, W)`` bool mask per detection."""
-        return [r.mask for r in self.segment_frame(frame, detections)]
+        return [r.mask for r in self.segment_frame(frame, detections, points=False)]
 
     # ------------------------------------------------------------------ results
 
     def _finish(self, frame: Frame, det: Detection, box: Optional[tuple[int, int, int, int]],
-                mask: np.ndarray, status: Status) -> Segmentation:
+                mask: np.ndarray, status: Status, points: bool = True) -> Segmentation:
+        if not points:
+            none = np.zeros((0, 3))
+            return Segmentation(det, box, mask, none, none if frame.T_world_cam is not None else None,
+                                np.zeros(0, np.int64), self.method, status)
         if box is None or geometry.AVAILABLE:
             # compiled, backproject skips the mask's empty 8-pixel words: as cheap as the crop below
             pts, idx = backproject(frame.depth, frame.intrinsics.K, mask)
@@ -385,8 +396,8 @@ class MRFSegmenter:
         return Segmentation(det, box, mask, pts, world, idx, self.method, status)
 
     def _empty(self, frame: Frame, det: Detection, box: Optional[tuple[int, int, int, int]],
-               status: Status) -> Segmentation:
-        return self._finish(frame, det, box, np.zeros((frame.height, frame.width), dtype=bool), status)
+               status: Status, points: bool = True) -> Segmentation:
+        return self._finish(frame, det, box, np.zeros((frame.height, frame.width), dtype=bool), status, points)
 
 
 def segment_frame(frame: Frame, detections: Sequence[Detection], method: Optional[Method] = None,

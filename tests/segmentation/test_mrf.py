@@ -51,6 +51,39 @@ def test_one_call_segments_every_detection_like_one_call_each(scene_maker, tiny_
         np.testing.assert_array_equal(r.mask, alone.mask)
     masks = seg.segment(s.frame, dets)  # the Segmenter protocol
     assert all(m.shape == (s.frame.height, s.frame.width) and m.dtype == bool for m in masks)
+    for m, r in zip(masks, together):
+        np.testing.assert_array_equal(m, r.mask)
+    bare = seg.segment_frame(s.frame, dets, points=False)      # what segment() builds on: no back-projection
+    assert all(len(r.points_cam) == 0 and len(r.pixel_indices) == 0 for r in bare)
+    assert sum(len(r.points_cam) for r in together) > 0
+    assert seg.per_detection
+
+
+def test_a_frame_segmented_in_parts_in_a_pool_gives_the_masks_of_one_call(scene_maker, tiny_osh):
+    """The frame loop's split of a frame's cuts over its worker pool (largest boxes first, each to
+    the lighter part): the same masks in the detections' order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from aom_torch.mapping.pipeline import _JoinedMasks, _submit_segmentation
+
+    rng = np.random.default_rng(13)
+    s = scene_maker(rng)
+    dets = [Detection("chair", (5, 5, 40, 30)), Detection("chair", s.box), Detection("chair", (100, 60, 160, 120)),
+            Detection("chair", (20, 70, 50, 110))]
+    seg = MRFSegmenter(tiny_osh)
+    one = seg.segment(s.frame, dets)
+    with ThreadPoolExecutor(2) as pool:
+        joined = _submit_segmentation(pool, seg, s.frame, dets, 2)
+        assert isinstance(joined, _JoinedMasks) and len(joined.futures) == 2
+        assert sorted(i for g in joined.groups for i in g) == [0, 1, 2, 3]
+        areas = [(d.box[2] - d.box[0]) * (d.box[3] - d.box[1]) for d in dets]
+        assert int(np.argmax(areas)) in joined.groups[0]                 # the largest box opens a part
+        parts = joined.result()
+        whole = _submit_segmentation(pool, seg, s.frame, dets, 1).result()
+    assert len(parts) == len(dets)
+    for a, b, c in zip(parts, one, whole):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(c, b)
 
 
 def test_points_equal_the_core_backprojection_of_the_mask(scene_maker, tiny_osh):
