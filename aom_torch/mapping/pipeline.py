@@ -501,9 +501,9 @@ def _with_detections(frames: Iterable[Frame], detections_for, classes, scorer, h
         if seg_executor is not None and dets and reason is None:
             parts = 2 if seg_executor is executor and getattr(segmenter, "per_detection", False) else 1
             masks = _submit_segmentation(seg_executor, segmenter, frame, dets, parts)
-        # the stair detection goes to the segmentation thread where there is one: the box stage
-        # alone keeps the prefetch thread as busy (demo, 3 interleaved runs: 79.7 -> 68.4 ms a
-        # frame, medians; 320x240 and the dining room within the noise)
+        # the stair detection goes to the segmentation executor where there is one (with both
+        # prefetches on, the shared pool of two workers): the box stage alone keeps a worker as
+        # busy (demo, 3 interleaved runs with a thread each: 79.7 -> 68.4 ms a frame, medians)
         stair_ex = seg_executor if seg_executor is not None else executor
         stairs = stair_ex.submit(hook.detect, frame) if stair_ex is not None and hook is not None and posed else None
         if waiting is not None:

@@ -163,7 +163,8 @@ class MRFSegmenter:
                     if self.device_type != "cpu" else f"segmentation method {self.method} (its normal term)",
                     instead="segmentation.method: hcs (numpy on the CPU)")
         self._warned: set[str] = set()
-        #: seconds spent in the last call: potentials (tensor part) and cuts.
+        #: seconds spent in the last call: potentials (tensor part) and cuts (with calls in several
+        #: threads, as the frame loop makes them, the call that finished last).
         self.last_timing: dict[str, float] = {}
 
     @property
@@ -231,8 +232,8 @@ class MRFSegmenter:
     def segment_frame(self, frame: Frame, detections: Sequence[Detection], points: bool = True) -> list[Segmentation]:
         """Segment every detection of a frame (on CUDA, one tensor call for the terms of all).
 
-        ``points=False``: the segmentations hold only their masks (``points``, ``world`` and
-        ``pixel_index`` empty), for callers such as :meth:`segment` that back-project nothing."""
+        ``points=False``: the segmentations hold only their masks (``points_cam``, ``points_world``
+        and ``pixel_indices`` empty), for callers such as :meth:`segment` that back-project nothing."""
         boxes = [self._clamp(frame, d) for d in detections]
         todo = [i for i, b in enumerate(boxes) if b is not None]
         results: list[Optional[Segmentation]] = [None] * len(detections)
