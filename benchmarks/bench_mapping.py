@@ -250,7 +250,7 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
         def voted(pts):
             # the multi-view mask vote on top: a point seen by >= mask_vote_min views of the object
             # stays where at least mask_vote of them hold it in their cleaned masks
-            seen, inside = mask_votes(pts, per["geometry"])
+            seen, inside = mask_votes(pts, per["geometry"], None, mcfg.view_mask_vote_tol, mcfg.view_mask_vote_tol_z2)
             return pts[(seen < mask_vote_min) | (inside >= mask_vote * seen)]
 
         rec["HCS+Mode+Views"] = _pr(views(model("hcs", "mode", s_table)), surface, observed, tol)

@@ -542,7 +542,7 @@ def _submit_segmentation(executor, segmenter, frame: Frame, dets: list, parts: i
         j = load.index(min(load))
         groups[j].append(i)
         load[j] += areas[i]
-    groups = [sorted(g) for g in groups if g]
+    groups = [sorted(g) for g in groups]            # none is empty: there are no more parts than detections
     futures = [executor.submit(segmenter.segment, frame, [dets[i] for i in g]) for g in groups]
     return _JoinedMasks(futures, groups, len(dets))
 
