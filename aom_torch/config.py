@@ -259,6 +259,12 @@ class MappingConfig:
     """Only the latest this many views vote."""
     view_consistency_margin: float = 0.05
     """Boxes are grown by this fraction of their size (detector jitter) for the vote."""
+    view_consistency_occlusion: float = 0.0
+    """A view does not vote on a model point that lies more than this (metres) + view_consistency_occlusion_z2 d^2 behind its sensor depth d at the point's pixel: the point is hidden there (a chair's leg behind the table falls outside that view's box without being wrong). Each view then keeps its depth, every view_consistency_depth_step-th pixel (38 kB at 640 x 480 and step 4). 0 = off, the default: every view in whose image the point lies votes. 0.03 gave Table 2.2 recall +0.1 to +3.6 points at precision -0.6 to +1.6 on the tuning sequences, but costs about 8 ms a frame on 2 cores (docs/mapping/view_cleaning.md)."""
+    view_consistency_occlusion_z2: float = 0.01
+    """Quadratic part of that tolerance, 1/metres (times d^2: the sensor's noise)."""
+    view_consistency_depth_step: int = 4
+    """The views' depth for the occlusion test keeps every this-th pixel in both directions."""
     view_mask_vote: float = 0.5
     """A refit keeps a model point only if at least this fraction of the latest views (view_consistency_max_views) that *see* it (it projects into the view's box onto a pixel whose sensor depth is its own, within view_mask_vote_tol + view_mask_vote_tol_z2 z^2) hold that pixel in their cleaned mask (aom_torch.mapping.objects.mask_votes): the multi-view choice of each view's depth segments, against a wall, floor or neighbour that the cleaning gave the object in a minority of views. Each view then keeps its box's depth and mask crop (5 bytes a sample, every view_mask_vote_step-th pixel; the latest views only). 0 = off."""
     view_mask_vote_step: int = 2
@@ -309,6 +315,10 @@ class MappingConfig:
     """A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off, the default: 0.5 gave better views on the tuning sequences but 0.2-2.8 points less precise Table 2.2 models; docs/mapping/view_cleaning.md)."""
     view_claim: float = 0.5
     """A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off)."""
+    view_depth_slope: bool = False
+    """Depth segments also join neighbours that a depth step parts where the inverse depth runs on linearly through them (a plane seen at a grazing angle: a table top far from the camera steps by several centimetres a row); an occluding edge breaks the linearity (aom_torch.reconstruction.clusters.depth_segments)."""
+    view_claim_kept: bool = False
+    """view_claim only where the other detection's own cleaning keeps the segment it holds: a chair's mask that also holds the table top behind it, and drops it, leaves the top to the table instead of taking it from it (off by default: on the Table 2.2 sequences it made the views about as good and the fused models no better; docs/mapping/view_cleaning.md)."""
     view_border_strip: float = 0.25
     """A detection box that touches the image border and whose in-image part is, across that border, narrower than this fraction of its other side is not lifted: the object lies mostly outside the image, and the strip holds a slice of it beside whatever stands next to it (the wall), which nothing in the view tells apart (0 = off)."""
     max_camera_speed: float = 5.0
@@ -343,6 +353,9 @@ class MappingConfig:
         _positive(f"{prefix}.view_consistency_min_views", self.view_consistency_min_views)
         _positive(f"{prefix}.view_consistency_max_views", self.view_consistency_max_views)
         _non_negative(f"{prefix}.view_consistency_margin", self.view_consistency_margin)
+        _non_negative(f"{prefix}.view_consistency_occlusion", self.view_consistency_occlusion)
+        _non_negative(f"{prefix}.view_consistency_occlusion_z2", self.view_consistency_occlusion_z2)
+        _positive(f"{prefix}.view_consistency_depth_step", self.view_consistency_depth_step)
         if not 0.0 <= self.view_mask_vote <= 1.0:
             raise ConfigError(f"{prefix}.view_mask_vote: must be in [0, 1], got {self.view_mask_vote}")
         _positive(f"{prefix}.view_mask_vote_min_views", self.view_mask_vote_min_views)

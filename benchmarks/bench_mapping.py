@@ -75,7 +75,7 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
     from aom_torch.core.geometry import backproject, invert_rigid, transform_points
     from aom_torch.io.detections import DetectionIndex
     from aom_torch.io.images import read_depth
-    from aom_torch.mapping.objects import ViewCrop, ViewGeometry
+    from aom_torch.mapping.objects import ViewCrop, ViewDepth, ViewGeometry
     from aom_torch.io.tum import TumSequence
     from aom_torch.mapping.pipeline import clean_view_mask, frame_segments, make_segmenter, view_depth
 
@@ -110,7 +110,7 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
             times[m] += time.perf_counter() - t
         if "hcs" in masks:   # the mapper's per-view cleaning of the HCS masks (aom map's lift_observation)
             hm = masks["hcs"]
-            segments = frame_segments(frame, hm, cfg)
+            segments = frame_segments(frame, hm, cfg, [d.box for d in dets])
             masks["hcsclean"] = [clean_view_mask(frame, d, hm[i], [x for k, x in enumerate(hm) if k != i], cfg, segments)
                                  for i, d in enumerate(dets)]
         Kc = frame.intrinsics
@@ -118,8 +118,10 @@ def _views(seq_dir: Path, methods, depth_smoothing=None):
             oid = owners[(d.class_name, d.box)]
             # with what the view saw in its box (sensor depth, cleaned mask) for the mask vote
             crop = ViewCrop.from_view(frame.depth, masks["hcsclean"][i], d.box) if "hcsclean" in masks else None
+            seen_depth = (ViewDepth.from_frame(frame.depth, cfg.mapping.view_consistency_depth_step)
+                          if cfg.mapping.view_consistency_occlusion > 0 else None)
             views.setdefault(oid, {}).setdefault("geometry", []).append(
-                ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box), crop))
+                ViewGeometry(invert_rigid(frame.T_world_cam), Kc.K, Kc.width, Kc.height, tuple(d.box), crop, seen_depth))
             for m, ms in masks.items():
                 depth = view_depth(frame, ms[i], cfg) if m == "hcsclean" else frame.depth
                 pc, _ = backproject(depth, frame.intrinsics.K, ms[i])
@@ -190,7 +192,6 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
     import torch
     from scipy.spatial import cKDTree
 
-    from aom_torch.config import MappingConfig
     from aom_torch.io.ply import read_ply
     from aom_torch.config import load_config
     from aom_torch.mapping.objects import box_consistency, mask_votes
@@ -240,10 +241,12 @@ def table_2_2(seq_dir: Path, tol: float, s_values, min_views: int = 5, out_png=N
                                       ("HCS only", "hcs", None), ("DetOnly", "box", None)):
             rec[name] = _pr(model(method, outlier, s_table), surface, observed, tol)
         # ours beyond the text: the mapper's multi-view box consistency and floor clearance on top
-        mcfg = MappingConfig()
+        mcfg = cfg53.mapping            # the --config settings (the defaults without one)
 
         def views(pts):
-            seen, inside = box_consistency(pts, per["geometry"], mcfg.view_consistency_margin)
+            seen, inside = box_consistency(pts, per["geometry"], mcfg.view_consistency_margin,
+                                           occlusion=mcfg.view_consistency_occlusion,
+                                           occlusion_z2=mcfg.view_consistency_occlusion_z2)
             ok = (seen < mcfg.view_consistency_min_views) | (inside >= mcfg.view_consistency * seen)
             return pts[ok & (pts[:, 2] > mcfg.floor_clearance)]
 

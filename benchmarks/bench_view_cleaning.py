@@ -11,9 +11,9 @@ simulator's instance masks (``gt`` label images), per class and overall (mean ov
 
 These are per-view pixel figures, not Table 2.2's 1 cm voxels of the fused model, but they say
 which rule drops what. Variants (``mapping`` settings, docs/mapping/view_cleaning.md): rule 1
-``view_claim``, rule 3 ``view_box_spill`` / ``view_box_margin``, rule 4 ``view_depth_spread``,
+``view_claim`` / ``view_claim_kept``, rule 3 ``view_box_spill`` / ``view_box_margin``, rule 4 ``view_depth_spread``,
 rule 5 ``view_through_spill``, the floor ``view_floor_clearance``, the depth step
-``view_depth_jump*``; rules 2 / 4's size threshold (``keep_fraction`` of ``view_pixels``, 0.25);
+``view_depth_jump*`` / ``view_depth_slope``; rules 2 / 4's size threshold (``keep_fraction`` of ``view_pixels``, 0.25);
 rule 2's extent (``view_main_extent``).
 
 Usage::
@@ -39,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 VARIANTS: dict[str, dict] = {
     "default": {},
     "rule 1 off (claim 1)": dict(view_claim=1.0),
+    "rule 1 with the kept check": dict(view_claim_kept=True),
     "rules 2/4 keep_fraction 0.05": {},          # view_pixels' keep_fraction, set below
     "rule 3 off (spill 0)": dict(view_box_spill=0.0),
     "rule 3 spill 1.0": dict(view_box_spill=1.0),
@@ -47,6 +48,7 @@ VARIANTS: dict[str, dict] = {
     "rule 5 off (through 0)": dict(view_through_spill=0.0),
     "floor rule off": dict(view_floor_clearance=0.0),
     "depth step x2": dict(view_depth_jump=0.02, view_depth_jump_z2=0.02),   # the defaults 0.01 and 0.01
+    "depth step slope rule": dict(view_depth_slope=True),
     "rule 2 extent 0.3": dict(view_main_extent=0.3),
     "rule 2 extent 0.5": dict(view_main_extent=0.5),
     "rule 2 extent 0.7": dict(view_main_extent=0.7),
@@ -94,7 +96,7 @@ def main(argv=None) -> int:
             for name, c in cfgs.items():
                 pipeline.view_pixels = (functools.partial(view_pixels, keep_fraction=0.05)
                                         if "keep_fraction" in name else view_pixels)
-                cache = pipeline.frame_segments(frame, masks, c)
+                cache = pipeline.frame_segments(frame, masks, c, [d.box for d in dets])
                 for k, (d, mask) in enumerate(zip(dets, masks)):
                     oid = owners.get((d.class_name, tuple(clamp_box(d.box, w, h))))
                     if oid is None:          # a false positive: no object to score against

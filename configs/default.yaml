@@ -146,6 +146,12 @@ mapping:
   view_consistency_max_views: 60
   # Boxes are grown by this fraction of their size (detector jitter) for the vote.
   view_consistency_margin: 0.05
+  # A view does not vote on a model point that lies more than this (metres) + view_consistency_occlusion_z2 d^2 behind its sensor depth d at the point's pixel: the point is hidden there (a chair's leg behind the table falls outside that view's box without being wrong). Each view then keeps its depth, every view_consistency_depth_step-th pixel (38 kB at 640 x 480 and step 4). 0 = off, the default: every view in whose image the point lies votes. 0.03 gave Table 2.2 recall +0.1 to +3.6 points at precision -0.6 to +1.6 on the tuning sequences, but costs about 8 ms a frame on 2 cores (docs/mapping/view_cleaning.md).
+  view_consistency_occlusion: 0.0
+  # Quadratic part of that tolerance, 1/metres (times d^2: the sensor's noise).
+  view_consistency_occlusion_z2: 0.01
+  # The views' depth for the occlusion test keeps every this-th pixel in both directions.
+  view_consistency_depth_step: 4
   # A refit keeps a model point only if at least this fraction of the latest views (view_consistency_max_views) that *see* it (it projects into the view's box onto a pixel whose sensor depth is its own, within view_mask_vote_tol + view_mask_vote_tol_z2 z^2) hold that pixel in their cleaned mask (aom_torch.mapping.objects.mask_votes): the multi-view choice of each view's depth segments, against a wall, floor or neighbour that the cleaning gave the object in a minority of views. Each view then keeps its box's depth and mask crop (5 bytes a sample, every view_mask_vote_step-th pixel; the latest views only). 0 = off.
   view_mask_vote: 0.5
   # The views' crops for the mask vote keep every this-th pixel of the box in both directions (2: a quarter of the memory).
@@ -196,6 +202,10 @@ mapping:
   view_main_extent: 0.0
   # A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off).
   view_claim: 0.5
+  # Depth segments also join neighbours that a depth step parts where the inverse depth runs on linearly through them (a plane seen at a grazing angle: a table top far from the camera steps by several centimetres a row); an occluding edge breaks the linearity (aom_torch.reconstruction.clusters.depth_segments).
+  view_depth_slope: false
+  # view_claim only where the other detection's own cleaning keeps the segment it holds: a chair's mask that also holds the table top behind it, and drops it, leaves the top to the table instead of taking it from it (off by default: on the Table 2.2 sequences it made the views about as good and the fused models no better; docs/mapping/view_cleaning.md).
+  view_claim_kept: false
   # A detection box that touches the image border and whose in-image part is, across that border, narrower than this fraction of its other side is not lifted: the object lies mostly outside the image, and the strip holds a slice of it beside whatever stands next to it (the wall), which nothing in the view tells apart (0 = off).
   view_border_strip: 0.25
   # A frame whose pose moved faster than this (m/s) from the last accepted pose is skipped as a pose jump (0 = no check).

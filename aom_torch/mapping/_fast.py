@@ -18,7 +18,7 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether :func:`box_votes` can run (numba installed, ``AOM_NUMBA`` not 0)."""
 
-_KERNELS = ("_camera", "_box_votes", "_mask_votes")
+_KERNELS = ("_camera", "_box_votes", "_box_votes_occluded", "_mask_votes")
 _BLOCK = 2048
 
 
@@ -77,6 +77,60 @@ def box_votes(pts: np.ndarray, cams: np.ndarray, min_depth: float) -> tuple[np.n
     if len(pts) and len(cams):
         _box_votes(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cams, dtype=np.float64),
                    float(min_depth), _BLOCK, seen, inside)
+    return seen, inside
+
+
+def _box_votes_occluded(pts, cams, flat, table, min_depth, tol, tol_z2, seen, inside):
+    # views outer, points inner: each view's depth samples (77 kB at 640 x 480, step 4) stay in
+    # cache while every point looks them up (blocks of points visiting every view, as _box_votes
+    # does, fetched each view's samples again for every block: 2-5x slower)
+    n = pts.shape[0]
+    for v in range(cams.shape[0]):
+        c = cams[v]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(c)
+        width, height = c[16], c[17]
+        x0, x1, y0, y1 = c[18], c[19], c[20], c[21]
+        start, h, w, step = table[v, 0], table[v, 1], table[v, 2], table[v, 3]
+        has = start >= 0
+        base = max(start, 0)
+        hm = max(h, 1)
+        wm = max(w, 1)
+        stepf = np.float64(max(step, 1))
+        for i in range(n):
+            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
+            x = px * r00 + py * r01 + pz * r02 + t0
+            y = px * r10 + py * r11 + pz * r12 + t1
+            z = px * r20 + py * r21 + pz * r22 + t2
+            front = z > min_depth
+            zs = z if front else 1.0
+            u = x * fx / zs + cx
+            r = y * fy / zs + cy
+            img = front & (u >= 0.0) & (u < width) & (r >= 0.0) & (r < height)
+            # the depth sample of the nearest pixel centre (u, r >= 0 in the image: truncation is
+            # the floor, and a float division of the whole pixel index is exact), clamped into the
+            # grid without a branch; past the grid's last row or column: none
+            jj = np.int64(np.float64(np.int64(u + 0.5)) / stepf)
+            ii = np.int64(np.float64(np.int64(r + 0.5)) / stepf)
+            ok = img & has & (ii < hm) & (jj < wm)
+            d = np.float64(flat[base + min(max(ii, 0), hm - 1) * wm + min(max(jj, 0), wm - 1)])
+            hidden = ok & (d > 0) & (z > d + tol + tol_z2 * d * d)
+            vis = img & ~hidden
+            seen[i] += np.int32(vis)
+            inside[i] += np.int32(vis & (u >= x0) & (u < x1) & (r >= y0) & (r < y1))
+
+
+def box_votes_occluded(pts: np.ndarray, cams: np.ndarray, flat: np.ndarray, table: np.ndarray, min_depth: float,
+                       tol: float, tol_z2: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`box_votes` where a view with a sampled depth (``table`` ``(V, 4)`` int64: start in the
+    flat float32 ``flat``, height, width, step; start -1: none) does not see a point more than
+    ``tol + tol_z2 d^2`` behind its depth ``d`` at the point's nearest pixel centre."""
+    jit.compile_kernels(globals(), _KERNELS, error_model="numpy")
+    seen = np.zeros(len(pts), dtype=np.int32)
+    inside = np.zeros(len(pts), dtype=np.int32)
+    if len(pts) and len(cams):
+        _box_votes_occluded(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cams, dtype=np.float64),
+                            np.ascontiguousarray(flat, dtype=np.float32), np.ascontiguousarray(table, dtype=np.int64),
+                            float(min_depth), float(tol), float(tol_z2), seen, inside)
     return seen, inside
 
 

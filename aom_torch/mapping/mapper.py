@@ -148,7 +148,9 @@ class ReconstructionFitter:
                                         observation_weights=[w for _, w in views])
         if m.view_consistency > 0 and len(pts) and snap.num_views >= m.view_consistency_min_views:
             judged, owner = (pts, None) if cells is None else cells
-            seen, inside = box_consistency(judged, snap.views, m.view_consistency_margin)
+            seen, inside = box_consistency(judged, snap.views, m.view_consistency_margin,
+                                           occlusion=m.view_consistency_occlusion,
+                                           occlusion_z2=m.view_consistency_occlusion_z2)
             ok = (seen < m.view_consistency_min_views) | (inside >= m.view_consistency * seen)
             if owner is not None:
                 ok = ok[owner]

@@ -194,9 +194,38 @@ class ViewCrop:
 
 
 @dataclass
+class ViewDepth:
+    """One view's sensor depth over the whole image, every ``step``-th pixel in both directions
+    (float16 metres, 0 = invalid; sample ``(i, j)`` stands for the ``step x step`` pixels from
+    ``(step j, step i)``): what hides a point from the view in the box vote
+    (``mapping.view_consistency_occlusion``)."""
+
+    depth: np.ndarray
+    step: int = 4
+
+    @classmethod
+    def from_frame(cls, depth: np.ndarray, step: int = 4) -> "ViewDepth":
+        """Every ``step``-th pixel of a frame's ``(H, W)`` ``depth`` (a float16 copy: 38 kB for
+        640 x 480 at step 4).
+
+        >>> ViewDepth.from_frame(np.arange(16.0).reshape(4, 4), 2).depth.tolist()
+        [[0.0, 2.0], [8.0, 10.0]]
+        """
+        step = int(step)
+        if step < 1:
+            raise InputError(f"view depth: step must be >= 1, got {step}")
+        d = np.asarray(depth)
+        if d.ndim != 2:
+            raise InputError(f"view depth: depth must be (H, W), got {d.shape}")
+        d = np.nan_to_num(d[::step, ::step].astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        return cls(np.where(d > 0, d, 0).astype(np.float16), step)
+
+
+@dataclass
 class ViewGeometry:
     """The camera of one observation: world-to-camera transform, intrinsics, image size, box;
-    ``crop``: what it saw in the box, for the mask vote (``mapping.view_mask_vote``; else None)."""
+    ``crop``: what it saw in the box, for the mask vote (``mapping.view_mask_vote``; else None);
+    ``depth``: its sampled sensor depth, for the box vote's occlusion test (else None)."""
 
     T_cam_world: np.ndarray
     K: np.ndarray
@@ -204,6 +233,7 @@ class ViewGeometry:
     height: int
     box2d: tuple[int, int, int, int]
     crop: Optional[ViewCrop] = None
+    depth: Optional[ViewDepth] = None
 
 
 def box_coverage(points: np.ndarray, views: Sequence[ViewGeometry], min_depth: float = 0.1,
@@ -249,9 +279,15 @@ def _camera_rows(views: Sequence[ViewGeometry], extra: int = 0) -> np.ndarray:
 
 
 def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: float = 0.05,
-                    min_depth: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+                    min_depth: float = 0.1, occlusion: float = 0.0,
+                    occlusion_z2: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Per point: in how many ``views`` it lies in the image in front of the camera, and in how
     many of those it projects inside the view's detection box (grown by ``margin`` of its size).
+
+    With ``occlusion`` > 0, a view that has a :class:`ViewDepth` does not see a point that lies
+    more than ``occlusion + occlusion_z2 d^2`` behind the sensor depth ``d`` at its pixel (the
+    nearest pixel centre, as :func:`mask_votes`; invalid depth hides nothing): a chair's leg behind
+    the table in one view lies outside that view's box, and would otherwise count against it.
 
     >>> v = ViewGeometry(np.eye(4), np.array([[100., 0, 50], [0, 100, 50], [0, 0, 1]]), 100, 100, (40, 40, 60, 60))
     >>> seen, inside = box_consistency(np.array([[0., 0, 1], [0.3, 0, 1], [0, 0, -1]]), [v])
@@ -269,6 +305,8 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
         mx, my = margin * (x1 - x0) + 2, margin * (y1 - y0) + 2
         row[16:] = (float(v.width), float(v.height),
                     max(x0 - mx, 0.0), min(x1 + mx, float(v.width)), max(y0 - my, 0.0), min(y1 + my, float(v.height)))
+    if occlusion > 0 and any(v.depth is not None for v in views):
+        return _box_votes_occluded(pts, cams, views, min_depth, occlusion, occlusion_z2)
     if _fast.AVAILABLE:
         # one compiled pass per block of points and view (the projection may round differently in
         # the last bit from numpy's matmul below)
@@ -313,6 +351,54 @@ def box_consistency(points: np.ndarray, views: Sequence[ViewGeometry], margin: f
 
 
 _BLOCK = 32768
+
+
+def _depth_table(views: Sequence[ViewGeometry]) -> tuple[np.ndarray, np.ndarray]:
+    """The views' sampled depths as one flat float32 array and per view ``(start, h, w, step)``
+    int64 (start -1: no depth)."""
+    table = np.full((len(views), 4), -1, dtype=np.int64)
+    parts, start = [], 0
+    for row, v in zip(table, views):
+        if v.depth is None:
+            continue
+        d = np.asarray(v.depth.depth)
+        row[:] = (start, d.shape[0], d.shape[1], int(v.depth.step))
+        parts.append(d.reshape(-1).astype(np.float32))
+        start += d.size
+    flat = np.concatenate(parts) if parts else np.zeros(0, np.float32)
+    return flat, table
+
+
+def _box_votes_occluded(pts, cams, views, min_depth, tol, tol_z2):
+    """:func:`box_consistency` with the occlusion test (compiled where numba is, else numpy; the same
+    counts)."""
+    flat, table = _depth_table(views)
+    if _fast.AVAILABLE:
+        return _fast.box_votes_occluded(pts, cams, flat, table, min_depth, tol, tol_z2)
+    seen = np.zeros(len(pts), dtype=np.int32)
+    inside = np.zeros(len(pts), dtype=np.int32)
+    for row, (start, h, w, step) in zip(cams, table):
+        c = pts @ row[:9].reshape(3, 3).T + row[9:12]
+        z = c[:, 2]
+        front = z > min_depth
+        zs = np.where(front, z, 1.0)
+        fx, cx, fy, cy, width, height, bx0, bx1, by0, by1 = row[12:].tolist()
+        u = c[:, 0] * fx / zs + cx
+        v = c[:, 1] * fy / zs + cy
+        img = front & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+        if start >= 0:
+            # the sample of the nearest pixel centre (outside the sampled grid: none, nothing hides)
+            pu = np.floor(u + 0.5)
+            pv = np.floor(v + 0.5)
+            ok = img & (pu >= 0) & (pv >= 0)
+            j = np.where(ok, pu, 0).astype(np.int64) // step
+            i = np.where(ok, pv, 0).astype(np.int64) // step
+            ok &= (i < h) & (j < w)
+            d = np.where(ok, flat[start + np.where(ok, i * w + j, 0)], 0.0).astype(np.float64)
+            img &= ~((d > 0) & (z > d + tol + tol_z2 * d * d))
+        seen += img
+        inside += img & (u >= bx0) & (u < bx1) & (v >= by0) & (v < by1)
+    return seen, inside
 
 
 def mask_votes(points: np.ndarray, views: Sequence[ViewGeometry], crops: Optional[Sequence[Optional[ViewCrop]]] = None,

@@ -20,7 +20,7 @@ from aom_torch.core.geometry import backproject, invert_rigid, transform_points
 from aom_torch.core.memory import release_free_memory, rss_mb
 from aom_torch.core.types import Detection, Frame
 from aom_torch.mapping.mapper import Mapper
-from aom_torch.mapping.objects import Observation, ViewCrop, ViewGeometry
+from aom_torch.mapping.objects import Observation, ViewCrop, ViewDepth, ViewGeometry
 from aom_torch.reconstruction.clusters import SegmentCache, main_component, view_pixels
 from aom_torch.reconstruction.depth_smoothing import scaled_radius, smooth_view_depth
 from aom_torch.reconstruction.voxel import voxel_downsample_weighted
@@ -230,7 +230,10 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     # the box's depth and cleaned mask for the refits' mask vote (mapping.view_mask_vote)
     crop = (ViewCrop.from_view(frame.depth, mask, det.box, cfg.mapping.view_mask_vote_step)
             if cfg is not None and cfg.mapping.view_mask_vote > 0 else None)
-    view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box), crop)
+    # the frame's depth for the box vote's occlusion test (mapping.view_consistency_occlusion)
+    seen_depth = (ViewDepth.from_frame(frame.depth, cfg.mapping.view_consistency_depth_step)
+                  if cfg is not None and cfg.mapping.view_consistency_occlusion > 0 else None)
+    view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box), crop, seen_depth)
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
 
@@ -289,18 +292,26 @@ def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequ
                        claim=m.view_claim, exclude=cache.exclude, box=det.box,
                        focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
                        depth_spread=m.view_depth_spread, cache=cache, through=m.view_through_spill,
-                       extent=m.view_main_extent)
+                       extent=m.view_main_extent, claim_kept=m.view_claim_kept, slope=m.view_depth_slope)
 
 
-def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[SegmentCache]:
+def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config,
+                   boxes: Optional[Sequence[Sequence[int]]] = None) -> Optional[SegmentCache]:
     """The depth segments of a frame and the floor pixels of its detections' ``masks`` (all of
-    them), shared by the lifts of those detections; None when the view cleaning is off."""
+    them), shared by the lifts of those detections; None when the view cleaning is off.
+    ``boxes``: the detections' boxes, in the order of ``masks`` (``mapping.view_claim_kept`` needs
+    them; without, rule 1 of the cleaning does not look at what the other detection keeps)."""
     m = cfg.mapping
     if m.view_depth_jump <= 0 and m.view_depth_jump_z2 <= 0:
         return None
-    masks = [mk for mk in masks if mk is not None]
+    pairs = [(mk, None if boxes is None else boxes[i]) for i, mk in enumerate(masks) if mk is not None]
+    masks = [mk for mk, _ in pairs]
     floor = _floor_pixels(frame, masks, cfg) if frame.T_world_cam is not None else None
-    return SegmentCache(frame.depth, m.view_depth_jump, m.view_depth_jump_z2, floor)
+    cache = SegmentCache(frame.depth, m.view_depth_jump, m.view_depth_jump_z2, floor, m.view_depth_slope)
+    for mk, box in pairs:
+        if box is not None:
+            cache.set_box(mk, box)
+    return cache
 
 
 def _floor_pixels(frame: Frame, masks: Sequence[np.ndarray], cfg: Config) -> Optional[np.ndarray]:
@@ -637,7 +648,7 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
         if scorer is not None:
             timer.add("attributes", t2 - t1)
         t3 = time.perf_counter()
-        segments = frame_segments(frame, masks, cfg)
+        segments = frame_segments(frame, masks, cfg, [d.box for d in dets])
         min_points = scaled_min_points(cfg.mapping.min_points, frame.intrinsics.width, frame.intrinsics.height)
         lifted = [lift_observation(frame, det, mask, min_points, None if probs is None else probs[i], cfg,
                                    others=[mk for k, mk in enumerate(masks) if k != i], segments=segments)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -38,7 +38,8 @@ not 0); the SciPy code runs otherwise (the same labels)."""
 
 _MAX_CELLS = 2_000_000
 
-_KERNELS = ("_mask_window", "_segment_sums", "_segment_extents", "_root", "_union", "_steps", "_depth_labels", "_main_voxels")
+_KERNELS = ("_mask_window", "_segment_sums", "_segment_extents", "_root", "_union", "_steps", "_valid_at", "_slope_steps",
+            "_depth_labels", "_main_voxels")
 
 
 def _compile() -> None:
@@ -181,14 +182,60 @@ def _steps(za, zb, va, vb, jump, jump_z2, code, bit):
         code[i] |= np.uint8(bit) if ok else np.uint8(0)
 
 
-def _depth_labels(depth, mask, words, per, jump, jump_z2, labels):
+def _valid_at(depth, mask, y, x):
+    """Whether pixel ``(y, x)`` lies in the image and the mask and has depth."""
+    h, w = depth.shape
+    if y < 0 or y >= h or x < 0 or x >= w:
+        return False
+    return bool(mask[y, x]) and depth[y, x] > 0
+
+
+def _slope_steps(depth, mask, y, x0, x1, jump, jump_z2, code):
+    """The slope rule of :func:`depth_segments` for row ``y`` (``code``: its codes, columns
+    ``x0:x1``): a pixel and a valid neighbour that the step rule leaves apart are joined when the
+    inverse depth runs on linearly through them (second difference with the pixel beyond either
+    end within the step threshold in inverse depth): a plane seen at a grazing angle."""
+    for i in range(x1 - x0):
+        k = code[i]
+        if not (k & 16):
+            continue
+        x = x0 + i
+        za = np.float64(depth[y, x])
+        for t in range(4):
+            bit = 1 << t
+            if k & bit:
+                continue
+            dy = 0 if t == 0 else 1
+            dx = 1 if t < 2 else (0 if t == 2 else -1)
+            yb = y - dy
+            xb = x - dx
+            if not _valid_at(depth, mask, yb, xb):
+                continue
+            zb = np.float64(depth[yb, xb])
+            zm = min(za, zb)
+            tol = (jump + jump_z2 * zm * zm) / (zm * zm)
+            ua = 1.0 / za
+            ub = 1.0 / zb
+            ok = False
+            if _valid_at(depth, mask, y + dy, x + dx):
+                uc = 1.0 / np.float64(depth[y + dy, x + dx])
+                ok = abs(ub - 2.0 * ua + uc) <= tol
+            if not ok and _valid_at(depth, mask, yb - dy, xb - dx):
+                ud = 1.0 / np.float64(depth[yb - dy, xb - dx])
+                ok = abs(ua - 2.0 * ub + ud) <= tol
+            if ok:
+                k |= bit
+        code[i] = k
+
+
+def _depth_labels(depth, mask, words, per, jump, jump_z2, labels, slope=False):
     """:func:`depth_segments` into ``labels`` (``(H, W)`` int32, all -1) over the window of ``mask``
     (``words``, ``per``: :func:`_mask_window`'s view of it). Per pixel a code (16: valid depth in the
     mask; 1, 2, 4, 8: joined to its left, upper left, upper and upper right neighbour), then
     union-find in raster order, every root the smallest pixel of its tree (a union is skipped where
     the neighbour is joined to one already joined: inside a surface only the left one is), then
     the roots numbered as met: the order of SciPy's ``connected_components`` (by smallest node).
-    Returns the number of segments and their pixel counts."""
+    ``slope``: also :func:`_slope_steps`. Returns the number of segments and their pixel counts."""
     y0, y1, x0, x1 = _mask_window(words, per)
     if y0 >= y1:
         return 0, np.zeros(0, np.int64)
@@ -211,6 +258,8 @@ def _depth_labels(depth, mask, words, per, jump, jump_z2, labels):
             _steps(d[1:], u[:-1], valid[1:], prev[:-1], jump, jump_z2, c[1:], 2)
             _steps(d, u, valid, prev, jump, jump_z2, c, 4)
             _steps(d[:-1], u[1:], valid[:-1], prev[1:], jump, jump_z2, c[:-1], 8)
+        if slope:
+            _slope_steps(depth, mask, y, x0, x1, jump, jump_z2, c)
         prev[:] = valid
     parent = np.empty(n, np.int32)
     rp = 0
@@ -389,7 +438,7 @@ def main_component(points: np.ndarray, voxel: float = 0.04, min_points: int = 2,
 # ---------------------------------------------------------------------- image-space cleaning of a view
 
 def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
-                   jump_z2: float = 0.01) -> tuple[np.ndarray, int]:
+                   jump_z2: float = 0.01, slope: bool = False) -> tuple[np.ndarray, int]:
     """Connected components of a mask's valid-depth pixels that do not cross depth discontinuities.
 
     Two 8-neighbouring pixels of ``mask`` with valid depth ``z1``, ``z2`` are connected when
@@ -400,18 +449,27 @@ def depth_segments(depth: np.ndarray, mask: np.ndarray, jump: float = 0.01,
     behind it and the flying pixels between the two are then separate components even where
     they touch in 3D (a 26-connected voxel grid joins a chair to the table it stands at).
 
+    With ``slope``, two neighbours that the step parts are still joined where the surface runs
+    on through them as a plane: on a plane the inverse depth is linear in the pixel coordinates,
+    so ``|1/z_b - 2/z_a + 1/z_c| <= (jump + jump_z2 * zm^2) / zm^2`` with ``c`` the pixel beyond
+    ``a`` (or the same about ``b``), all three valid in the mask. A table top seen at a grazing
+    angle steps by several centimetres from row to row far from the camera and would otherwise
+    fall apart into slivers; an occluding edge breaks the linearity and stays cut.
+
     Args:
         depth: ``(H, W)`` metres, 0 = invalid (invalid pixels connect nothing).
         mask: ``(H, W)`` bool.
         jump: constant part of the largest depth step between neighbours, metres.
         jump_z2: quadratic part, 1/metres (times z^2).
+        slope: also join along planes (above).
     Returns:
         ``(H, W)`` int32 labels (-1 outside the mask or without depth) and the number of components.
     """
-    return _segments(depth, mask, jump, jump_z2)[:2]
+    return _segments(depth, mask, jump, jump_z2, slope)[:2]
 
 
-def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) -> tuple[np.ndarray, int, Optional[np.ndarray]]:
+def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float,
+              slope: bool = False) -> tuple[np.ndarray, int, Optional[np.ndarray]]:
     """:func:`depth_segments`, and from the compiled kernel the pixels per segment (else None)."""
     depth = np.asarray(depth)
     mask = np.asarray(mask, dtype=bool)
@@ -419,7 +477,7 @@ def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) 
     if AVAILABLE and depth.ndim == 2 and mask.shape == depth.shape and depth.dtype.kind in "fiu" and depth.dtype != np.float16:
         _compile()
         mask = np.ascontiguousarray(mask)
-        num, sizes = _depth_labels(depth, mask, *_words(mask), float(jump), float(jump_z2), labels)
+        num, sizes = _depth_labels(depth, mask, *_words(mask), float(jump), float(jump_z2), labels, bool(slope))
         return labels, int(num), sizes
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
@@ -446,6 +504,8 @@ def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) 
         za, zb = z[a], z[b]
         zm = np.minimum(za, zb)
         ok = v[a] & v[b] & (np.abs(za - zb) <= jump + jump_z2 * zm * zm)
+        if slope:
+            ok |= _slope_pairs(z, v, dy, dx, jump, jump_z2) & v[a] & v[b]
         nbr[ids[a][ok], k] = ids[b][ok]
     graph = csr_matrix((np.ones(4 * n), nbr.reshape(-1), np.arange(0, 4 * n + 1, 4, dtype=np.int32)), shape=(n, n))
     num, lab = connected_components(graph, directed=False)
@@ -453,14 +513,68 @@ def _segments(depth: np.ndarray, mask: np.ndarray, jump: float, jump_z2: float) 
     return labels, int(num), None
 
 
+def _slope_pairs(z: np.ndarray, v: np.ndarray, dy: int, dx: int, jump: float, jump_z2: float) -> np.ndarray:
+    """The slope rule of :func:`depth_segments` (numpy; the kernel's arithmetic) for the pairs
+    ``a = (y, x)``, ``b = (y + dy, x + dx)`` of the window ``z`` (float64, valid ``v``), shaped as
+    the SciPy path's slices."""
+    h, w = z.shape
+    pad = 2
+    zz = np.ones((h + 2 * pad, w + 2 * pad))
+    ok = np.zeros(zz.shape, dtype=bool)
+    zz[pad:pad + h, pad:pad + w] = np.where(v, z, 1.0)
+    ok[pad:pad + h, pad:pad + w] = v
+
+    def at(oy, ox):     # the window shifted by (oy, ox), over the pairs' a-part
+        ys = slice(pad + oy, pad + oy + h - dy)
+        xs = slice(pad + ox + max(0, -dx), pad + ox + w - max(0, dx))
+        return zz[ys, xs], ok[ys, xs]
+
+    za, _ = at(0, 0)
+    zb, _ = at(dy, dx)
+    zc, vc = at(-dy, -dx)
+    zd, vd = at(2 * dy, 2 * dx)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        zm = np.minimum(za, zb)
+        tol = (jump + jump_z2 * zm * zm) / (zm * zm)
+        ua, ub, uc, ud = 1.0 / za, 1.0 / zb, 1.0 / zc, 1.0 / zd
+        return (vc & (np.abs(ub - 2.0 * ua + uc) <= tol)) | (vd & (np.abs(ua - 2.0 * ub + ud) <= tol))
+
+
 class SegmentCache:
     """:func:`depth_segments` of the masks of one frame, computed once each (masks are looked up
     by identity: the cache holds them, so their ids stay valid)."""
 
-    def __init__(self, depth: np.ndarray, jump: float, jump_z2: float, exclude: Optional[np.ndarray] = None):
-        self.depth, self.jump, self.jump_z2, self.exclude = depth, jump, jump_z2, exclude
+    def __init__(self, depth: np.ndarray, jump: float, jump_z2: float, exclude: Optional[np.ndarray] = None,
+                 slope: bool = False):
+        self.depth, self.jump, self.jump_z2, self.exclude, self.slope = depth, jump, jump_z2, exclude, slope
         self._items: list[tuple[np.ndarray, np.ndarray, int]] = []
         self._sizes: list[tuple[np.ndarray, np.ndarray]] = []
+        self._boxes: list[tuple[np.ndarray, tuple]] = []
+        self._kept: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def set_box(self, mask: np.ndarray, box: Sequence[int]) -> None:
+        """Record the detection box of ``mask`` (rule 1's check of what the other detection keeps)."""
+        self._boxes.append((mask, tuple(int(v) for v in box)))
+
+    def box(self, mask: np.ndarray) -> Optional[tuple]:
+        """The box recorded for ``mask`` by :meth:`set_box`, or None."""
+        for m, b in self._boxes:
+            if m is mask:
+                return b
+        return None
+
+    def kept_labels(self, mask: np.ndarray, keep: Callable[[], np.ndarray]) -> np.ndarray:
+        """Per segment of ``mask`` (:meth:`get`'s labels), whether ``keep()`` (the detection's own
+        cleaning without rule 1, called once per mask) keeps it."""
+        for m, kept in self._kept:
+            if m is mask:
+                return kept
+        labels, num = self.get(mask)
+        kept = np.zeros(num, dtype=bool)
+        k = keep()
+        kept[labels[k & (labels >= 0)]] = True
+        self._kept.append((mask, kept))
+        return kept
 
     def sizes(self, mask: np.ndarray) -> np.ndarray:
         """Pixels per segment of ``mask`` (:meth:`get`'s labels), counted once."""
@@ -479,7 +593,7 @@ class SegmentCache:
         m = np.asarray(mask, dtype=bool)
         if self.exclude is not None:
             m = m & ~self.exclude
-        labels, num, sizes = _segments(self.depth, m, self.jump, self.jump_z2)
+        labels, num, sizes = _segments(self.depth, m, self.jump, self.jump_z2, self.slope)
         self._items.append((mask, labels, num))
         if sizes is not None:                       # the kernel counted them
             self._sizes.append((mask, sizes))
@@ -490,7 +604,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
                 keep_fraction: float = 0.25, claim: float = 0.5, exclude: Optional[np.ndarray] = None,
                 box: Optional[Sequence[int]] = None, focal: float = 0.0, margin: float = 0.1,
                 spill: float = 0.3, depth_spread: float = 1.0, cache: Optional[SegmentCache] = None,
-                through: float = 1.0, extent: float = 0.0) -> np.ndarray:
+                through: float = 1.0, extent: float = 0.0, claim_kept: bool = False, slope: bool = False) -> np.ndarray:
     """The pixels of a detection's mask that belong to its object: its main depth segment(s).
 
     The mask (less ``exclude``, the floor) is split into :func:`depth_segments`, and segments that
@@ -499,7 +613,9 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     1. *One surface, one object* (``claim``): a segment more than ``claim`` inside another
        detection's mask, where that mask's depth segment holding it is larger, is that
        detection's (the box of a chair half hidden behind another chair holds mostly the near
-       chair, which its own detection segments whole).
+       chair, which its own detection segments whole). With ``claim_kept``, only when that
+       detection's own cleaning (rules 2-5, its box from the ``cache``) keeps its segment: a
+       chair's mask that also holds the table top behind it leaves the top to the table.
     2. *The object is in front of what is seen around and through it*: the main segment is the
        nearest (mean depth) of those with at least ``keep_fraction`` of the largest one's pixels
        (a table's box is half floor and wall seen between its legs, a chair's box half the wall
@@ -542,6 +658,9 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         cache: a :class:`SegmentCache` of this frame (same depth, thresholds and ``exclude``), to
             segment each mask of a frame once when all its detections are cleaned.
         extent: rule 2's share of the largest bounding rectangle (0: off).
+        claim_kept: rule 1 only for segments that the other detection keeps (needs its box in
+            ``cache``, :meth:`SegmentCache.set_box`; without one, rule 1 as without the flag).
+        slope: :func:`depth_segments`' slope rule (a ``cache`` given carries its own setting).
     Returns:
         ``(H, W)`` bool: kept pixels (a subset of ``mask`` with valid depth); all False when every
         segment is claimed.
@@ -553,7 +672,8 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     (1200, False)
     """
     if cache is None:
-        cache = SegmentCache(depth, jump, jump_z2, exclude)
+        cache = SegmentCache(depth, jump, jump_z2, exclude, slope)
+    slope = cache.slope
     labels_full, num = cache.get(mask)
     mask_full = np.asarray(mask, dtype=bool)
     keep_full = np.zeros(labels_full.shape, dtype=bool)
@@ -590,7 +710,14 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
             continue
         olabels_full, _ = cache.get(other)
         osizes = cache.sizes(other)
-        alive &= ~_claimed(held_by, olabels_full[win][shared], contested, osizes, sizes)
+        okept = None
+        obox = cache.box(other) if claim_kept else None
+        if obox is not None:
+            def own_cleaning(other=other, obox=obox):
+                return view_pixels(depth, other, (), jump, jump_z2, keep_fraction, claim, exclude, obox, focal, margin,
+                                   spill, depth_spread, cache, through, extent, False, slope)
+            okept = cache.kept_labels(other, own_cleaning)
+        alive &= ~_claimed(held_by, olabels_full[win][shared], contested, osizes, sizes, okept)
     if not alive.any():
         return keep_full
     if zsum is None:
@@ -611,7 +738,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         side = max(box[2] - box[0], box[3] - box[1]) / focal      # metric size per metre of depth
         front = alive & (sizes >= 2) & (zmean[main] - zmean > depth_spread * side * zmean)
         if front.any():
-            spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w)
+            spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w, slope)
             front &= spills <= spill * sizes
         if front.any():
             nearest = float(zmean[front].min())
@@ -627,18 +754,19 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
     behind = ok & (zmean > zmean[main])
     if box is not None and spill > 0 and behind.any():            # rule 3
         if spills is None:
-            spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w)
+            spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w, slope)
         ok &= ~(behind & (spills > spill * sizes))
     keep[inside] = ok[lab]
     return keep_full
 
 
 def _claimed(labels: np.ndarray, olabels: np.ndarray, contested: np.ndarray, osizes: np.ndarray,
-             sizes: np.ndarray) -> np.ndarray:
+             sizes: np.ndarray, okept: Optional[np.ndarray] = None) -> np.ndarray:
     """Rule 1 of :func:`view_pixels` for one other mask: per segment, whether it is ``contested`` and
     the other mask's segment holding most of its shared pixels (the lowest label of those holding
     the most) has more pixels (``osizes``) than it (``sizes``). ``labels``, ``olabels``: the two
-    labellings of the shared pixels (``olabels`` -1: none). One sort for all the contested segments
+    labellings of the shared pixels (``olabels`` -1: none); ``okept``: per other segment, whether the
+    other detection keeps it (None: all). One sort for all the contested segments
     instead of one pass over the window for each (``np.bincount(held).argmax()`` per segment)."""
     out = np.zeros(len(sizes), dtype=bool)
     sel = contested[labels] & (olabels >= 0)
@@ -653,15 +781,18 @@ def _claimed(labels: np.ndarray, olabels: np.ndarray, contested: np.ndarray, osi
     first = np.ones(len(kc), dtype=bool)
     first[1:] = kc[1:] != kc[:-1]
     c, o = kc[first], ko[first]
-    out[c[osizes[o] > sizes[c]]] = True
+    won = osizes[o] > sizes[c]
+    if okept is not None:
+        won &= okept[o]
+    out[c[won]] = True
     return out
 
 
-def _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w) -> np.ndarray:
+def _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w, slope=False) -> np.ndarray:
     """:func:`_spill` of the window ``win`` of :func:`view_pixels` (``box`` in frame pixels)."""
     oy, ox = win[0].start, win[1].start
     wbox = (int(box[0]) - ox, int(box[1]) - oy, int(box[2]) - ox, int(box[3]) - oy)
-    return _spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w)
+    return _spill(depth_w, mask, labels, num, wbox, margin, jump, jump_z2, exclude_w, slope)
 
 
 def _band(box, margin: float) -> int:
@@ -693,7 +824,7 @@ def _window(mask: np.ndarray, box, margin: float) -> Optional[tuple[slice, slice
 
 
 def _spill(depth: np.ndarray, mask: np.ndarray, labels: np.ndarray, num: int, box, margin: float,
-           jump: float, jump_z2: float, exclude: Optional[np.ndarray]) -> np.ndarray:
+           jump: float, jump_z2: float, exclude: Optional[np.ndarray], slope: bool = False) -> np.ndarray:
     """Per segment of ``labels``: pixels of the band around ``box`` that its surface runs on into."""
     h, w = depth.shape
     x0, y0, x1, y1 = (int(v) for v in box)
@@ -703,7 +834,7 @@ def _spill(depth: np.ndarray, mask: np.ndarray, labels: np.ndarray, num: int, bo
     band[y0:y1, x0:x1] = False
     if exclude is not None:
         band &= ~exclude
-    grown, _ = depth_segments(depth, mask | band, jump, jump_z2)
+    grown, _ = depth_segments(depth, mask | band, jump, jump_z2, slope)
     out_count = np.bincount(grown[band & (grown >= 0)], minlength=int(grown.max()) + 1)
     inside = labels >= 0
     # each segment lies in one grown segment (growing only joins segments)

@@ -67,3 +67,23 @@ def test_mask_votes_equal_the_numpy_code():
     (seen, inside), (seen0, inside0) = both_paths(lambda: mask_votes(pts, views, tol=0.2, tol_z2=0.05), _fast)
     assert seen0.sum() > 500 and 0 < inside0.sum() < seen0.sum()
     assert np.array_equal(seen, seen0) and np.array_equal(inside, inside0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_occluded_box_votes_equal_the_numpy_code(seed):
+    from aom_torch.mapping.objects import ViewDepth
+
+    rng = np.random.default_rng(seed)
+    centre = np.array([1.0, -2.0, 0.5])
+    pts = centre + rng.normal(0, 0.6, (4000, 3))
+    views = _views(rng, 9, centre)
+    for i, v in enumerate(views):          # depths near the points' (many are hidden), one view without
+        depth = rng.uniform(0.5, 4.0, (480, 640)).astype(np.float32)
+        depth[rng.random((480, 640)) < 0.2] = 0
+        v.depth = None if i == 4 else ViewDepth.from_frame(depth, 1 + i % 4)
+    (seen, inside), (seen0, inside0) = both_paths(
+        lambda: box_consistency(pts, views, 0.05, occlusion=0.03, occlusion_z2=0.01), _fast)
+    assert np.array_equal(seen, seen0) and np.array_equal(inside, inside0)
+    plain, _ = box_consistency(pts, views, 0.05)
+    assert (seen <= plain).all() and seen.sum() < plain.sum()       # hidden points are not seen
+    assert (inside <= seen).all()

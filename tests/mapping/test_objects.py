@@ -175,3 +175,30 @@ def test_mask_votes_count_the_views_that_see_a_point_and_hold_it_in_their_masks(
         mask_votes(pts, views, crops[:2])
     with pytest.raises(InputError, match=r"view crop: depth \(80, 100\) and mask \(80, 99\)"):
         ViewCrop.from_view(np.ones((80, 100)), np.ones((80, 99), bool), (0, 0, 5, 5))
+
+
+def test_box_consistency_occlusion_a_point_hidden_behind_the_view_depth_is_not_seen():
+    """One camera at the origin looking along +z; the box holds the left half of the image. A point
+    on the right at 3 m behind a surface measured at 2 m is hidden: it does not count against the
+    box; at 2 m (the measured surface) or in front of it the view sees it. Invalid depth hides
+    nothing."""
+    from aom_torch.mapping.objects import ViewDepth, ViewGeometry, box_consistency
+
+    K = np.array([[100.0, 0, 50], [0, 100, 50], [0, 0, 1]])
+    depth = np.full((100, 100), 2.0)
+    depth[:, 90:] = 0.0                                  # no depth at the right edge
+    v = ViewGeometry(np.eye(4), K, 100, 100, (0, 0, 50, 100), depth=ViewDepth.from_frame(depth, 4))
+    pts = np.array([[0.6, 0, 3.0],       # right, 1 m behind the measured 2 m: hidden
+                    [0.4, 0, 2.0],       # right, on the measured surface: seen, outside the box
+                    [0.3, 0, 1.0],       # right, in front of it: seen
+                    [-0.6, 0, 3.0],      # left, hidden (inside the box, but not seen either)
+                    [1.35, 0, 3.0]])     # pixel 95: invalid depth, seen
+    seen, inside = box_consistency(pts, [v], 0.0, occlusion=0.03, occlusion_z2=0.01)
+    assert seen.tolist() == [0, 1, 1, 0, 1] and inside.tolist() == [0, 0, 0, 0, 0]
+    plain, _ = box_consistency(pts, [v], 0.0)
+    assert plain.tolist() == [1, 1, 1, 1, 1]
+    # within the tolerance (3 cm + 0.01 x 2^2 = 7 cm behind 2 m) a point is still seen
+    near = box_consistency(np.array([[0.4, 0, 2.06], [0.4, 0, 2.08]]), [v], 0.0, occlusion=0.03, occlusion_z2=0.01)[0]
+    assert near.tolist() == [1, 0]
+    with pytest.raises(Exception, match="step"):
+        ViewDepth.from_frame(depth, 0)

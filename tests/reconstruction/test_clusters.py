@@ -197,3 +197,61 @@ def test_segment_extents_equal_the_numpy_rectangles():
                 np.testing.assert_array_equal(clusters.segment_extents(labels, num), want)
             finally:
                 clusters.AVAILABLE = saved
+
+
+def test_view_pixels_claim_kept_leaves_a_surface_to_the_detection_when_the_claimer_drops_it():
+    """Rule 1 with ``claim_kept``: a chair's mask (a chair at 1 m and, behind it, a strip of the
+    table top at 2 m that is larger in the chair's mask than in the table's) claims the table's
+    top only when the chair's own cleaning keeps it. It does not (a small segment far behind the
+    chair), so the table keeps its top; without the check, the top goes to nobody."""
+    from aom_torch.reconstruction.clusters import SegmentCache, view_pixels
+
+    depth = np.full((100, 140), 0.0)
+    depth[20:60, 10:130] = 2.0                            # the table top, 40 x 120 px
+    depth[40:100, 60:120] = 1.0                           # the chair in front of its right part
+    table = np.zeros(depth.shape, bool)
+    table[20:40, 30:70] = True                            # the table's mask: 800 px of the top
+    chair = np.zeros(depth.shape, bool)
+    chair[20:100, 25:125] = True                          # the chair's mask: the chair and 2,800 px of the top
+    tbox, cbox = (10, 18, 130, 62), (60, 40, 120, 100)
+    cache = SegmentCache(depth, 0.01, 0.01)
+    cache.set_box(chair, cbox)
+    cache.set_box(table, tbox)
+    args = dict(box=tbox, focal=525.0, cache=cache)
+    top = view_pixels(depth, table, [chair], claim_kept=True, **args)
+    assert top.sum() == 800 and (depth[top] == 2.0).all()
+    assert view_pixels(depth, table, [chair], **args).sum() == 0               # claimed, as before
+    # the chair keeps the chair, not the top (what the check looked at)
+    kept = view_pixels(depth, chair, [table], box=cbox, focal=525.0, cache=cache, claim_kept=True)
+    assert kept.sum() == 3600 and (depth[kept] == 1.0).all()
+    # without a box for the chair the check cannot run: rule 1 as without it
+    bare = SegmentCache(depth, 0.01, 0.01)
+    assert view_pixels(depth, table, [chair], box=tbox, focal=525.0, cache=bare, claim_kept=True).sum() == 0
+
+
+def _grazing_plane(h=40, w=30, f=525.0, cam_height=0.3, zmin=1.5):
+    """Depth of a horizontal plane ``cam_height`` below a level camera, rows seen from ``zmin`` on:
+    on a plane the inverse depth is linear in the row, z = f * cam_height / (row offset)."""
+    v0 = f * cam_height / zmin                        # row offset of the nearest row
+    rows = v0 - np.arange(h)[::-1] * (v0 - f * cam_height / 4.0) / (h - 1)
+    return np.repeat((f * cam_height / rows)[:, None], w, axis=1)   # top row the farthest (4 m)
+
+
+def test_depth_segments_slope_joins_a_plane_at_a_grazing_angle_and_cuts_an_occluding_edge():
+    z = _grazing_plane()
+    steps = np.abs(np.diff(z[:, 0]))
+    zm = np.minimum(z[1:, 0], z[:-1, 0])
+    assert (steps > 0.01 + 0.01 * zm ** 2).sum() >= 5          # the far rows step beyond the threshold
+    mask = np.ones(z.shape, bool)
+    assert depth_segments(z, mask)[1] > 1                        # without the slope rule: slivers
+    labels, num = depth_segments(z, mask, slope=True)
+    assert num == 1 and (labels == 0).all()
+    # an object standing on the plane, 0.5 m in front of it, stays apart: its edge breaks the linearity
+    zz = z.copy()
+    zz[5:15, 10:20] = zz[5:15, 10:20] - 0.5
+    labels, num = depth_segments(zz, mask, slope=True)
+    assert num == 2 and len(np.unique(labels[5:15, 10:20])) == 1 and labels[5, 10] != labels[0, 0]
+    # the rule needs a third valid pixel in line: two rows alone are not joined by it
+    two = np.zeros(z.shape, bool)
+    two[:2] = True
+    assert depth_segments(z, two, slope=True)[1] == depth_segments(z, two)[1] == 2

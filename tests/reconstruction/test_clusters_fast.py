@@ -34,8 +34,8 @@ def _mask(h, w, seed, fill=0.6):
     return m & (rng.random((h, w)) < fill) | (rng.random((h, w)) < 0.02)
 
 
-def _same_segments(monkeypatch, depth, mask, jump=0.01, jump_z2=0.01):
-    (fl, fn, fs), (sl, sn, ss) = both_paths(lambda: clusters._segments(depth, mask, jump, jump_z2), clusters, voxel)
+def _same_segments(monkeypatch, depth, mask, jump=0.01, jump_z2=0.01, slope=False):
+    (fl, fn, fs), (sl, sn, ss) = both_paths(lambda: clusters._segments(depth, mask, jump, jump_z2, slope), clusters, voxel)
     assert fn == sn and fl.dtype == sl.dtype == np.int32 and np.array_equal(fl, sl)
     assert ss is None and np.array_equal(fs, np.bincount(sl[sl >= 0], minlength=sn))
     return fn
@@ -48,6 +48,20 @@ def test_depth_segments_equal_scipys_labels(monkeypatch, dtype, shape):
     nums = [_same_segments(monkeypatch, _scene(h, w, seed, dtype), _mask(h, w, seed, fill))
             for seed in range(6) for fill in (0.5, 0.95, 1.0)]
     assert max(nums) > 2 or h * w < 20
+
+
+@pytest.mark.parametrize("shape", [(48, 64), (37, 51), (1, 9), (9, 1), (120, 160)])
+def test_depth_segments_with_the_slope_rule_equal_the_numpy_code(monkeypatch, shape):
+    h, w = shape
+    fewer = 0
+    for seed in range(6):
+        for fill in (0.5, 0.95, 1.0):
+            depth, mask = _scene(h, w, seed, np.float32), _mask(h, w, seed, fill)
+            n = _same_segments(monkeypatch, depth, mask, slope=True)
+            plain = clusters._segments(depth, mask, 0.01, 0.01)[1]
+            assert n <= plain                      # the rule only joins
+            fewer += n < plain
+    assert fewer > 0 or h * w < 100
 
 
 def test_depth_segments_edge_cases(monkeypatch):
