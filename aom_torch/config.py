@@ -313,6 +313,8 @@ class MappingConfig:
     """Seen through or past the object: a view's main segment that runs on into the box's band over more than this times its own pixels, and lies more than view_depth_spread box sizes behind a segment in front of it that does not run on (the label of a glass bottle and the wall seen through its glass), is background and dropped with the other such segments (0 = off)."""
     view_main_extent: float = 0.0
     """A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off, the default: 0.5 gave better views on the tuning sequences but 0.2-2.8 points less precise Table 2.2 models; docs/mapping/view_cleaning.md)."""
+    view_part_fraction: float = 0.25
+    """Besides a view's main segment, its other depth segments within view_depth_spread are kept when they have at least this fraction of the main one's pixels (an object seen in parts past an occluder); 0 = every segment within that depth, however small (a table top seen at a grazing angle keeps only scattered valid pixels, each its own small segment)."""
     view_claim: float = 0.5
     """A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off)."""
     view_depth_slope: bool = False
@@ -379,6 +381,8 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_depth_spread", self.view_depth_spread)
         _non_negative(f"{prefix}.view_through_spill", self.view_through_spill)
         _non_negative(f"{prefix}.view_main_extent", self.view_main_extent)
+        if not 0.0 <= self.view_part_fraction <= 1.0:
+            raise ConfigError(f"{prefix}.view_part_fraction: must be in [0, 1], got {self.view_part_fraction}")
         if self.view_main_extent > 1:
             raise ConfigError(f"{prefix}.view_main_extent must be in [0, 1], got {self.view_main_extent}")
         _positive(f"{prefix}.modeling_period", self.modeling_period)

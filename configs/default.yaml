@@ -200,6 +200,8 @@ mapping:
   view_through_spill: 1.0
   # A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off, the default: 0.5 gave better views on the tuning sequences but 0.2-2.8 points less precise Table 2.2 models; docs/mapping/view_cleaning.md).
   view_main_extent: 0.0
+  # Besides a view's main segment, its other depth segments within view_depth_spread are kept when they have at least this fraction of the main one's pixels (an object seen in parts past an occluder); 0 = every segment within that depth, however small (a table top seen at a grazing angle keeps only scattered valid pixels, each its own small segment).
+  view_part_fraction: 0.25
   # A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off).
   view_claim: 0.5
   # Depth segments also join neighbours that a depth step parts where the inverse depth runs on linearly through them (a plane seen at a grazing angle: a table top far from the camera steps by several centimetres a row); an occluding edge breaks the linearity (aom_torch.reconstruction.clusters.depth_segments).

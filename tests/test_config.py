@@ -34,6 +34,7 @@ def test_partial_config_keeps_the_other_defaults(tmp_path):
     ("segmentation:\n  alpha: -1\n", r"segmentation.alpha: must be > 0"),
     ("segmentation:\n  method: foo\n", r"segmentation.method: must be one of"),
     ("mapping:\n  modeling_period: 2.5\n", r"mapping.modeling_period: must be an integer"),
+    ("mapping:\n  view_part_fraction: 1.5\n", r"mapping.view_part_fraction: must be in \[0, 1\], got 1.5"),
     ("general:\n  classes: [chair, giraffe]\n", r"general.classes: unknown class"),
     ("general:\n  up_axis: w\n", r"general.up_axis: must be one of"),
     ("robot: 3\n", r"robot: must be a mapping"),

@@ -80,43 +80,76 @@ def box_votes(pts: np.ndarray, cams: np.ndarray, min_depth: float) -> tuple[np.n
     return seen, inside
 
 
-def _box_votes_occluded(pts, cams, flat, table, min_depth, tol, tol_z2, seen, inside):
-    # views outer, points inner: each view's depth samples (77 kB at 640 x 480, step 4) stay in
-    # cache while every point looks them up (blocks of points visiting every view, as _box_votes
-    # does, fetched each view's samples again for every block: 2-5x slower)
+def _box_votes_occluded(pts, cams, flat, table, min_depth, tol, tol_z2, block, seen, inside):
+    # blocks of points visiting every view, as _box_votes, each view in three branch-free passes
+    # over the block: the projection, which also writes each point's depth-sample index (int32)
+    # and flags; the gather of the samples; the test. The projection and the test then vectorise,
+    # and only the gather runs one point at a time (one loop over points and views, with the
+    # lookup inside, was 6x the plain vote; these passes are about 2.5x it)
     n = pts.shape[0]
-    for v in range(cams.shape[0]):
-        c = cams[v]
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(c)
-        width, height = c[16], c[17]
-        x0, x1, y0, y1 = c[18], c[19], c[20], c[21]
-        start, h, w, step = table[v, 0], table[v, 1], table[v, 2], table[v, 3]
-        has = start >= 0
-        base = max(start, 0)
-        hm = max(h, 1)
-        wm = max(w, 1)
-        stepf = np.float64(max(step, 1))
-        for i in range(n):
-            px, py, pz = pts[i, 0], pts[i, 1], pts[i, 2]
-            x = px * r00 + py * r01 + pz * r02 + t0
-            y = px * r10 + py * r11 + pz * r12 + t1
-            z = px * r20 + py * r21 + pz * r22 + t2
-            front = z > min_depth
-            zs = z if front else 1.0
-            u = x * fx / zs + cx
-            r = y * fy / zs + cy
-            img = front & (u >= 0.0) & (u < width) & (r >= 0.0) & (r < height)
-            # the depth sample of the nearest pixel centre (u, r >= 0 in the image: truncation is
-            # the floor, and a float division of the whole pixel index is exact), clamped into the
-            # grid without a branch; past the grid's last row or column: none
-            jj = np.int64(np.float64(np.int64(u + 0.5)) / stepf)
-            ii = np.int64(np.float64(np.int64(r + 0.5)) / stepf)
-            ok = img & has & (ii < hm) & (jj < wm)
-            d = np.float64(flat[base + min(max(ii, 0), hm - 1) * wm + min(max(jj, 0), wm - 1)])
-            hidden = ok & (d > 0) & (z > d + tol + tol_z2 * d * d)
-            vis = img & ~hidden
-            seen[i] += np.int32(vis)
-            inside[i] += np.int32(vis & (u >= x0) & (u < x1) & (r >= y0) & (r < y1))
+    bx = np.empty(block, np.float64)
+    by = np.empty(block, np.float64)
+    bz = np.empty(block, np.float64)
+    bs = np.zeros(block, np.int32)
+    bi = np.zeros(block, np.int32)
+    zz = np.empty(block, np.float64)
+    ix = np.empty(block, np.int32)
+    fl = np.empty(block, np.int32)
+    dd = np.empty(block, np.float32)
+    for s in range(0, n, block):
+        m = min(block, n - s)
+        for i in range(m):
+            bx[i] = pts[s + i, 0]
+            by[i] = pts[s + i, 1]
+            bz[i] = pts[s + i, 2]
+            bs[i] = 0
+            bi[i] = 0
+        for v in range(cams.shape[0]):
+            c = cams[v]
+            r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(c)
+            width, height = c[16], c[17]
+            x0, x1, y0, y1 = c[18], c[19], c[20], c[21]
+            start, h, w, step = table[v, 0], table[v, 1], table[v, 2], table[v, 3]
+            has = start >= 0
+            base = np.int32(max(start, 0))
+            hm = np.int32(max(h, 1))
+            wm = np.int32(max(w, 1))
+            inv = 1.0 / np.float64(max(step, 1))
+            for i in range(m):
+                px, py, pz = bx[i], by[i], bz[i]
+                x = px * r00 + py * r01 + pz * r02 + t0
+                y = px * r10 + py * r11 + pz * r12 + t1
+                z = px * r20 + py * r21 + pz * r22 + t2
+                front = z > min_depth
+                zs = z if front else 1.0
+                u = x * fx / zs + cx
+                r = y * fy / zs + cy
+                img = front & (u >= 0.0) & (u < width) & (r >= 0.0) & (r < height)
+                box = img & (u >= x0) & (u < x1) & (r >= y0) & (r < y1)
+                # the depth sample of the nearest pixel centre: floor(u + 0.5) // step, as
+                # (floor + 1/2) / step truncated (it lies 1/(2 step) or more from a whole number,
+                # so the product by the rounded 1 / step truncates alike), clamped into the grid;
+                # past its last row or column, or outside the image: none
+                uu = u if img else 0.0
+                rr = r if img else 0.0
+                jj = np.int32((np.floor(uu + 0.5) + 0.5) * inv)
+                ii = np.int32((np.floor(rr + 0.5) + 0.5) * inv)
+                ok = img & has & (ii < hm) & (jj < wm)
+                ix[i] = base + min(ii, hm - 1) * wm + min(jj, wm - 1)
+                fl[i] = np.int32(img) + 2 * np.int32(box) + 4 * np.int32(ok)
+                zz[i] = z
+            for i in range(m):
+                dd[i] = flat[ix[i]]
+            for i in range(m):
+                f = fl[i]
+                d = np.float64(dd[i])
+                hidden = ((f & 4) != 0) & (d > 0) & (zz[i] > d + tol + tol_z2 * d * d)
+                vis = ((f & 1) != 0) & ~hidden
+                bs[i] += np.int32(vis)
+                bi[i] += np.int32(vis & ((f & 2) != 0))
+        for i in range(m):
+            seen[s + i] = bs[i]
+            inside[s + i] = bi[i]
 
 
 def box_votes_occluded(pts: np.ndarray, cams: np.ndarray, flat: np.ndarray, table: np.ndarray, min_depth: float,
@@ -130,7 +163,7 @@ def box_votes_occluded(pts: np.ndarray, cams: np.ndarray, flat: np.ndarray, tabl
     if len(pts) and len(cams):
         _box_votes_occluded(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(cams, dtype=np.float64),
                             np.ascontiguousarray(flat, dtype=np.float32), np.ascontiguousarray(table, dtype=np.int64),
-                            float(min_depth), float(tol), float(tol_z2), seen, inside)
+                            float(min_depth), float(tol), float(tol_z2), _BLOCK, seen, inside)
     return seen, inside
 
 

@@ -373,7 +373,7 @@ def _box_votes_occluded(pts, cams, views, min_depth, tol, tol_z2):
     """:func:`box_consistency` with the occlusion test (compiled where numba is, else numpy; the same
     counts)."""
     flat, table = _depth_table(views)
-    if _fast.AVAILABLE:
+    if _fast.AVAILABLE and flat.size < 2 ** 31:     # the kernel indexes the samples with int32
         return _fast.box_votes_occluded(pts, cams, flat, table, min_depth, tol, tol_z2)
     seen = np.zeros(len(pts), dtype=np.int32)
     inside = np.zeros(len(pts), dtype=np.int32)

@@ -292,7 +292,8 @@ def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequ
                        claim=m.view_claim, exclude=cache.exclude, box=det.box,
                        focal=float(frame.intrinsics.K[0, 0]), margin=m.view_box_margin, spill=m.view_box_spill,
                        depth_spread=m.view_depth_spread, cache=cache, through=m.view_through_spill,
-                       extent=m.view_main_extent, claim_kept=m.view_claim_kept, slope=m.view_depth_slope)
+                       extent=m.view_main_extent, claim_kept=m.view_claim_kept, slope=m.view_depth_slope,
+                       part_fraction=m.view_part_fraction)
 
 
 def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config,

@@ -604,7 +604,8 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
                 keep_fraction: float = 0.25, claim: float = 0.5, exclude: Optional[np.ndarray] = None,
                 box: Optional[Sequence[int]] = None, focal: float = 0.0, margin: float = 0.1,
                 spill: float = 0.3, depth_spread: float = 1.0, cache: Optional[SegmentCache] = None,
-                through: float = 1.0, extent: float = 0.0, claim_kept: bool = False, slope: bool = False) -> np.ndarray:
+                through: float = 1.0, extent: float = 0.0, claim_kept: bool = False, slope: bool = False,
+                part_fraction: Optional[float] = None) -> np.ndarray:
     """The pixels of a detection's mask that belong to its object: its main depth segment(s).
 
     The mask (less ``exclude``, the floor) is split into :func:`depth_segments`, and segments that
@@ -628,10 +629,12 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
        (the wall behind a chair), not a part of the object (those end at the box, up to the
        detector's jitter).
     4. *An object is about as deep as it is wide* (``focal``, ``depth_spread``): other segments
-       with at least ``keep_fraction`` of the main one's pixels are kept (an object seen in parts
+       with at least ``part_fraction`` of the main one's pixels are kept (an object seen in parts
        past an occluder) when their mean depth is within ``depth_spread`` x the box's metric
        size (longer side x depth / focal) of the main segment's (an undetected occluder cut by
-       the box, the background seen through a table).
+       the box, the background seen through a table). With ``part_fraction`` 0 every segment
+       within that depth is kept, however small: a table top seen at a grazing angle keeps only
+       scattered valid pixels, each its own segment of a few pixels, and each covers much of it.
     5. *What is seen through or past the object is not the object* (``through``): where the
        object shows in few pixels of valid depth (a glass bottle: its label, and the wall seen
        through its glass), rule 2's main segment is the background. A main segment that runs on
@@ -646,7 +649,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         mask: ``(H, W)`` bool, this detection's segmentation.
         others: the masks of the frame's other detections (``(H, W)`` bool each).
         jump, jump_z2: the depth-step threshold of :func:`depth_segments`.
-        keep_fraction: see rules 2 and 4.
+        keep_fraction: see rule 2 (and rule 4 without ``part_fraction``).
         claim: rule 1 (>= 1: off).
         exclude: ``(H, W)`` bool, pixels of no object (the floor), removed from every mask first:
             the floor joins the legs of a chair to the next chair's without any depth step.
@@ -661,6 +664,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         claim_kept: rule 1 only for segments that the other detection keeps (needs its box in
             ``cache``, :meth:`SegmentCache.set_box`; without one, rule 1 as without the flag).
         slope: :func:`depth_segments`' slope rule (a ``cache`` given carries its own setting).
+        part_fraction: rule 4's share of the main segment's pixels (None: ``keep_fraction``).
     Returns:
         ``(H, W)`` bool: kept pixels (a subset of ``mask`` with valid depth); all False when every
         segment is claimed.
@@ -715,7 +719,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         if obox is not None:
             def own_cleaning(other=other, obox=obox):
                 return view_pixels(depth, other, (), jump, jump_z2, keep_fraction, claim, exclude, obox, focal, margin,
-                                   spill, depth_spread, cache, through, extent, False, slope)
+                                   spill, depth_spread, cache, through, extent, False, slope, part_fraction)
             okept = cache.kept_labels(other, own_cleaning)
         alive &= ~_claimed(held_by, olabels_full[win][shared], contested, osizes, sizes, okept)
     if not alive.any():
@@ -746,7 +750,7 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
             if seen_past[main]:
                 alive &= ~seen_past
                 main = nearest_large(alive)
-    ok = alive & (sizes >= keep_fraction * sizes[main])
+    ok = alive & (sizes >= (keep_fraction if part_fraction is None else part_fraction) * sizes[main])
     if box is not None and focal > 0:                              # rule 4
         extent = max(box[2] - box[0], box[3] - box[1]) * zmean[main] / focal
         ok &= np.abs(zmean - zmean[main]) <= depth_spread * extent

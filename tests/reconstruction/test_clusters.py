@@ -255,3 +255,33 @@ def test_depth_segments_slope_joins_a_plane_at_a_grazing_angle_and_cuts_an_occlu
     two = np.zeros(z.shape, bool)
     two[:2] = True
     assert depth_segments(z, two, slope=True)[1] == depth_segments(z, two)[1] == 2
+
+
+def test_view_pixels_part_fraction_zero_keeps_a_grazing_tops_scattered_pixels():
+    """A table seen from about its height: its front edge is one segment at 2 m (rows 60-79); its
+    top above it, at a grazing angle, lost all but every 7th pixel of every 3rd row (2.2-2.5 m,
+    each pixel alone among invalid ones, so its own one-pixel segment). Rule 4's default share of
+    the main segment drops them; with ``part_fraction`` 0 they are kept, within the box's depth
+    spread. A patch of the wall at 4 m, behind the table and beyond the spread, is dropped either
+    way."""
+    from aom_torch.reconstruction.clusters import view_pixels
+
+    h, w = 100, 240
+    depth = np.zeros((h, w))
+    depth[60:80, 20:220] = 2.0                            # the front edge: 4000 px
+    top = np.zeros((h, w), bool)
+    top[30:58:3, 20:220:7] = True                         # 10 rows x 29 columns of scattered pixels
+    rows = np.nonzero(top)[0]
+    depth[top] = 2.2 + 0.3 * (58 - rows) / 28.0
+    depth[32:36, 100:110] = 4.0                           # the wall, seen in a 4 x 10 px gap
+    top[32:36, 100:110] = False
+    mask = np.zeros((h, w), bool)
+    mask[28:82, 18:222] = True
+    box = (18, 28, 222, 82)                               # 204 px wide: 0.78 m at 2 m (f = 525)
+    keep = view_pixels(depth, mask, box=box, focal=525.0)
+    assert keep.sum() == 4000 and not keep[top].any()
+    keep0 = view_pixels(depth, mask, box=box, focal=525.0, part_fraction=0.0)
+    assert keep0[top].all() and keep0[60:80, 20:220].all()
+    assert keep0.sum() == 4000 + top.sum() and not keep0[32:36, 100:110].any()
+    # the default share is keep_fraction's, and part_fraction does not move rule 2's main segment
+    assert np.array_equal(view_pixels(depth, mask, box=box, focal=525.0, part_fraction=0.25), keep)
