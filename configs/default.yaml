@@ -146,8 +146,8 @@ mapping:
   view_consistency_max_views: 60
   # Boxes are grown by this fraction of their size (detector jitter) for the vote.
   view_consistency_margin: 0.05
-  # A view does not vote on a model point that lies more than this (metres) + view_consistency_occlusion_z2 d^2 behind its sensor depth d at the point's pixel: the point is hidden there (a chair's leg behind the table falls outside that view's box without being wrong). Each view then keeps its depth, every view_consistency_depth_step-th pixel (38 kB at 640 x 480 and step 4). 0 = off, the default: every view in whose image the point lies votes. 0.03 gave Table 2.2 recall +0.1 to +3.6 points at precision -0.6 to +1.6 on the tuning sequences, but costs about 8 ms a frame on 2 cores (docs/mapping/view_cleaning.md).
-  view_consistency_occlusion: 0.0
+  # A view does not vote on a model point that lies more than this (metres) + view_consistency_occlusion_z2 d^2 behind its sensor depth d at the point's pixel: the point is hidden there (a chair's leg behind the table falls outside that view's box without being wrong). Each view then keeps its depth, every view_consistency_depth_step-th pixel (38 kB at 640 x 480 and step 4). 0 = off: every view in whose image the point lies votes. With view_part_fraction 0 (the defaults together) Table 2.2's Mode+Views+Masks row went from 94.3/65.3 to 91.2/74.2 on seed 11; the vote costs about 1-2 ms a frame on 2 cores (docs/mapping/view_cleaning.md).
+  view_consistency_occlusion: 0.03
   # Quadratic part of that tolerance, 1/metres (times d^2: the sensor's noise).
   view_consistency_occlusion_z2: 0.01
   # The views' depth for the occlusion test keeps every this-th pixel in both directions.
@@ -200,8 +200,8 @@ mapping:
   view_through_spill: 1.0
   # A view's main segment (the nearest large one) is taken only among the large segments whose bounding rectangle is at least this fraction of the largest of theirs: the object spans its box, a piece of an undetected occluder in front of it (the far part of a table before a chair) fills a corner (0 = off, the default: 0.5 gave better views on the tuning sequences but 0.2-2.8 points less precise Table 2.2 models; docs/mapping/view_cleaning.md).
   view_main_extent: 0.0
-  # Besides a view's main segment, its other depth segments within view_depth_spread are kept when they have at least this fraction of the main one's pixels (an object seen in parts past an occluder); 0 = every segment within that depth, however small (a table top seen at a grazing angle keeps only scattered valid pixels, each its own small segment).
-  view_part_fraction: 0.25
+  # Besides a view's main segment, its other depth segments within view_depth_spread are kept when they have at least this fraction of the main one's pixels (an object seen in parts past an occluder); 0, the default = every segment within that depth, however small: a table top seen at a grazing angle keeps only scattered valid pixels, each its own small segment (0.25, the share of rule 2 and the earlier default, dropped them; Table 2.2 recall +5 to +10 points, docs/mapping/view_cleaning.md).
+  view_part_fraction: 0.0
   # A segment of a view more than this fraction inside another detection's mask of the frame, where that detection's segment of it is larger, is left to that detection (a half-hidden chair's box holds mostly the chair in front of it; >= 1 = off).
   view_claim: 0.5
   # Depth segments also join neighbours that a depth step parts where the inverse depth runs on linearly through them (a plane seen at a grazing angle: a table top far from the camera steps by several centimetres a row); an occluding edge breaks the linearity (aom_torch.reconstruction.clusters.depth_segments).

@@ -756,7 +756,8 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         ok &= np.abs(zmean - zmean[main]) <= depth_spread * extent
     ok[main] = True
     behind = ok & (zmean > zmean[main])
-    if box is not None and spill > 0 and behind.any():            # rule 3
+    if box is not None and spill > 0 and behind.any() and (spills is not None or slope
+                                                           or _near_band(labels, num, box, win)[behind].any()):  # rule 3
         if spills is None:
             spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w, slope)
         ok &= ~(behind & (spills > spill * sizes))
@@ -790,6 +791,22 @@ def _claimed(labels: np.ndarray, olabels: np.ndarray, contested: np.ndarray, osi
         won &= okept[o]
     out[c[won]] = True
     return out
+
+
+def _near_band(labels: np.ndarray, num: int, box, win) -> np.ndarray:
+    """Per segment of the window ``win``'s ``labels``: whether it has a pixel outside ``box`` shrunk by
+    one pixel, i.e. next to or in rule 3's band. Only such a segment can run on into the band
+    (:func:`_spill`'s growing joins a segment to band pixels it touches; two segments of the mask
+    it does not join, as they are cut by the same depth step, unless the slope rule looks past
+    them), so where no segment behind the main one is, rule 3 needs no growing: a table top's
+    scattered pixels in the middle of the box."""
+    oy, ox = win[0].start, win[1].start
+    x0, y0, x1, y1 = (int(v) for v in box)
+    outer = labels >= 0
+    outer[max(y0 + 1 - oy, 0):max(y1 - 1 - oy, 0), max(x0 + 1 - ox, 0):max(x1 - 1 - ox, 0)] = False
+    near = np.zeros(num, dtype=bool)
+    near[labels[outer]] = True
+    return near
 
 
 def _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w, slope=False) -> np.ndarray:

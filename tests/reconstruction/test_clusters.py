@@ -285,3 +285,40 @@ def test_view_pixels_part_fraction_zero_keeps_a_grazing_tops_scattered_pixels():
     assert keep0.sum() == 4000 + top.sum() and not keep0[32:36, 100:110].any()
     # the default share is keep_fraction's, and part_fraction does not move rule 2's main segment
     assert np.array_equal(view_pixels(depth, mask, box=box, focal=525.0, part_fraction=0.25), keep)
+
+
+def test_view_pixels_rule_3_skips_the_growing_only_where_no_segment_behind_touches_the_band(monkeypatch):
+    """A chair at 2 m fills the middle of its box, the wall 0.15 m behind it the box's border rows and
+    runs on beyond the box; a 3 x 3 patch at 2.1 m sits inside the chair. With ``part_fraction`` 0
+    rule 3 drops the wall (it runs on into the band) and keeps the patch (inside the box, it cannot);
+    the same masks as when the band is grown for every segment behind the main one."""
+    from aom_torch.reconstruction import clusters
+
+    depth = np.full((120, 120), 2.15)                     # the wall, also around the box
+    depth[30:90, 30:90] = 2.0                             # the chair
+    depth[50:53, 50:53] = 2.1                             # a patch behind its surface, inside it
+    depth[29, :] = 0.0                                    # no depth between the wall's rows and the chair
+    depth[90, :] = 0.0
+    depth[:, 29] = 0.0
+    depth[:, 90] = 0.0
+    mask = np.zeros((120, 120), bool)
+    mask[25:95, 25:95] = True
+    box = (25, 25, 95, 95)
+    keep = clusters.view_pixels(depth, mask, box=box, focal=525.0, part_fraction=0.0)
+    assert keep[50:53, 50:53].all() and keep[30:90, 30:90].all()
+    assert not keep[25:29, 25:95].any()                   # the wall rule 3 drops
+    near = clusters._near_band(np.where(mask, 0, -1).astype(np.int32), 1, box, (slice(0, 120), slice(0, 120)))
+    assert near.tolist() == [True]
+    # without the wall inside the box only the patch lies behind the chair: no growing at all
+    inner = depth.copy()
+    inner[25:30, 25:95] = inner[90:95, 25:95] = 0.0
+    inner[25:95, 25:30] = inner[25:95, 90:95] = 0.0
+    calls = []
+    spill_of = clusters._spill_of
+    monkeypatch.setattr(clusters, "_spill_of", lambda *a, **k: calls.append(1) or spill_of(*a, **k))
+    keep_inner = clusters.view_pixels(inner, mask, box=box, focal=525.0, part_fraction=0.0)
+    assert not calls and keep_inner.sum() == 3600
+    monkeypatch.setattr(clusters, "_near_band", lambda labels, num, box, win: np.ones(num, dtype=bool))
+    assert np.array_equal(clusters.view_pixels(depth, mask, box=box, focal=525.0, part_fraction=0.0), keep)
+    assert np.array_equal(clusters.view_pixels(inner, mask, box=box, focal=525.0, part_fraction=0.0), keep_inner)
+    assert calls
