@@ -18,13 +18,23 @@ from aom_torch.core import jit
 AVAILABLE = jit.AVAILABLE
 """Whether :func:`box_votes` can run (numba installed, ``AOM_NUMBA`` not 0)."""
 
-_KERNELS = ("_camera", "_box_votes", "_box_votes_occluded", "_mask_votes")
+_KERNELS = ("_camera", "_load_block", "_box_votes", "_box_votes_occluded", "_mask_votes")
 _BLOCK = 2048
 
 
 def _camera(c):
     """A camera row's ``R`` (row-major), ``t`` and ``fx, cx, fy, cy`` as scalars."""
     return c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15]
+
+
+def _load_block(pts, s, m, bx, by, bz, bs, bi):
+    """Points ``s .. s + m`` as three contiguous coordinate rows, their counts zeroed."""
+    for i in range(m):
+        bx[i] = pts[s + i, 0]
+        by[i] = pts[s + i, 1]
+        bz[i] = pts[s + i, 2]
+        bs[i] = 0
+        bi[i] = 0
 
 
 def _box_votes(pts, cams, min_depth, block, seen, inside):
@@ -36,12 +46,7 @@ def _box_votes(pts, cams, min_depth, block, seen, inside):
     bi = np.zeros(block, np.int32)
     for s in range(0, n, block):
         m = min(block, n - s)
-        for i in range(m):                # the block's coordinates as three contiguous rows
-            bx[i] = pts[s + i, 0]
-            by[i] = pts[s + i, 1]
-            bz[i] = pts[s + i, 2]
-            bs[i] = 0
-            bi[i] = 0
+        _load_block(pts, s, m, bx, by, bz, bs, bi)
         for v in range(cams.shape[0]):
             c = cams[v]
             r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(c)
@@ -98,12 +103,7 @@ def _box_votes_occluded(pts, cams, flat, table, min_depth, tol, tol_z2, block, s
     dd = np.empty(block, np.float32)
     for s in range(0, n, block):
         m = min(block, n - s)
-        for i in range(m):
-            bx[i] = pts[s + i, 0]
-            by[i] = pts[s + i, 1]
-            bz[i] = pts[s + i, 2]
-            bs[i] = 0
-            bi[i] = 0
+        _load_block(pts, s, m, bx, by, bz, bs, bi)
         for v in range(cams.shape[0]):
             c = cams[v]
             r00, r01, r02, r10, r11, r12, r20, r21, r22, t0, t1, t2, fx, cx, fy, cy = _camera(c)
