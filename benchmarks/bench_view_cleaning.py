@@ -13,7 +13,8 @@ These are per-view pixel figures, not Table 2.2's 1 cm voxels of the fused model
 which rule drops what. Variants (``mapping`` settings, docs/mapping/view_cleaning.md): rule 1
 ``view_claim`` / ``view_claim_kept``, rule 3 ``view_box_spill`` / ``view_box_margin``, rule 4 ``view_depth_spread``,
 rule 5 ``view_through_spill``, the floor ``view_floor_clearance``, the depth step
-``view_depth_jump*`` / ``view_depth_slope``; rules 2 / 4's size threshold (``keep_fraction`` of ``view_pixels``, 0.25; rule 4's alone: ``view_part_fraction``);
+``view_depth_jump*`` / ``view_depth_slope``; rule 2's size threshold (``keep_fraction`` of ``view_pixels``, 0.25), rule 4's
+(``view_part_fraction``, 0 since the seventeenth session);
 rule 2's extent (``view_main_extent``).
 
 Usage::
@@ -40,12 +41,12 @@ VARIANTS: dict[str, dict] = {
     "default": {},
     "rule 1 off (claim 1)": dict(view_claim=1.0),
     "rule 1 with the kept check": dict(view_claim_kept=True),
-    "rules 2/4 keep_fraction 0.05": {},          # view_pixels' keep_fraction, set below
+    "rule 2 keep_fraction 0.05": {},             # view_pixels' keep_fraction, set below
     "rule 3 off (spill 0)": dict(view_box_spill=0.0),
     "rule 3 spill 1.0": dict(view_box_spill=1.0),
     "rule 3 margin 0.2": dict(view_box_margin=0.2),
     "rule 4 off (spread 100)": dict(view_depth_spread=100.0),
-    "rule 4 part fraction 0": dict(view_part_fraction=0.0),
+    "rule 4 part fraction 0.25 (the earlier default)": dict(view_part_fraction=0.25),
     "rule 5 off (through 0)": dict(view_through_spill=0.0),
     "floor rule off": dict(view_floor_clearance=0.0),
     "depth step x2": dict(view_depth_jump=0.02, view_depth_jump_z2=0.02),   # the defaults 0.01 and 0.01
