@@ -381,10 +381,10 @@ class MappingConfig:
         _non_negative(f"{prefix}.view_depth_spread", self.view_depth_spread)
         _non_negative(f"{prefix}.view_through_spill", self.view_through_spill)
         _non_negative(f"{prefix}.view_main_extent", self.view_main_extent)
-        if not 0.0 <= self.view_part_fraction <= 1.0:
-            raise ConfigError(f"{prefix}.view_part_fraction: must be in [0, 1], got {self.view_part_fraction}")
         if self.view_main_extent > 1:
             raise ConfigError(f"{prefix}.view_main_extent must be in [0, 1], got {self.view_main_extent}")
+        if not 0.0 <= self.view_part_fraction <= 1.0:
+            raise ConfigError(f"{prefix}.view_part_fraction: must be in [0, 1], got {self.view_part_fraction}")
         _positive(f"{prefix}.modeling_period", self.modeling_period)
         _non_negative(f"{prefix}.refit_growth", self.refit_growth)
         if not self.refit_growth < float("inf"):

@@ -182,7 +182,8 @@ def scaled_min_points(min_points: int, width: int, height: int) -> int:
 
 def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points: int,
                      attributes: Optional[np.ndarray] = None, cfg: Optional[Config] = None,
-                     others: Sequence[np.ndarray] = (), segments: Optional[SegmentCache] = None) -> Optional[Observation]:
+                     others: Sequence[np.ndarray] = (), segments: Optional[SegmentCache] = None,
+                     seen_depth: Optional[ViewDepth] = None) -> Optional[Observation]:
     """World points of the masked pixels as an :class:`Observation`; None if too few points.
 
     With ``cfg``, the view is cleaned and thinned as ``cfg.mapping`` says. First in the image
@@ -206,7 +207,9 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     (:func:`border_strip`, ``view_border_strip``) is not lifted at all. With ``view_mask_vote`` > 0
     the observation's view keeps the box's sensor depth and cleaned mask (a
     :class:`~aom_torch.mapping.objects.ViewCrop`, every ``view_mask_vote_step``-th pixel) for the
-    refits' mask vote.
+    refits' mask vote. With ``view_consistency_occlusion`` > 0 it keeps the frame's sampled depth
+    for the box vote's occlusion test: ``seen_depth``, :func:`frame_view_depth` of the frame, shared by
+    the lifts of its detections (computed here when None).
     """
     if cfg is not None:
         if border_strip(det.box, frame.intrinsics.width, frame.intrinsics.height, cfg.mapping.view_border_strip):
@@ -231,8 +234,8 @@ def lift_observation(frame: Frame, det: Detection, mask: np.ndarray, min_points:
     crop = (ViewCrop.from_view(frame.depth, mask, det.box, cfg.mapping.view_mask_vote_step)
             if cfg is not None and cfg.mapping.view_mask_vote > 0 else None)
     # the frame's depth for the box vote's occlusion test (mapping.view_consistency_occlusion)
-    seen_depth = (ViewDepth.from_frame(frame.depth, cfg.mapping.view_consistency_depth_step)
-                  if cfg is not None and cfg.mapping.view_consistency_occlusion > 0 else None)
+    if seen_depth is None and cfg is not None:
+        seen_depth = frame_view_depth(frame, cfg)
     view = ViewGeometry(invert_rigid(frame.T_world_cam), K.K, K.width, K.height, tuple(det.box), crop, seen_depth)
     return Observation(det.class_name, frame.timestamp, frame.index, det.box, pts,
                        attributes=attributes, score=det.score, weights=weights, view=view)
@@ -294,6 +297,13 @@ def clean_view_mask(frame: Frame, det: Detection, mask: np.ndarray, others: Sequ
                        depth_spread=m.view_depth_spread, cache=cache, through=m.view_through_spill,
                        extent=m.view_main_extent, claim_kept=m.view_claim_kept, slope=m.view_depth_slope,
                        part_fraction=m.view_part_fraction)
+
+
+def frame_view_depth(frame: Frame, cfg: Config) -> Optional[ViewDepth]:
+    """The frame's sampled sensor depth for the box vote's occlusion test (one per frame, shared by
+    the views of its detections); None when ``mapping.view_consistency_occlusion`` is off."""
+    m = cfg.mapping
+    return ViewDepth.from_frame(frame.depth, m.view_consistency_depth_step) if m.view_consistency_occlusion > 0 else None
 
 
 def frame_segments(frame: Frame, masks: Sequence[np.ndarray], cfg: Config,
@@ -650,9 +660,11 @@ def _frames(frames, detections_for, segmenter, cfg: Config, mapper: Mapper, scor
             timer.add("attributes", t2 - t1)
         t3 = time.perf_counter()
         segments = frame_segments(frame, masks, cfg, [d.box for d in dets])
+        seen_depth = frame_view_depth(frame, cfg)
         min_points = scaled_min_points(cfg.mapping.min_points, frame.intrinsics.width, frame.intrinsics.height)
         lifted = [lift_observation(frame, det, mask, min_points, None if probs is None else probs[i], cfg,
-                                   others=[mk for k, mk in enumerate(masks) if k != i], segments=segments)
+                                   others=[mk for k, mk in enumerate(masks) if k != i], segments=segments,
+                                   seen_depth=seen_depth)
                   for i, (det, mask) in enumerate(zip(dets, masks))]
         t4 = time.perf_counter()
         timer.add("lifting", t4 - t3)

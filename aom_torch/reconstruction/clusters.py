@@ -756,11 +756,12 @@ def view_pixels(depth: np.ndarray, mask: np.ndarray, others=(), jump: float = 0.
         ok &= np.abs(zmean - zmean[main]) <= depth_spread * extent
     ok[main] = True
     behind = ok & (zmean > zmean[main])
-    if box is not None and spill > 0 and behind.any() and (spills is not None or slope
-                                                           or _near_band(labels, num, box, win)[behind].any()):  # rule 3
-        if spills is None:
+    if box is not None and spill > 0 and behind.any():            # rule 3
+        # the band is grown only where a segment behind the main one can run on into it
+        if spills is None and (slope or _near_band(labels, num, box, win)[behind].any()):
             spills = _spill_of(depth_w, mask, labels, num, box, win, margin, jump, jump_z2, exclude_w, slope)
-        ok &= ~(behind & (spills > spill * sizes))
+        if spills is not None:
+            ok &= ~(behind & (spills > spill * sizes))
     keep[inside] = ok[lab]
     return keep_full
 

@@ -118,3 +118,25 @@ def test_the_wall_seen_through_a_glass_bottle_is_not_lifted_unless_rule_5_is_off
     off = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_through_spill=0.0))
     obs = lift_observation(frame, det, mask, 20, cfg=off)
     assert obs is not None and np.allclose(obs.points[:, 0], 3.0, atol=0.01)
+
+
+def test_the_views_of_a_frames_detections_share_its_sampled_depth():
+    """With the occlusion vote on (the default) each view keeps the frame's depth every 4th pixel;
+    the frame loop computes it once (frame_view_depth) and the lifts of its detections share it.
+    Without it, a lift samples the same depth itself; with the vote off, views keep none."""
+    import dataclasses
+
+    from aom_torch.mapping.pipeline import frame_view_depth
+
+    depth = _scene([(200, 300, 150, 2.0), (360, 460, 150, 2.5)])
+    frame, cfg = _frame(depth), Config()
+    shared = frame_view_depth(frame, cfg)
+    boxes = [(190, 140, 310, 420), (350, 140, 470, 420)]
+    obs = [lift_observation(frame, Detection("chair", b), _box_mask(b), 10, cfg=cfg, seen_depth=shared) for b in boxes]
+    assert all(o is not None and o.view.depth is shared for o in obs)
+    own = lift_observation(frame, Detection("chair", boxes[0]), _box_mask(boxes[0]), 10, cfg=cfg)
+    assert own.view.depth is not shared and np.array_equal(own.view.depth.depth, shared.depth)
+    assert shared.depth.shape == (120, 160) and float(shared.depth[60, 62]) == 2.0   # pixel (240, 248)
+    off = dataclasses.replace(cfg, mapping=dataclasses.replace(cfg.mapping, view_consistency_occlusion=0.0))
+    assert frame_view_depth(frame, off) is None
+    assert lift_observation(frame, Detection("chair", boxes[0]), _box_mask(boxes[0]), 10, cfg=off).view.depth is None
